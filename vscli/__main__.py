@@ -1,0 +1,3 @@
+from vscli.cli.main import main
+
+main()
