@@ -8,16 +8,16 @@ Messages name the file, the field and what was expected, e.g.
 from __future__ import annotations
 
 __all__ = [
-    "VscliError",
+    "BatchError",
     "ConfigError",
-    "RecordingError",
-    "TargetError",
-    "TrackingError",
     "EstimationError",
+    "RecordingError",
+    "ReportError",
     "RobotError",
     "SimulationError",
-    "ReportError",
-    "BatchError",
+    "TargetError",
+    "TrackingError",
+    "VscliError",
 ]
 
 

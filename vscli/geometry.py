@@ -15,12 +15,12 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 __all__ = [
+    "body_twist_between",
     "check_pose",
     "invert_pose",
     "pose_from_tq",
     "se3_exp",
     "se3_log",
-    "body_twist_between",
     "tq_from_pose",
 ]
 
@@ -45,8 +45,8 @@ def pose_from_tq(t: ArrayLike, q_xyzw: ArrayLike) -> FloatArray:
     t = np.asarray(t, dtype=float)
     q = np.asarray(q_xyzw, dtype=float)
     batch = t.shape[:-1]
-    out = np.zeros(batch + (4, 4))
-    out[..., :3, :3] = Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape(batch + (3, 3))
+    out = np.zeros((*batch, 4, 4))
+    out[..., :3, :3] = Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape((*batch, 3, 3))
     out[..., :3, 3] = t
     out[..., 3, 3] = 1.0
     return out
@@ -56,7 +56,7 @@ def tq_from_pose(pose: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """Translation (..., 3) in m and quaternion (..., 4) xyzw of pose(s) (..., 4, 4)."""
     arr = np.asarray(pose, dtype=float)
     batch = arr.shape[:-2]
-    q = Rotation.from_matrix(arr[..., :3, :3].reshape(-1, 3, 3)).as_quat().reshape(batch + (4,))
+    q = Rotation.from_matrix(arr[..., :3, :3].reshape(-1, 3, 3)).as_quat().reshape((*batch, 4))
     return arr[..., :3, 3].copy(), q
 
 

@@ -30,7 +30,9 @@ ProgressCallback = Callable[[int, int], None]
 
 OutOption = Annotated[
     Path,
-    typer.Option("--out", "-o", help="Run folder to write (created; an earlier run folder there is replaced)."),
+    typer.Option(
+        "--out", "-o", help="Run folder to write (created; an earlier run folder there is replaced)."
+    ),
 ]
 SetOption = Annotated[
     list[str] | None,

@@ -15,7 +15,9 @@ app = typer.Typer(help="Config files: dump the commented defaults of a config ki
 @app.command("dump")
 def dump(
     kind: Annotated[str, typer.Argument(help="Config kind: scene, track, estimate, simulate or sweep.")],
-    out: Annotated[Path | None, typer.Option("--out", "-o", help="Write to this file instead of stdout.")] = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Write to this file instead of stdout.")
+    ] = None,
 ) -> None:
     """Write the fully commented defaults of config KIND (YAML that loads back unchanged)."""
     from vscli.config import config_kind, dump_defaults

@@ -105,11 +105,18 @@ def load_config(
         raw = loaded
     elif data is not None:
         raw = _deep_copy(dict(data))
+    overridden: list[str] = []
     for key, value in parse_overrides(overrides):
         _set_dotted(raw, key, value, f"--set {key}")
+        overridden.append(key)
     try:
         return model.model_validate(raw)
     except ValidationError as err:
+        loc = ".".join(str(part) for part in err.errors(include_url=False)[0]["loc"])
+        for key in reversed(overridden):
+            if loc == key or loc.startswith(key + ".") or key.startswith(loc + "."):
+                origin = f"--set {key}"
+                break
         raise ConfigError(_format_validation_error(origin, err)) from err
 
 
@@ -150,7 +157,11 @@ def _dump_model(model: BaseModel, indent: int) -> list[str]:
     for name, info in type(model).model_fields.items():
         value = getattr(model, name)
         description = info.description or ""
-        comment = f"{description} ({_type_name(info.annotation)})" if description else f"({_type_name(info.annotation)})"
+        comment = (
+            f"{description} ({_type_name(info.annotation)})"
+            if description
+            else f"({_type_name(info.annotation)})"
+        )
         lines.append(f"{pad}# {comment}")
         if isinstance(value, BaseModel):
             lines.append(f"{pad}{name}:")

@@ -45,7 +45,7 @@ class CameraIntrinsics:
     depth_scale: float = 5000.0
 
     @property
-    def K(self) -> FloatArray:  # noqa: N802 - the matrix is called K everywhere
+    def K(self) -> FloatArray:
         """The 3x3 camera matrix."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 

@@ -1,0 +1,78 @@
+"""The command line as a user meets it: help texts, version, one-line errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+import vscli
+from vscli.cli.main import app
+
+runner = CliRunner()
+
+COMMANDS = ["track", "estimate", "simulate", "report", "batch", "dataset", "config", "demo"]
+
+
+def test_version() -> None:
+    result = runner.invoke(app, ["--version"])
+    assert result.exit_code == 0
+    assert result.output.strip() == f"vscli {vscli.__version__}"
+
+
+def test_help_lists_every_command() -> None:
+    result = runner.invoke(app, ["--help"])
+    assert result.exit_code == 0
+    for name in COMMANDS:
+        assert name in result.output
+
+
+@pytest.mark.parametrize(
+    ("args", "reads_writes"),
+    [
+        (["track", "--help"], ["tracking.csv", "metrics.json"]),
+        (["estimate", "--help"], ["estimate.csv", "metrics.json"]),
+        (["simulate", "--help"], ["timeseries.csv", "summary.json"]),
+        (["report", "--help"], ["report.html"]),
+        (["batch", "--help"], ["summary.csv"]),
+        (["dataset", "synth", "--help"], ["ground truth"]),
+        (["dataset", "info", "--help"], ["streams"]),
+        (["config", "dump", "--help"], ["commented defaults"]),
+        (["demo", "--help"], ["report"]),
+    ],
+)
+def test_each_help_says_what_it_reads_and_writes(args: list[str], reads_writes: list[str]) -> None:
+    result = runner.invoke(app, args, terminal_width=200)
+    assert result.exit_code == 0, result.output
+    text = " ".join(result.output.split())
+    for word in reads_writes:
+        assert word in text
+
+
+def test_unknown_config_kind_is_one_line_exit_1() -> None:
+    result = runner.invoke(app, ["config", "dump", "nope"])
+    assert result.exit_code == 1
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: config kind 'nope'")
+
+
+def test_config_dump_to_file(tmp_path: Path) -> None:
+    out = tmp_path / "scene.yaml"
+    result = runner.invoke(app, ["config", "dump", "scene", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert out.read_text().startswith("# vscli scene config")
+
+
+def test_library_does_not_import_typer_or_rich() -> None:
+    root = Path(vscli.__file__).parent
+    offenders = [
+        str(path.relative_to(root))
+        for path in root.rglob("*.py")
+        if "cli" not in path.relative_to(root).parts
+        and any(
+            line.strip().startswith(("import typer", "from typer", "import rich", "from rich"))
+            for line in path.read_text().splitlines()
+        )
+    ]
+    assert offenders == []
