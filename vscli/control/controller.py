@@ -1,0 +1,137 @@
+"""The proposed controller (24) and the classic baseline, one sampling period at a time."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vscli.control.feedforward import feedforward
+from vscli.control.gain import (
+    GainParams,
+    GainStep,
+    VelocityLimits,
+    cost_pi,
+    error_terms,
+    saturate,
+    select_gain,
+)
+from vscli.model.sampled_data import check_points, check_twist
+from vscli.reference import ReferenceTrajectory
+
+__all__ = ["ClassicController", "ControlStep", "ProposedController", "lyapunov_change"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(eq=False)  # arrays inside: compare fields explicitly
+class ControlStep:
+    """One control period: ``command`` (6,) camera twist (m/s, rad/s), the gain step, the
+    feed-forward ``v_f`` (6,), the error ``e = s - s*`` (n, 3) m, the reference ``s_ref = s*_k``
+    (n, 3) m and ``delta_s_ref = s*_{k+1} - s*_k`` (n, 3) m."""
+
+    command: FloatArray
+    gain: GainStep
+    v_f: FloatArray
+    e: FloatArray
+    s_ref: FloatArray
+    delta_s_ref: FloatArray
+
+
+def lyapunov_change(e_k: ArrayLike, e_k1: ArrayLike) -> float:
+    """ΔV_k = ‖e_{k+1}‖² - ‖e_k‖² (m²), with V(e) = eᵀe (proof of Proposition 1)."""
+    a = np.asarray(e_k, dtype=float).reshape(-1)
+    b = np.asarray(e_k1, dtype=float).reshape(-1)
+    return float(b @ b - a @ a)
+
+
+class ProposedController:
+    """``v_c = -v̂_d + v_f + v_cl`` (24) with v_f from (26) and λ from the gain law (31).
+
+    ``reference``: the time-varying reference (13); ``T`` s: sampling period; ``use_ekf``: add
+    ``-v̂_d`` (the paper's second run) or not (its first run).
+    """
+
+    def __init__(
+        self,
+        reference: ReferenceTrajectory,
+        T: float,
+        limits: VelocityLimits,
+        params: GainParams,
+        use_ekf: bool = True,
+    ) -> None:
+        if not T > 0:
+            raise ValueError(f"T: expected a period > 0 s, got {T}")
+        self.reference = reference
+        self.T = float(T)
+        self.limits = limits
+        self.params = params
+        self.use_ekf = use_ekf
+
+    def step(self, k: int, s: ArrayLike, vd_hat: ArrayLike) -> ControlStep:
+        """Command for period k (t = kT) from the features ``s`` (n, 3) m and the estimate ``v̂_d`` (6,)."""
+        pts = check_points(s)
+        if pts.shape != self.reference.s0.shape:
+            raise ValueError(f"s: expected shape {self.reference.s0.shape}, got {pts.shape}")
+        vd = check_twist(vd_hat, "vd_hat")
+        s_ref = self.reference.at(k * self.T)
+        delta = self.reference.at((k + 1) * self.T) - s_ref
+        e = pts - s_ref
+        v_f = feedforward(pts, delta, self.T)
+        v_open = v_f - vd if self.use_ekf else v_f
+        gain = select_gain(e, pts, v_open, self.T, self.limits, self.params)
+        return ControlStep(gain.command.copy(), gain, v_f, e, s_ref, delta)
+
+
+class ClassicController:
+    """Constant-gain 3D point servo ``v = -λ L^†(s) (s - s*)``, saturated like ViSP.
+
+    ``s_target`` (n, 3) m; ``gain`` λ in 1/s; ``T`` s is only used to log ``x = λT`` and the
+    stability quantities of the proposed law (with l = 1) for comparison. ``v̂_d`` is ignored.
+    """
+
+    def __init__(
+        self, s_target: ArrayLike, gain: float, limits: VelocityLimits, T: float = 1.0 / 30.0
+    ) -> None:
+        if not gain > 0:
+            raise ValueError(f"gain: expected λ > 0 (1/s), got {gain}")
+        if not T > 0:
+            raise ValueError(f"T: expected a period > 0 s, got {T}")
+        self.s_target = check_points(s_target, "s_target").copy()
+        self.gain = float(gain)
+        self.limits = limits
+        self.T = float(T)
+
+    def step(self, k: int, s: ArrayLike, vd_hat: ArrayLike) -> ControlStep:
+        """Command for period k from the features ``s`` (n, 3) m; ``vd_hat`` is not used."""
+        pts = check_points(s)
+        if pts.shape != self.s_target.shape:
+            raise ValueError(f"s: expected shape {self.s_target.shape}, got {pts.shape}")
+        check_twist(vd_hat, "vd_hat")
+        e = pts - self.s_target
+        terms = error_terms(e, pts)
+        v_cl = -self.gain * terms.lpinv_e
+        command, scale = saturate(v_cl, self.limits)
+        w1 = float(np.linalg.norm(terms.omega1))
+        x = self.gain * self.T
+        x_star = 1.0 / (1.0 + terms.alpha * w1)
+        gain = GainStep(
+            x=x,
+            x_star=x_star,
+            x_max=2.0 * x_star,
+            alpha=terms.alpha,
+            omega1_norm=w1,
+            landing=1.0,
+            pi=cost_pi(x, 1.0, terms.alpha, w1),
+            saturated=scale < 1.0,
+            command=command,
+            v_cl=v_cl,
+            dV_bound=float(-x * (2.0 - terms.alpha * w1 * x - x) * terms.e_I_norm**2),
+            e_norm=terms.e_norm,
+            e_I_norm=terms.e_I_norm,
+            limited=False,
+            scale=scale,
+        )
+        zeros = np.zeros_like(pts)
+        return ControlStep(command.copy(), gain, np.zeros(6), e, self.s_target.copy(), zeros)

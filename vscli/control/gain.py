@@ -1,0 +1,233 @@
+"""Gain selection of the proposed controller, eqs. (27)-(31) and the bounds (34)-(35).
+
+The command is affine in ``x = λT``: ``v(x) = v_open - (x / T) L^† e`` with ``v_open = -v̂_d + v_f``
+the λ-independent part of (24). The cost π(x) (29) is an upward parabola through 0 and ``x_max``
+minimal at ``x*``; (31) takes ``x*`` unless the velocity limits (31c) bind, in which case it takes
+the largest feasible ``x <= x*``, found in closed form from two quadratics in x.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vscli.control.landing import landing
+from vscli.errors import ConfigError
+from vscli.model.sampled_data import check_points, check_twist, interaction_matrix
+
+__all__ = [
+    "ErrorTerms",
+    "GainParams",
+    "GainStep",
+    "VelocityLimits",
+    "cost_pi",
+    "error_terms",
+    "feasible_interval",
+    "saturate",
+    "select_gain",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class VelocityLimits:
+    """Camera velocity limits (31c): ``‖v‖ <= v_max`` (m/s), ``‖ω‖ <= w_max`` (rad/s); inf = none."""
+
+    v_max: float = math.inf
+    w_max: float = math.inf
+
+    def __post_init__(self) -> None:
+        for name in ("v_max", "w_max"):
+            value = getattr(self, name)
+            if not value > 0:
+                raise ConfigError(f"limits.{name}: expected a number > 0, got {value}")
+
+
+@dataclass(frozen=True)
+class GainParams:
+    """Parameters of the landing function (30) and of α (metres of feature RMSE).
+
+    ``beta`` in (0, 1]: the gain scale once the error is below ``e_L``; ``e_L < e_H`` (m);
+    ``noise_level`` (m): below this RMSE α is set to 1, as in the authors' lab library (the error
+    is then mostly measurement noise outside Im(L) and would inflate α = ‖e‖/‖e_I‖).
+    """
+
+    beta: float = 0.1
+    e_L: float = 0.005  # noqa: N815 (paper symbol)
+    e_H: float = 0.05  # noqa: N815 (paper symbol)
+    noise_level: float = 0.002
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.beta <= 1.0:
+            raise ConfigError(f"gain.beta: expected a number in (0, 1], got {self.beta}")
+        if not 0.0 <= self.e_L < self.e_H:
+            raise ConfigError(f"gain.e_L, gain.e_H: expected 0 <= e_L < e_H, got {self.e_L}, {self.e_H}")
+        if not self.noise_level >= 0.0:
+            raise ConfigError(f"gain.noise_level: expected a number >= 0, got {self.noise_level}")
+
+
+@dataclass(frozen=True, eq=False)  # arrays inside: compare fields explicitly
+class GainStep:
+    """One step of the gain law: the chosen ``x = λT`` and its stability quantities.
+
+    ``x_star = l/(1+α‖ω1‖)``, ``x_max = 2 x_star`` (31b), ``pi = π(x)`` (29),
+    ``dV_bound`` = the right side of (34), ``-x(2 - α‖ω1‖x - x)‖e_I‖²`` (m²), which is <= (35)
+    ``π(x)‖e_I‖²``. ``command`` (6,) is the twist to send (m/s, rad/s); ``v_cl = -(x/T) L^† e``
+    (27); ``saturated``: no x in [0, x*] met (31c), so the whole twist was scaled by ``scale`` < 1
+    (direction kept, like ViSP ``saturateVelocities``); ``limited``: (31c) lowered x below x*.
+    """
+
+    x: float
+    x_star: float
+    x_max: float
+    alpha: float
+    omega1_norm: float
+    landing: float
+    pi: float
+    saturated: bool
+    command: FloatArray
+    v_cl: FloatArray
+    dV_bound: float  # noqa: N815 (paper symbol)
+    e_norm: float = 0.0
+    e_I_norm: float = 0.0  # noqa: N815 (paper symbol)
+    limited: bool = False
+    scale: float = 1.0
+
+
+@dataclass(frozen=True, eq=False)
+class ErrorTerms:
+    """Error terms of (28)-(29): ``L^† e`` (6,) (m, rad), ``ω1 = -[0 I3] L^† e`` (3,) rad,
+    ``‖e‖``, ``‖e_I‖ = ‖L L^† e‖`` and the RMSE ``e_M = ‖e‖/√n`` (m), ``α = ‖e‖/‖e_I‖`` (>= 1)."""
+
+    lpinv_e: FloatArray
+    omega1: FloatArray
+    e_norm: float
+    e_I_norm: float  # noqa: N815 (paper symbol)
+    alpha: float
+    e_M: float  # noqa: N815 (paper symbol)
+
+
+def error_terms(e: ArrayLike, s: ArrayLike, noise_level: float = 0.0) -> ErrorTerms:
+    """``L^† e``, ``ω1``, ``e_I = L L^† e`` and ``α = ‖e‖/‖e_I‖`` of (28)-(29) for e, s (n, 3) m.
+
+    α = 1 when ``e_M = ‖e‖/√n`` is below ``noise_level`` or when e is 0 or orthogonal to Im(L)
+    (then ``L^† e = 0`` and α multiplies a zero ‖ω1‖): never NaN.
+    """
+    pts = check_points(s)
+    err = check_points(e, "e")
+    if err.shape != pts.shape:
+        raise ValueError(f"e: expected shape {pts.shape}, got {err.shape}")
+    lmat = interaction_matrix(pts)
+    flat = err.reshape(-1)
+    sol, *_ = np.linalg.lstsq(lmat, flat, rcond=None)
+    lpinv_e = np.asarray(sol, dtype=float)
+    e_norm = float(np.linalg.norm(flat))
+    e_I_norm = float(np.linalg.norm(lmat @ lpinv_e))
+    e_M = e_norm / math.sqrt(pts.shape[0])
+    if e_M <= noise_level or e_I_norm <= 1e-12 * e_norm or e_I_norm == 0.0:
+        alpha = 1.0
+    else:
+        alpha = max(e_norm / e_I_norm, 1.0)  # >= 1 up to round-off
+    return ErrorTerms(lpinv_e, -lpinv_e[3:].copy(), e_norm, e_I_norm, alpha, e_M)
+
+
+def cost_pi(x: float, land: float, alpha: float, omega1_norm: float) -> float:
+    """π(x) = -x (2l - α‖ω1‖x - x), eq. (29), with ``land`` = l(e) of (30)."""
+    return -x * (2.0 * land - alpha * omega1_norm * x - x)
+
+
+def feasible_interval(a: FloatArray, b: FloatArray, limit: float) -> tuple[float, float] | None:
+    """The x with ``‖a + x b‖ <= limit`` as a closed interval ``(lo, hi)`` (maybe unbounded), or None."""
+    if math.isinf(limit):
+        return -math.inf, math.inf
+    aa = float(a @ a) - limit * limit
+    ab = float(a @ b)
+    bb = float(b @ b)
+    if bb <= 1e-300:
+        return (-math.inf, math.inf) if aa <= 0.0 else None
+    disc = ab * ab - bb * aa
+    if disc < 0.0:
+        return None
+    root = math.sqrt(disc)
+    # numerically stable pair of roots of bb x² + 2 ab x + aa = 0
+    q = -(ab + math.copysign(root, ab)) if ab != 0.0 else root
+    if q == 0.0:
+        return 0.0, 0.0
+    r1, r2 = q / bb, aa / q
+    return min(r1, r2), max(r1, r2)
+
+
+def saturate(twist: ArrayLike, limits: VelocityLimits) -> tuple[FloatArray, float]:
+    """Scale the whole twist (6,) by one factor <= 1 to meet both norm limits (ViSP-style)."""
+    tw = check_twist(twist)
+    vn, wn = float(np.linalg.norm(tw[:3])), float(np.linalg.norm(tw[3:]))
+    scale = 1.0
+    if vn > limits.v_max:
+        scale = min(scale, limits.v_max / vn)
+    if wn > limits.w_max:
+        scale = min(scale, limits.w_max / wn)
+    return tw * scale, scale
+
+
+def select_gain(
+    e: ArrayLike,
+    s: ArrayLike,
+    v_open: ArrayLike,
+    T: float,
+    limits: VelocityLimits,
+    params: GainParams,
+) -> GainStep:
+    """Gain law (31): ``x = λT`` minimising π (29) subject to (31b) and the velocity limits (31c).
+
+    ``e`` (n, 3) m: ``s_k - s*_k``; ``s`` (n, 3) m: current features; ``v_open`` (6,): ``-v̂_d + v_f``;
+    ``T`` s. Returns the command ``v_open - (x/T) L^† e`` and the per-step stability quantities.
+    """
+    if not T > 0:
+        raise ValueError(f"T: expected a period > 0 s, got {T}")
+    vo = check_twist(v_open, "v_open")
+    terms = error_terms(e, s, params.noise_level)
+    w1 = float(np.linalg.norm(terms.omega1))
+    land = landing(terms.e_M, params.beta, params.e_L, params.e_H)
+    x_star = land / (1.0 + terms.alpha * w1)
+    x_max = 2.0 * x_star
+    direction = -terms.lpinv_e / T  # d v / d x
+
+    lo, hi = 0.0, x_star
+    feasible = True
+    for part, limit in ((slice(0, 3), limits.v_max), (slice(3, 6), limits.w_max)):
+        interval = feasible_interval(vo[part], direction[part], limit)
+        if interval is None:
+            feasible = False
+            break
+        lo, hi = max(lo, interval[0]), min(hi, interval[1])
+    feasible = feasible and lo <= hi
+
+    if feasible:
+        x = hi
+        command = vo + x * direction
+        scale = 1.0
+    else:
+        x = x_star
+        command, scale = saturate(vo + x * direction, limits)
+    v_cl = x * direction
+    return GainStep(
+        x=float(x),
+        x_star=float(x_star),
+        x_max=float(x_max),
+        alpha=float(terms.alpha),
+        omega1_norm=w1,
+        landing=float(land),
+        pi=cost_pi(x, land, terms.alpha, w1),
+        saturated=not feasible,
+        command=np.asarray(command, dtype=float),
+        v_cl=np.asarray(v_cl, dtype=float),
+        dV_bound=float(-x * (2.0 - terms.alpha * w1 * x - x) * terms.e_I_norm**2),
+        e_norm=terms.e_norm,
+        e_I_norm=terms.e_I_norm,
+        limited=bool(feasible and x < x_star),
+        scale=float(scale),
+    )
