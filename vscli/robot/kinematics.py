@@ -1,0 +1,223 @@
+"""Kinematics of the eye-in-hand robot through pinocchio (PyPI package ``pin``).
+
+The robot is read from a URDF (by default the shipped KUKA LBR iiwa 7 R800, ``iiwa7.urdf``,
+written from its standard DH parameters). A ``camera`` frame is attached to the flange with the
+hand-eye transform ``flange_from_camera``. Poses are ``base_from_<frame>`` (4, 4), joint
+positions (n,) in rad, joint velocities (n,) in rad/s, camera twists ``[v; ω]`` (6,) in m/s and
+rad/s, in the camera frame (the body twist, pinocchio's ``LOCAL`` reference frame).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import lapack
+
+from vscli.errors import RobotError
+
+__all__ = [
+    "DEFAULT_URDF",
+    "CameraLimits",
+    "JointLimits",
+    "RobotModel",
+    "check_hand_eye",
+]
+
+FloatArray = NDArray[np.float64]
+
+DEFAULT_URDF = Path(__file__).with_name("iiwa7.urdf")
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Joint limits read from the URDF: positions ``lower``/``upper`` (n,) rad, speeds
+    ``velocity`` (n,) rad/s (all > 0)."""
+
+    lower: FloatArray
+    upper: FloatArray
+    velocity: FloatArray
+
+
+@dataclass(frozen=True)
+class CameraLimits:
+    """Camera twist limits at one configuration: ``v_max`` (m/s) bounds ``‖v‖`` and ``w_max``
+    (rad/s) bounds ``‖ω‖`` (the paper's ``v_M``, ``ω_M`` in (31c))."""
+
+    v_max: float
+    w_max: float
+
+
+def check_hand_eye(matrix: ArrayLike, origin: str = "robot.hand_eye", atol: float = 1e-6) -> FloatArray:
+    """Return ``flange_from_camera`` as (4, 4), or raise :class:`RobotError` if it is not rigid."""
+    try:
+        arr = np.asarray(matrix, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise RobotError(f"{origin}: expected a 4x4 matrix of numbers") from err
+    if arr.shape != (4, 4):
+        raise RobotError(f"{origin}: expected a 4x4 rigid transform, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise RobotError(f"{origin}: expected finite numbers in the 4x4 transform")
+    rot = arr[:3, :3]
+    ortho = float(np.max(np.abs(rot.T @ rot - np.eye(3))))
+    if ortho > atol or np.linalg.det(rot) < 0:
+        raise RobotError(
+            f"{origin}: expected a rigid transform (orthonormal rotation, det +1), "
+            f"got ‖RᵀR − I‖max = {ortho:.3g}, det = {np.linalg.det(rot):.3g}"
+        )
+    if not np.allclose(arr[3], [0.0, 0.0, 0.0, 1.0], atol=atol):
+        raise RobotError(f"{origin}: expected a last row [0, 0, 0, 1], got {arr[3].tolist()}")
+    return arr
+
+
+class RobotModel:
+    """A serial robot with an eye-in-hand camera.
+
+    ``urdf``: the robot description; ``flange_from_camera`` (4, 4): the hand-eye transform;
+    ``flange_frame``: the URDF link the camera is mounted on (default: the last frame of the
+    model). ``damping`` and ``damping_threshold`` set the damped least squares of :meth:`dls`.
+    """
+
+    def __init__(
+        self,
+        urdf: Path = DEFAULT_URDF,
+        flange_from_camera: ArrayLike | None = None,
+        *,
+        flange_frame: str | None = None,
+        damping: float = 0.05,
+        damping_threshold: float = 0.05,
+    ) -> None:
+        urdf = Path(urdf)
+        if not urdf.is_file():
+            raise RobotError(f"{urdf}: robot.urdf: file not found")
+        try:
+            model = pin.buildModelFromUrdf(str(urdf))
+        except Exception as err:  # pinocchio raises ValueError/RuntimeError with a long text
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise RobotError(f"{urdf}: robot.urdf: expected a URDF that pinocchio loads, got: {first}") from err
+        if model.nq == 0 or model.nq != model.nv:
+            raise RobotError(
+                f"{urdf}: robot.urdf: expected a chain of revolute/prismatic joints, "
+                f"got nq={model.nq}, nv={model.nv}"
+            )
+        hand_eye = check_hand_eye(np.eye(4) if flange_from_camera is None else flange_from_camera)
+        if flange_frame is None:
+            flange_id = len(model.frames) - 1
+        else:
+            if not model.existFrame(flange_frame):
+                raise RobotError(f"{urdf}: robot.flange_frame: no frame named {flange_frame!r} in the URDF")
+            flange_id = model.getFrameId(flange_frame)
+        flange = model.frames[flange_id]
+        placement = flange.placement * pin.SE3(hand_eye[:3, :3].copy(), hand_eye[:3, 3].copy())
+        self._camera_id = model.addFrame(
+            pin.Frame("vscli_camera", flange.parentJoint, flange_id, placement, pin.FrameType.OP_FRAME)
+        )
+        self._flange_id = flange_id
+        self._model = model
+        self._data = model.createData()
+        lower = np.array(model.lowerPositionLimit, dtype=float)
+        upper = np.array(model.upperPositionLimit, dtype=float)
+        speed = np.array(model.velocityLimit, dtype=float)
+        if not (np.all(np.isfinite(speed)) and np.all(speed > 0)):
+            raise RobotError(f"{urdf}: robot.urdf: expected a joint velocity limit > 0 on every joint")
+        if not np.all(lower < upper):
+            raise RobotError(f"{urdf}: robot.urdf: expected joint limits with lower < upper on every joint")
+        self.limits = JointLimits(lower=lower, upper=upper, velocity=speed)
+        self.urdf = urdf
+        self.flange_from_camera = hand_eye
+        self.damping = float(damping)
+        self.damping_threshold = float(damping_threshold)
+        self.joint_names: tuple[str, ...] = tuple(model.names[1:])
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints n."""
+        return int(self._model.nq)
+
+    def check_configuration(self, q: ArrayLike, origin: str = "robot.q0") -> FloatArray:
+        """``q`` as (n,) rad, or :class:`RobotError` if its size is wrong or it is outside the limits."""
+        arr = np.asarray(q, dtype=float).reshape(-1)
+        if arr.shape != (self.n_joints,):
+            raise RobotError(f"{origin}: expected {self.n_joints} joint positions (rad), got {arr.size}")
+        bad = np.flatnonzero((arr < self.limits.lower) | (arr > self.limits.upper))
+        if bad.size:
+            j = int(bad[0])
+            raise RobotError(
+                f"{origin}: joint {j + 1} = {arr[j]:.4g} rad is outside its limits "
+                f"[{self.limits.lower[j]:.4g}, {self.limits.upper[j]:.4g}]"
+            )
+        return arr
+
+    def base_from_flange(self, q: ArrayLike) -> FloatArray:
+        """Forward kinematics of the flange: (4, 4) pose in the base frame."""
+        pin.framesForwardKinematics(self._model, self._data, np.asarray(q, dtype=float))
+        return np.array(self._data.oMf[self._flange_id].homogeneous)
+
+    def base_from_camera(self, q: ArrayLike) -> FloatArray:
+        """Forward kinematics of the camera: ``base_from_flange(q) · flange_from_camera`` (4, 4)."""
+        pin.framesForwardKinematics(self._model, self._data, np.asarray(q, dtype=float))
+        return np.array(self._data.oMf[self._camera_id].homogeneous)
+
+    def camera_jacobian(self, q: ArrayLike) -> FloatArray:
+        """Camera-frame Jacobian (6, n): ``[v; ω] = J q̇`` with the body twist in the camera frame."""
+        return np.array(
+            pin.computeFrameJacobian(
+                self._model, self._data, np.asarray(q, dtype=float), self._camera_id, pin.LOCAL
+            )
+        )
+
+    def pose_and_jacobian(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """``base_from_camera(q)`` (4, 4) and ``camera_jacobian(q)`` (6, n) in one pass."""
+        pin.computeJointJacobians(self._model, self._data, np.asarray(q, dtype=float))
+        pose = pin.updateFramePlacement(self._model, self._data, self._camera_id)
+        jac = pin.getFrameJacobian(self._model, self._data, self._camera_id, pin.LOCAL)
+        return np.array(pose.homogeneous), np.array(jac)
+
+    def damping_factor(self, jac: FloatArray) -> float:
+        """Damping ``μ²`` of the least squares: 0 away from singularities, rising to
+        ``damping²`` as the smallest singular value of ``J`` falls below ``damping_threshold``."""
+        sigma_min = float(np.linalg.svd(jac, compute_uv=False)[-1])
+        if sigma_min >= self.damping_threshold:
+            return 0.0
+        return (1.0 - (sigma_min / self.damping_threshold) ** 2) * self.damping**2
+
+    def dls(self, jac: FloatArray, twist: ArrayLike, mu2: float | None = None) -> FloatArray:
+        """Joint velocities (n,) rad/s ``q̇ = Jᵀ (J Jᵀ + μ² I)⁻¹ [v; ω]`` (damped least squares)."""
+        if mu2 is None:
+            mu2 = self.damping_factor(jac)
+        gram = jac @ jac.T
+        if mu2 > 0.0:
+            gram = gram + mu2 * np.eye(gram.shape[0])
+        # LAPACK's Cholesky solve directly: numpy.linalg.solve costs ~10 us of overhead per call,
+        # and this runs at the low-level rate
+        _, sol, info = lapack.dposv(gram, np.asarray(twist, dtype=float))
+        if info != 0:
+            sol = np.linalg.lstsq(gram, np.asarray(twist, dtype=float), rcond=None)[0]
+        return np.asarray(jac.T @ sol, dtype=float)
+
+    def pseudo_inverse(self, jac: FloatArray) -> FloatArray:
+        """The damped least-squares inverse (n, 6) of ``J`` used by :meth:`dls`."""
+        mu2 = self.damping_factor(jac)
+        gram = jac @ jac.T + mu2 * np.eye(jac.shape[0])
+        return np.asarray(jac.T @ np.linalg.inv(gram), dtype=float)
+
+    def camera_limits(
+        self, q: ArrayLike, *, speed_fraction: float = 1.0, linear_share: float = 0.5
+    ) -> CameraLimits:
+        """Camera twist limits ``v_M``, ``ω_M`` implied by the joint speed limits at ``q``.
+
+        With ``q̇ = A v + B ω`` (the DLS inverse split in its linear and angular columns), every
+        twist with ``‖v‖ ≤ v_M`` and ``‖ω‖ ≤ ω_M`` keeps ``|q̇_j| ≤ ‖A_j‖ v_M + ‖B_j‖ ω_M`` within
+        ``speed_fraction · q̇max_j``: ``linear_share`` of that budget goes to ``v``, the rest to ``ω``.
+        """
+        inv = self.pseudo_inverse(self.camera_jacobian(q))
+        budget = speed_fraction * self.limits.velocity
+        lin = np.linalg.norm(inv[:, :3], axis=1)
+        ang = np.linalg.norm(inv[:, 3:], axis=1)
+        with np.errstate(divide="ignore"):
+            v_max = float(np.min(np.where(lin > 0, linear_share * budget / lin, np.inf)))
+            w_max = float(np.min(np.where(ang > 0, (1.0 - linear_share) * budget / ang, np.inf)))
+        return CameraLimits(v_max=v_max, w_max=w_max)
