@@ -24,7 +24,8 @@ def dh_flange(q: np.ndarray) -> np.ndarray:
     out = np.eye(4)
     for qi, di, ai in zip(q, D, ALPHA, strict=True):
         c, s, ca, sa = np.cos(qi), np.sin(qi), np.cos(ai), np.sin(ai)
-        out = out @ np.array([[c, -s * ca, s * sa, 0.0], [s, c * ca, -c * sa, 0.0], [0, sa, ca, di], [0, 0, 0, 1]])
+        link = [[c, -s * ca, s * sa, 0.0], [s, c * ca, -c * sa, 0.0], [0, sa, ca, di], [0, 0, 0, 1]]
+        out = out @ np.array(link)
     return out
 
 
@@ -107,7 +108,7 @@ def test_hand_eye_must_be_rigid() -> None:
     check_hand_eye(HAND_EYE)
     scaled = HAND_EYE.copy()
     scaled[:3, :3] *= 1.1
-    with pytest.raises(RobotError, match="robot.hand_eye: expected a rigid transform"):
+    with pytest.raises(RobotError, match=r"robot\.hand_eye: expected a rigid transform"):
         RobotModel(DEFAULT_URDF, scaled)
     mirrored = np.diag([1.0, 1.0, -1.0, 1.0])
     with pytest.raises(RobotError, match="rigid"):
@@ -127,5 +128,5 @@ def test_urdf_that_does_not_load_is_a_robot_error(tmp_path: Path) -> None:
         RobotModel(broken)
     with pytest.raises(RobotError, match="file not found"):
         RobotModel(tmp_path / "missing.urdf")
-    with pytest.raises(RobotError, match="robot.flange_frame"):
+    with pytest.raises(RobotError, match=r"robot\.flange_frame"):
         RobotModel(DEFAULT_URDF, flange_frame="tool0")

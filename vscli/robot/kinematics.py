@@ -97,7 +97,9 @@ class RobotModel:
             model = pin.buildModelFromUrdf(str(urdf))
         except Exception as err:  # pinocchio raises ValueError/RuntimeError with a long text
             first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-            raise RobotError(f"{urdf}: robot.urdf: expected a URDF that pinocchio loads, got: {first}") from err
+            raise RobotError(
+                f"{urdf}: robot.urdf: expected a URDF that pinocchio loads, got: {first}"
+            ) from err
         if model.nq == 0 or model.nq != model.nv:
             raise RobotError(
                 f"{urdf}: robot.urdf: expected a chain of revolute/prismatic joints, "
