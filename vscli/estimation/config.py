@@ -1,0 +1,215 @@
+"""Configuration of ``vscli estimate``: the sampled-data EKF of the object velocity (eqs. (19)-(22))."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import Field, field_validator, model_validator
+
+from vscli.config.base import ConfigModel
+
+__all__ = [
+    "PAPER_CHI",
+    "PAPER_GAMMA",
+    "PAPER_SIGMA",
+    "EstimateConfig",
+    "ResetConfig",
+    "SettlingConfig",
+    "covariance_block",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: The paper's experiment values (MODEL.md section 4): Γ = diag(5 I3, 20 I3)·1e-7, Σ = 1e-9 I, X = 1e-7 I.
+PAPER_GAMMA: tuple[float, ...] = (5e-7, 5e-7, 5e-7, 2e-6, 2e-6, 2e-6)
+PAPER_SIGMA = 1e-9
+PAPER_CHI = 1e-7
+
+Covariance = float | list[float] | list[list[float]]
+
+
+def covariance_block(value: Covariance, size: int, name: str) -> FloatArray:
+    """A covariance given as a scalar (``value·I``), a diagonal (``size`` values) or a full
+    ``size x size`` matrix, as a (size, size) array; ``ValueError`` unless symmetric positive definite."""
+    expected = (
+        f"expected a positive variance, {size} positive variances or a symmetric positive-definite "
+        f"{size}x{size} matrix"
+    )
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        mat = float(arr) * np.eye(size)
+    elif arr.shape == (size,):
+        mat = np.diag(arr)
+    elif arr.shape == (size, size):
+        mat = arr
+    else:
+        raise ValueError(f"{expected}, got shape {arr.shape}")
+    if not np.all(np.isfinite(mat)) or not np.allclose(mat, mat.T, rtol=1e-9, atol=0.0):
+        raise ValueError(f"{expected} (not finite and symmetric)")
+    try:
+        np.linalg.cholesky(mat)
+    except np.linalg.LinAlgError:
+        raise ValueError(f"{expected} (not positive definite)") from None
+    return mat
+
+
+class ResetConfig(ConfigModel):
+    """When the filter is declared diverged and restarted from the current measurement."""
+
+    nis_probability: float = Field(
+        default=1e-9,
+        gt=0.0,
+        lt=1.0,
+        description="a frame is an outlier when its NIS exceeds the chi-square quantile with this "
+        "upper-tail probability (dof = measured coordinates)",
+    )
+    consecutive: int = Field(
+        default=10,
+        ge=0,
+        description="restart after this many consecutive outlier frames; 0 never restarts on NIS "
+        "(a non-finite state always restarts)",
+    )
+
+
+class SettlingConfig(ConfigModel):
+    """Settling criterion of the metrics: the error norms stay within tolerance for ``hold_s``."""
+
+    linear_tol: float = Field(
+        default=0.02, gt=0.0, description="tolerance on the linear error norm |η̂ - η| (m/s)"
+    )
+    angular_tol: float = Field(
+        default=0.05, gt=0.0, description="tolerance on the angular error norm |ζ̂ - ζ| (rad/s)"
+    )
+    hold_s: float = Field(
+        default=1.0, gt=0.0, description="the error must stay within both tolerances this long (s) to settle"
+    )
+
+
+class EstimateConfig(ConfigModel):
+    """EKF of the object's relative velocity v_d on the exact sampled-data model (eqs. (19)-(23))."""
+
+    input: Path | None = Field(
+        default=None,
+        description="a tracking run folder (tracking.csv + its config) or a sequence; set from the "
+        "command line's INPUT; null: synthesise the inline scene",
+    )
+    sequence: Path | None = Field(
+        default=None,
+        description="the sequence a tracking run folder came from (camera twist, ground truth); "
+        "null: the one named in the run folder's config.resolved.yaml",
+    )
+    scene: dict[str, Any] | None = Field(
+        default=None,
+        description="inline scene config (kind scene) synthesised in memory when input is null",
+    )
+    features: Literal["tracked", "ideal"] = Field(
+        default="tracked",
+        description="for a sequence or scene input: tracked = run the tracker first; ideal = the "
+        "true target points from the ground-truth poses plus Gaussian noise",
+    )
+    ideal_noise_m: float | None = Field(
+        default=None,
+        ge=0.0,
+        description="standard deviation (m) of the noise added to ideal features per axis; "
+        "null: the square root of the mean of chi's diagonal",
+    )
+    model: Literal["exact", "euler"] = Field(
+        default="exact",
+        description="process model: exact = the zero-order-hold model (20) with P(ω) in closed form "
+        "(23); euler = forward Euler s + T L(s) v (the baseline)",
+    )
+    gamma: Covariance = Field(
+        default=list(PAPER_GAMMA),
+        description="Γ: covariance of the velocity random walk ν_k (19) per reference period, 6 "
+        "variances [(m/s)², (rad/s)²] or a 6x6 matrix; paper: diag(5 I3, 20 I3)·1e-7",
+    )
+    sigma: Covariance = Field(
+        default=PAPER_SIGMA,
+        description="Σ: process noise σ_k of each feature (20) per reference period (m²), a "
+        "scalar, 3 variances or a 3x3 block repeated per feature; paper: 1e-9",
+    )
+    chi: Covariance = Field(
+        default=PAPER_CHI,
+        description="X: measurement noise χ_k of each feature (21) (m²), a scalar, 3 variances or "
+        "a 3x3 block repeated per feature; paper: 1e-7",
+    )
+    reference_period_s: float | None = Field(
+        default=None,
+        gt=0.0,
+        description="period (s) Γ and Σ are given for; a longer period (dropped frames) scales them "
+        "linearly; null: the median frame period of the input",
+    )
+    initial_velocity: list[float] = Field(
+        default=[0.0] * 6,
+        description="initial v_d estimate [vx vy vz wx wy wz] (m/s, rad/s)",
+    )
+    initial_velocity_std: tuple[float, float] = Field(
+        default=(0.1, 0.3),
+        description="initial standard deviations of the linear (m/s) and angular (rad/s) v_d estimate",
+    )
+    min_features: int = Field(
+        default=3, ge=1, description="fewer valid features than this: the frame is predicted only"
+    )
+    reset: ResetConfig = Field(default=ResetConfig(), description="divergence restarts")
+    settling: SettlingConfig = Field(default=SettlingConfig(), description="settling criterion")
+    max_lag_s: float = Field(
+        default=1.0, gt=0.0, description="largest lag (s) searched by the cross-correlation metric"
+    )
+    tracking: dict[str, Any] = Field(
+        default_factory=dict,
+        description="tracker config keys (kind track) used when INPUT is a sequence and features is tracked",
+    )
+    seed: int = Field(default=0, description="seed of the noise added to ideal features")
+
+    @field_validator("gamma")
+    @classmethod
+    def _check_gamma(cls, value: Covariance) -> Covariance:
+        covariance_block(value, 6, "gamma")
+        return value
+
+    @field_validator("sigma", "chi")
+    @classmethod
+    def _check_feature_cov(cls, value: Covariance) -> Covariance:
+        covariance_block(value, 3, "feature covariance")
+        return value
+
+    @field_validator("initial_velocity")
+    @classmethod
+    def _check_initial_velocity(cls, value: list[float]) -> list[float]:
+        if len(value) != 6 or not all(np.isfinite(value)):
+            raise ValueError("expected 6 finite numbers [vx, vy, vz, wx, wy, wz]")
+        return value
+
+    @field_validator("initial_velocity_std")
+    @classmethod
+    def _check_initial_std(cls, value: tuple[float, float]) -> tuple[float, float]:
+        if not all(v > 0 and np.isfinite(v) for v in value):
+            raise ValueError("expected two positive standard deviations [linear m/s, angular rad/s]")
+        return value
+
+    @model_validator(mode="after")
+    def _check_source(self) -> EstimateConfig:
+        if self.input is not None and self.scene is not None:
+            raise ValueError("either input or an inline scene, not both")
+        return self
+
+    # Matrices used by the filter ----------------------------------------------------------------
+    def gamma_matrix(self) -> FloatArray:
+        """Γ (6, 6)."""
+        return covariance_block(self.gamma, 6, "gamma")
+
+    def sigma_block(self) -> FloatArray:
+        """Per-feature block of Σ (3, 3); Σ = I_n ⊗ this."""
+        return covariance_block(self.sigma, 3, "sigma")
+
+    def chi_block(self) -> FloatArray:
+        """Per-feature block of X (3, 3); X = I_n ⊗ this."""
+        return covariance_block(self.chi, 3, "chi")
+
+    def initial_velocity_cov(self) -> FloatArray:
+        """Initial covariance of v_d (6, 6)."""
+        lin, ang = self.initial_velocity_std
+        return np.diag([lin**2] * 3 + [ang**2] * 3)

@@ -1,0 +1,398 @@
+"""The EKF of the object's relative velocity on the sampled-data feature model, eqs. (19)-(22).
+
+State ``x = [η; ζ; s]`` (6 + 3n,): the object's relative twist ``v_d = [η; ζ]`` (m/s, rad/s,
+camera frame) and the n feature points ``s`` (metres, camera frame, row-major ``s.reshape(-1)``).
+Per vision period ``T`` with the commanded camera twist ``v_c`` held over it (zero-order hold):
+
+- (19) ``v_d,k+1 = v_d,k + ν_k``, ``ν ~ N(0, Γ)``;
+- (20) ``s_k+1 = s_k + P(ω_c + ζ) L(s_k) (v_c + v_d) + σ_k``, ``σ ~ N(0, I_n ⊗ Σ)``;
+- (21) ``y_k = s_k + χ_k``, ``χ ~ N(0, I_n ⊗ X)``.
+
+The machinery is filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter`: its ``predict_x`` is
+overridden with the nonlinear model (20), which also sets ``F`` to the Jacobian (22) evaluated at
+the same (pre-prediction) state; ``update`` is called separately with the rows of the features
+measured in this frame. ``predict_update`` is never used (it evaluates the Jacobian at the wrong
+state).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+from numpy.typing import ArrayLike, NDArray
+from scipy.stats import chi2
+
+from vscli.estimation.config import EstimateConfig
+from vscli.model import dp3_domega, exp_neg_skew, p3
+
+__all__ = [
+    "EkfStep",
+    "ProcessModel",
+    "VelocityEKF",
+    "process_jacobian",
+    "process_model",
+]
+
+FloatArray = NDArray[np.float64]
+ProcessModel = Literal["exact", "euler"]
+
+# Variance (m²) given to a feature never measured yet: its position is effectively unknown.
+_UNKNOWN_FEATURE_VAR = 1.0
+_DEFAULT_PERIOD_S = 1.0 / 30.0
+
+
+def _split_state(x: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    arr = np.asarray(x, dtype=float)
+    if arr.ndim != 1 or arr.size < 9 or (arr.size - 6) % 3:
+        raise ValueError(f"x: expected shape (6 + 3n,) with n >= 1, got {arr.shape}")
+    return arr[:6], arr[6:].reshape(-1, 3)
+
+
+def _batch_skew(s: FloatArray) -> FloatArray:
+    """S(s_i) for each row of s (n, 3) -> (n, 3, 3)."""
+    out = np.zeros((s.shape[0], 3, 3))
+    x, y, z = s[:, 0], s[:, 1], s[:, 2]
+    out[:, 0, 1], out[:, 0, 2] = -z, y
+    out[:, 1, 0], out[:, 1, 2] = z, -x
+    out[:, 2, 0], out[:, 2, 1] = -y, x
+    return out
+
+
+def _skew3(a: FloatArray) -> FloatArray:
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+class _JacobianLayout:
+    """Flat indices of the diagonal 3x3 blocks ∂f_i/∂s_i in the (6+3n)² Jacobian, built once."""
+
+    def __init__(self, n: int) -> None:
+        base = 6 + 3 * np.arange(n)
+        a, b = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
+        self.rows = (base[:, None, None] + a[None]).ravel()
+        self.cols = (base[:, None, None] + b[None]).ravel()
+        self.n = n
+        self.dim = 6 + 3 * n
+        self.eye = np.eye(self.dim)
+
+
+_LAYOUTS: dict[int, _JacobianLayout] = {}
+
+
+def _layout(n: int) -> _JacobianLayout:
+    layout = _LAYOUTS.get(n)
+    if layout is None:
+        layout = _LAYOUTS[n] = _JacobianLayout(n)
+    return layout
+
+
+def _propagate(
+    x: FloatArray, v_c: FloatArray, T: float, model: ProcessModel, with_jacobian: bool
+) -> tuple[FloatArray, FloatArray | None]:
+    """f(x) of (19)-(20) and, optionally, its Jacobian (22) at x."""
+    vd = x[:6]
+    s = x[6:].reshape(-1, 3)
+    n = s.shape[0]
+    tw = v_c + vd
+    w = tw[3:]
+    lv = np.cross(s, w) - tw[:3]  # L(s) (v_c + v_d), per point (n, 3)
+    x_next = np.empty_like(x)
+    x_next[:6] = vd
+    if model == "exact":
+        p = p3(w, T)
+        x_next[6:] = (s + lv @ p.T).ravel()
+    else:
+        x_next[6:] = (s + T * lv).ravel()
+    if not with_jacobian:
+        return x_next, None
+
+    layout = _layout(n)
+    F = layout.eye.copy()
+    ss = _batch_skew(s)  # L(s)[0; e_j] = S(s_i) e_j
+    if model == "exact":
+        # ∂f/∂η = -P (1_n ⊗ I3); ∂f/∂s = I - P S̄(ω) = e^{-S̄(ω) T} (the printed (22) drops the T);
+        # ∂f/∂ζ_j = ∂P/∂ω_j L(s) v + P L(s) [0; e_j], with ∂P/∂ω_j differentiated from (23).
+        d_eta = -p
+        d_s = exp_neg_skew(w, T)
+        dp = dp3_domega(w, T)  # (3, 3, 3), [:, :, j] = ∂p3/∂ω_j
+        d_zeta = np.tensordot(lv, dp, axes=([1], [1])) + np.matmul(p, ss)  # (n, 3, 3)
+    else:
+        d_eta = -T * np.eye(3)
+        d_s = np.eye(3) - T * _skew3(w)
+        d_zeta = T * ss
+    F[6:, 0:3] = np.tile(d_eta, (n, 1))
+    F[6:, 3:6] = d_zeta.reshape(3 * n, 3)
+    F[layout.rows, layout.cols] = np.tile(d_s.ravel(), n)
+    return x_next, F
+
+
+def process_model(x: ArrayLike, v_c: ArrayLike, T: float, model: ProcessModel = "exact") -> FloatArray:
+    """The process model (19)-(20) without noise: ``x`` (6+3n,) -> ``x_{k+1}`` (6+3n,).
+
+    ``v_c`` (6,) is the commanded camera twist held over the period ``T`` (s); the features move
+    under ``v_c + v_d`` and ``P`` is evaluated at ``ω_c + ζ``. ``model="euler"`` uses ``T I``
+    instead of ``P(ω)`` (forward Euler).
+    """
+    _split_state(x)
+    x_next, _ = _propagate(np.asarray(x, dtype=float), _twist(v_c), float(T), model, False)
+    return x_next
+
+
+def process_jacobian(x: ArrayLike, v_c: ArrayLike, T: float, model: ProcessModel = "exact") -> FloatArray:
+    """Jacobian (22) of :func:`process_model` at ``x``, shape (6+3n, 6+3n)."""
+    _split_state(x)
+    _, F = _propagate(np.asarray(x, dtype=float), _twist(v_c), float(T), model, True)
+    assert F is not None
+    return F
+
+
+def _twist(v: ArrayLike) -> FloatArray:
+    arr = np.asarray(v, dtype=float)
+    if arr.shape != (6,):
+        raise ValueError(f"v_c: expected shape (6,), got {arr.shape}")
+    return arr
+
+
+@dataclass(frozen=True)
+class EkfStep:
+    """The filter's output for one frame.
+
+    ``vd_hat`` (6,) the estimated relative twist ``[η; ζ]`` (m/s, rad/s, camera frame);
+    ``vd_var`` (6,) and ``vd_cov`` (6, 6) its covariance diagonal and block; ``s_hat`` (n, 3) the
+    filtered features (m, camera frame); ``innovation_norm`` |y - ŝ⁻| (m) over the measured
+    coordinates and ``nis`` its normalised square (chi-square with ``3 n_measured`` dof), both
+    NaN when the frame was predicted only; ``reset`` when the filter was (re)started at this
+    frame, with the ``reason``.
+    """
+
+    vd_hat: FloatArray
+    vd_var: FloatArray
+    vd_cov: FloatArray
+    s_hat: FloatArray
+    innovation_norm: float
+    nis: float
+    n_measured: int
+    reset: bool
+    reason: str
+
+
+class _SampledDataEKF(ExtendedKalmanFilter):
+    """filterpy's EKF whose prediction is the nonlinear model (20) with its Jacobian (22)."""
+
+    def __init__(self, dim_x: int, dim_z: int, model: ProcessModel) -> None:
+        super().__init__(dim_x=dim_x, dim_z=dim_z)
+        self.x = np.zeros(dim_x)
+        self.model: ProcessModel = model
+
+    def predict_x(self, u: Any = 0) -> None:
+        # u = (v_c, T). F is the Jacobian at the state *before* this prediction, as it must be.
+        v_c, T = u
+        self.x, F = _propagate(self.x, v_c, T, self.model, True)
+        self.F = F
+
+
+class VelocityEKF:
+    """Sampled-data EKF of the object's relative velocity v_d (eqs. (19)-(22)).
+
+    Call :meth:`step` once per vision frame with the measured features, the camera twist held
+    over the period that ended with this frame and that period's length. The first call (or
+    :meth:`initialise`) starts the filter from the measurement.
+    """
+
+    def __init__(
+        self,
+        n_features: int,
+        config: EstimateConfig | None = None,
+        *,
+        reference_period_s: float | None = None,
+    ) -> None:
+        if n_features < 1:
+            raise ValueError(f"n_features: expected >= 1, got {n_features}")
+        self.config = config if config is not None else EstimateConfig()
+        self.n = n_features
+        self.dim = 6 + 3 * n_features
+        self.model: ProcessModel = self.config.model
+        self._gamma = self.config.gamma_matrix()
+        self._sigma = self.config.sigma_block()
+        self._chi = self.config.chi_block()
+        self._chi_diag = np.diag(self._chi)
+        self._p0_v = self.config.initial_velocity_cov()
+        self._vd0 = np.asarray(self.config.initial_velocity, dtype=float)
+        self._t_ref = self.config.reference_period_s or reference_period_s
+        eye_n = np.eye(n_features)
+        self._q_ref = np.zeros((self.dim, self.dim))
+        self._q_ref[:6, :6] = self._gamma
+        self._q_ref[6:, 6:] = np.kron(eye_n, self._sigma)
+        self._r_full = np.kron(eye_n, self._chi)
+        self._h_full = np.zeros((3 * n_features, self.dim))
+        self._h_full[:, 6:] = np.eye(3 * n_features)
+        self._nis_limit: dict[int, float] = {}
+        self._outliers = 0
+        self._last_seen = np.full((n_features, 3), np.nan)
+        self.kf = _SampledDataEKF(self.dim, 3 * n_features, self.model)
+        self.initialised = False
+
+    # -- state access ------------------------------------------------------------------------
+    @property
+    def x(self) -> FloatArray:
+        """The state ``[η; ζ; s]`` (6 + 3n,), a copy."""
+        return np.array(self.kf.x, dtype=float)
+
+    @property
+    def P(self) -> FloatArray:
+        """The state covariance (6 + 3n, 6 + 3n), a copy."""
+        return np.array(self.kf.P, dtype=float)
+
+    # -- start -------------------------------------------------------------------------------
+    def initialise(self, s0: ArrayLike, vd0: ArrayLike | None = None) -> None:
+        """Start from features ``s0`` (n, 3) in m (NaN rows: unknown yet) and ``vd0`` (6,)
+        (default: the config's ``initial_velocity``), with the config's initial covariance."""
+        s = np.asarray(s0, dtype=float)
+        if s.shape != (self.n, 3):
+            raise ValueError(f"s0: expected shape ({self.n}, 3), got {s.shape}")
+        vd = self._vd0 if vd0 is None else _twist(vd0)
+        valid = np.all(np.isfinite(s), axis=1)
+        s = s.copy()
+        var = np.tile(self._chi_diag, (self.n, 1))
+        if not valid.all():
+            fallback = self._last_seen.copy()
+            unknown = ~valid & ~np.all(np.isfinite(fallback), axis=1)
+            if valid.any():
+                fallback[unknown] = s[valid].mean(axis=0)
+            else:
+                fallback[unknown] = (0.0, 0.0, 1.0)
+            s[~valid] = fallback[~valid]
+            var[~valid] = _UNKNOWN_FEATURE_VAR
+        x = np.concatenate([vd, s.ravel()])
+        P = np.zeros((self.dim, self.dim))
+        P[:6, :6] = self._p0_v
+        P[6:, 6:] = np.kron(np.eye(self.n), self._chi)
+        idx = 6 + np.flatnonzero((~valid).repeat(3))
+        P[idx, :] = 0.0
+        P[:, idx] = 0.0
+        P[idx, idx] = _UNKNOWN_FEATURE_VAR
+        self.kf.x = x
+        self.kf.P = P
+        self.kf.x_post = x.copy()
+        self.kf.P_post = P.copy()
+        self._last_seen[valid] = s[valid]
+        self._outliers = 0
+        self.initialised = True
+
+    # -- one frame ---------------------------------------------------------------------------
+    def step(self, y: ArrayLike | None, v_c: ArrayLike, T: float) -> EkfStep:
+        """Process one frame: predict over ``T`` (s) with ``v_c`` (6,), then update with ``y``.
+
+        ``y`` (n, 3) are the measured features in m (camera frame); rows with a NaN or a
+        non-positive depth are not measured; ``None`` is a lost frame (predict only). ``v_c`` is
+        the camera twist held over the period that ended with this frame (zeros: open loop).
+        """
+        meas = None if y is None else np.asarray(y, dtype=float)
+        if meas is not None and meas.shape != (self.n, 3):
+            raise ValueError(f"y: expected shape ({self.n}, 3), got {meas.shape}")
+        valid = np.zeros(self.n, bool)
+        if meas is not None:
+            valid = np.all(np.isfinite(meas), axis=1) & (meas[:, 2] > 0.0)
+        n_meas = int(valid.sum())
+
+        if not self.initialised:
+            if meas is None or n_meas < self.config.min_features:
+                return self._output(math.nan, math.nan, 0, False, "waiting for a first measurement")
+            start = np.where(valid[:, None], meas, np.nan)
+            self.initialise(start)
+            return self._output(math.nan, math.nan, n_meas, True, "initialised")
+
+        vc = _twist(v_c)
+        T = float(T)
+        if not (T > 0.0 and math.isfinite(T)):
+            raise ValueError(f"T: expected a finite period > 0 s, got {T}")
+        if self._t_ref is None:
+            self._t_ref = T
+        self.kf.Q = self._q_ref * (T / self._t_ref)
+        self.kf.predict(u=(vc, T))
+        if not self._finite():
+            return self._restart(meas, valid, n_meas, "non-finite state after the prediction")
+
+        if n_meas < self.config.min_features:
+            self.kf.x_post = self.kf.x.copy()
+            self.kf.P_post = self.kf.P.copy()
+            why = "lost frame" if meas is None else f"{n_meas} valid features < min_features"
+            return self._output(math.nan, math.nan, n_meas, False, f"predicted only: {why}")
+
+        assert meas is not None
+        if n_meas == self.n:
+            H, R, z = self._h_full, self._r_full, meas.ravel()
+        else:
+            rows = np.flatnonzero(valid.repeat(3))
+            H = self._h_full[rows]
+            R = np.kron(np.eye(n_meas), self._chi)
+            z = meas[valid].ravel()
+        self.kf.update(z, HJacobian=lambda _x: H, Hx=lambda x: H @ x, R=R)
+        innov = np.asarray(self.kf.y, dtype=float)
+        nis = float(innov @ self.kf.SI @ innov)
+        innovation_norm = float(np.sqrt(innov @ innov))
+        self._last_seen[valid] = meas[valid]
+        if not self._finite() or not math.isfinite(nis):
+            return self._restart(meas, valid, n_meas, "non-finite state after the update")
+
+        if nis > self._nis_threshold(3 * n_meas):
+            self._outliers += 1
+        else:
+            self._outliers = 0
+        consecutive = self.config.reset.consecutive
+        if consecutive and self._outliers >= consecutive:
+            reason = (
+                f"NIS above its {self.config.reset.nis_probability:g} upper-tail quantile "
+                f"for {self._outliers} consecutive frames"
+            )
+            return self._restart(meas, valid, n_meas, reason, innovation_norm, nis)
+        return self._output(innovation_norm, nis, n_meas, False, "")
+
+    # -- helpers -----------------------------------------------------------------------------
+    def _finite(self) -> bool:
+        return bool(np.all(np.isfinite(self.kf.x)) and np.all(np.isfinite(self.kf.P)))
+
+    def _nis_threshold(self, dof: int) -> float:
+        limit = self._nis_limit.get(dof)
+        if limit is None:
+            limit = self._nis_limit[dof] = float(chi2.isf(self.config.reset.nis_probability, dof))
+        return limit
+
+    def _restart(
+        self,
+        meas: FloatArray | None,
+        valid: NDArray[np.bool_],
+        n_meas: int,
+        reason: str,
+        innovation_norm: float = math.nan,
+        nis: float = math.nan,
+    ) -> EkfStep:
+        start = np.full((self.n, 3), np.nan)
+        if meas is not None:
+            start[valid] = meas[valid]
+        self.initialise(start)
+        return self._output(innovation_norm, nis, n_meas, True, reason)
+
+    def _output(self, innovation_norm: float, nis: float, n_meas: int, reset: bool, reason: str) -> EkfStep:
+        if self.initialised:
+            x = np.array(self.kf.x, dtype=float)
+            cov = np.array(self.kf.P[:6, :6], dtype=float)
+            vd, s = x[:6], x[6:].reshape(self.n, 3)
+        else:
+            vd = np.full(6, np.nan)
+            cov = np.full((6, 6), np.nan)
+            s = np.full((self.n, 3), np.nan)
+        return EkfStep(
+            vd_hat=vd,
+            vd_var=np.diag(cov).copy(),
+            vd_cov=cov,
+            s_hat=s,
+            innovation_norm=innovation_norm,
+            nis=nis,
+            n_measured=n_meas,
+            reset=reset,
+            reason=reason,
+        )
