@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -171,6 +172,8 @@ class Sequence:
     ``camera_poses`` are ``world_from_camera``; ``object_poses`` are ``world_from_object``.
     ``homographies`` (N, 3, 3) map target-image pixels to frame pixels (synthesised sequences);
     ``vd_true`` is the true relative twist ``v_d`` (MODEL.md section 4).
+    ``metadata`` holds what the reader found (format, streams, topics, association statistics)
+    for ``vscli dataset info``.
     """
 
     name: str
@@ -186,6 +189,7 @@ class Sequence:
     source: Path | None = None
     unmatched_frames: int = 0
     has_depth: bool = True
+    metadata: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def __len__(self) -> int:
         return len(self.stamps_ns)

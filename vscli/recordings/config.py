@@ -1,0 +1,88 @@
+"""Where a recording keeps each stream: topic names, TF frame names and the association window."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from vscli.config import ConfigModel
+
+__all__ = ["RecordingConfig"]
+
+
+class RecordingConfig(ConfigModel):
+    """How to find the streams of a bag or MCAP file, and how to associate them in time.
+
+    Topic lists are tried in order; the first topic present in the recording is used. The
+    defaults fit the TUM RGB-D bags, the RealSense ROS 2 driver and what ``write_sequence`` writes.
+    """
+
+    rgb_topics: tuple[str, ...] = Field(
+        default=(
+            "/camera/rgb/image_color",
+            "/camera/camera/color/image_raw",
+            "/camera/color/image_raw",
+            "/camera/rgb/image_color/compressed",
+            "/camera/camera/color/image_raw/compressed",
+            "/camera/color/image_raw/compressed",
+        ),
+        description="colour image topics (sensor_msgs/Image or CompressedImage), first present wins",
+    )
+    depth_topics: tuple[str, ...] = Field(
+        default=(
+            "/camera/depth/image",
+            "/camera/camera/aligned_depth_to_color/image_raw",
+            "/camera/aligned_depth_to_color/image_raw",
+            "/camera/depth_registered/image_raw",
+        ),
+        description="depth image topics registered to the colour camera (16UC1 mm or 32FC1 m)",
+    )
+    camera_info_topics: tuple[str, ...] = Field(
+        default=(
+            "/camera/rgb/camera_info",
+            "/camera/camera/color/camera_info",
+            "/camera/color/camera_info",
+        ),
+        description="colour camera_info topics (intrinsics), first present wins",
+    )
+    tf_topics: tuple[str, ...] = Field(
+        default=("/tf", "/tf_static"), description="TF topics (tf2_msgs or tf)"
+    )
+    world_frame: str = Field(default="world", description="TF frame of the world (ground-truth origin)")
+    camera_frames: tuple[str, ...] = Field(
+        default=("camera_color_optical_frame", "openni_rgb_optical_frame", "camera"),
+        description="TF frames of the colour optical centre, first present wins",
+    )
+    object_frame: str = Field(default="object", description="TF frame of the tracked object")
+    camera_pose_topic: str | None = Field(
+        default=None, description="PoseStamped topic of world_from_camera; TF is used when null"
+    )
+    object_pose_topic: str = Field(
+        default="/vscli/object_pose",
+        description="PoseStamped topic of world_from_object (else TF object_frame)",
+    )
+    camera_twist_topic: str = Field(
+        default="/vscli/camera_twist",
+        description="TwistStamped topic of the commanded camera twist (camera frame)",
+    )
+    homography_topic: str = Field(
+        default="/vscli/homography",
+        description="Float64MultiArray topic: 9 values h00..h22 row-major, stamp = log time",
+    )
+    vd_true_topic: str = Field(default="/vscli/vd_true", description="TwistStamped topic of the true v_d")
+    stamps: Literal["header", "log"] = Field(
+        default="header", description="image time stamps from the message header or the bag's log time"
+    )
+    tolerance_s: float = Field(
+        default=0.02, gt=0.0, description="depth-to-colour association window in seconds (nearest match)"
+    )
+    intrinsics_preset: Literal["fr1", "fr2", "fr3", "d435i"] | None = Field(
+        default=None,
+        description="intrinsics when the recording has no camera.yaml / camera_info (TUM fr1-3, D435i)",
+    )
+
+    @property
+    def tolerance_ns(self) -> int:
+        """The association window in integer nanoseconds."""
+        return round(self.tolerance_s * 1e9)
