@@ -7,13 +7,55 @@ from typing import Annotated
 
 import typer
 
-from vscli.cli.common import OutOption, fail
+from vscli.cli.common import OutOption, SetOption, progress_bar, user_errors
 
 
 def batch(
-    sweep: Annotated[Path, typer.Argument(help="A sweep YAML file.")],
+    sweep: Annotated[Path, typer.Argument(help="A sweep YAML file (kind, base, grid, zip, seeds).")],
     out: OutOption = Path("reports/batch"),
-    jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="Parallel processes.")] = 1,
+    jobs: Annotated[
+        int, typer.Option("--jobs", "-j", min=1, help="Parallel processes (or Dask workers).")
+    ] = 1,
+    executor: Annotated[
+        str, typer.Option("--executor", help="local (processes on this machine) or dask (a Dask cluster).")
+    ] = "local",
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            "--scheduler",
+            help="Dask scheduler address, e.g. tcp://10.0.0.5:8786 (with --executor dask; a local "
+            "Dask cluster of --jobs workers when omitted). Workers must see --out at the same path.",
+        ),
+    ] = None,
+    set_: SetOption = None,
 ) -> None:
     """Run every run of a sweep (resumable); writes one run folder per run and summary.csv."""
-    raise fail("batch is not available yet")
+    from vscli.batch import load_sweep, run_sweep
+    from vscli.errors import BatchError
+
+    with user_errors():
+        if executor not in ("local", "dask"):
+            raise BatchError(f"--executor {executor}: expected local or dask")
+        if scheduler is not None and executor != "dask":
+            raise BatchError("--scheduler: only with --executor dask")
+        config = load_sweep(sweep, set_ or [])
+        with progress_bar(f"sweep {sweep.name}") as progress:
+            table = run_sweep(
+                config,
+                out,
+                jobs=jobs,
+                executor="dask" if executor == "dask" else "local",
+                scheduler=scheduler,
+                progress=progress,
+                origin=str(sweep),
+            )
+    failed = table[table["status"] != "ok"] if "status" in table else table.iloc[0:0]
+    executed, skipped = len(table.attrs.get("executed", [])), len(table.attrs.get("skipped", []))
+    typer.echo(
+        f"{len(table)} runs: {executed} ran, {skipped} already done, {len(failed)} failed; "
+        f"summary: {out / 'summary.csv'}"
+    )
+    for _, row in failed.iterrows():
+        typer.echo(
+            f"failed: {row['run_id']}: {row['error']} (see {out / row['run_id'] / 'error.txt'})", err=True
+        )

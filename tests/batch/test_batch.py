@@ -1,0 +1,216 @@
+"""Sweeps: planning, parallel runs, resuming after a kill, failures, Dask, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import batch_tiny_kind
+import pandas as pd
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from vscli.batch import SweepConfig, load_sweep, plan_sweep, run_sweep
+from vscli.cli.main import app
+from vscli.errors import BatchError
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parents[1]
+TINY_KIND = batch_tiny_kind.__name__
+
+
+def _sweep(**kwargs: object) -> SweepConfig:
+    data: dict[str, object] = {"kind": "tiny", "base": {"duration_s": 1.0}}
+    data.update(kwargs)
+    return SweepConfig.model_validate(data)
+
+
+TWELVE = {"grid": {"oscillator.omega": [1.0, 2.0, 3.0], "oscillator.zeta": [0.1, 0.3]}, "seeds": [1, 2]}
+
+
+def test_plan_expands_grid_zip_and_seeds_with_readable_ids() -> None:
+    runs = plan_sweep(
+        _sweep(
+            grid={"oscillator.omega": [1.0, 2.0]},
+            zip={"oscillator.zeta": [0.1, 0.2], "duration_s": [1, 2]},
+            seeds=[0, 7],
+        )
+    )
+    assert len(runs) == 2 * 2 * 2
+    assert runs[0].run_id == "run-000__oscillator.omega=1.0__oscillator.zeta=0.1__duration_s=1__seed=0"
+    last = runs[-1]
+    assert last.overrides == {"oscillator.omega": 2.0, "oscillator.zeta": 0.2, "duration_s": 2, "seed": 7}
+    assert last.config.oscillator.omega == 2.0 and last.config.seed == 7 and last.config.duration_s == 2
+    assert len({r.run_id for r in runs}) == len(runs)
+    assert [r.run_id for r in plan_sweep(_sweep(**TWELVE))] == [
+        r.run_id for r in plan_sweep(_sweep(**TWELVE))
+    ]
+
+
+def test_base_path_is_relative_to_the_sweep_file(tmp_path: Path) -> None:
+    (tmp_path / "configs").mkdir()
+    (tmp_path / "configs" / "base.yaml").write_text("duration_s: 0.5\n")
+    sweep_file = tmp_path / "configs" / "sweep.yaml"
+    sweep_file.write_text(yaml.safe_dump({"kind": "tiny", "base": "base.yaml", "seeds": [1, 2]}))
+    runs = plan_sweep(load_sweep(sweep_file))
+    assert [r.config.duration_s for r in runs] == [0.5, 0.5]
+
+
+@pytest.mark.parametrize(
+    ("sweep", "message"),
+    [
+        ({"grid": {"oscillator.omegaa": [1.0]}}, "'omegaa' is not a key of oscillator"),
+        ({"grid": {"controller.use_ekf": [True]}}, "'controller' is not a key of the top level"),
+        ({"grid": {"duration_s.x": [1]}}, "duration_s is a value, not a section"),
+        ({"grid": {}}, "grid: expected at least one key"),
+        ({"grid": {"oscillator.omega": []}}, "grid.oscillator.omega: expected a non-empty list"),
+        ({"zip": {"oscillator.omega": [1.0, 2.0], "seed": [1]}}, "zip: expected lists of the same length"),
+        ({"grid": {"oscillator.omega": [-1.0]}}, "oscillator.omega: Input should be greater than 0"),
+        ({"kind": "nope", "seeds": [1]}, "kind: expected one of"),
+    ],
+)
+def test_bad_sweeps_are_refused_before_anything_runs(
+    tmp_path: Path, sweep: dict[str, object], message: str
+) -> None:
+    with pytest.raises(BatchError, match=message) as info:
+        run_sweep(_sweep(**sweep), tmp_path / "out")
+    assert "\n" not in str(info.value)
+    assert not (tmp_path / "out").exists()
+
+
+def test_twelve_runs_in_two_processes_with_one_failure_recorded(tmp_path: Path) -> None:
+    grid = {"oscillator.omega": [1.0, 2.0, 3.0], "oscillator.zeta": [0.1, 0.3, 6.0]}  # zeta 6 raises
+    out = tmp_path / "sweep"
+    table = run_sweep(_sweep(grid=grid, seeds=[1, 2]), out, jobs=2)
+    assert len(table) == 18
+    failed = table[table["status"] == "failed"]
+    assert len(failed) == 6 and set(failed["oscillator.zeta"]) == {6.0}
+    assert failed["error"].str.contains("ValueError: zeta 6.0").all()
+    for run_id in failed["run_id"]:
+        assert "over-damped" in (out / run_id / "error.txt").read_text()
+    ok = table[table["status"] == "ok"]
+    for _, row in ok.iterrows():
+        summary = json.loads((out / row["run_id"] / "summary.json").read_text())
+        assert row["final_abs_x"] == pytest.approx(summary["final_abs_x"])
+        assert row["peak.abs_x"] == pytest.approx(summary["peak"]["abs_x"])
+    on_disk = pd.read_csv(out / "summary.csv")
+    assert list(on_disk["run_id"]) == list(table["run_id"])
+    assert {"run_id", "status", "error", "oscillator.omega", "oscillator.zeta", "seed"} <= set(
+        on_disk.columns
+    )
+    # Seeds change the initial state: two seeds of one point differ.
+    first = ok[(ok["oscillator.omega"] == 1.0) & (ok["oscillator.zeta"] == 0.1)]
+    assert first["final_abs_x"].nunique() == 2
+
+
+def test_rerun_skips_completed_runs_and_redoes_changed_ones(tmp_path: Path) -> None:
+    out = tmp_path / "sweep"
+    first = run_sweep(_sweep(grid={"oscillator.omega": [1.0, 2.0]}, seeds=[1]), out)
+    assert len(first.attrs["executed"]) == 2
+    stamp = (out / first["run_id"][0] / "meta.json").read_text()
+    again = run_sweep(_sweep(grid={"oscillator.omega": [1.0, 2.0]}, seeds=[1]), out)
+    assert again.attrs["executed"] == [] and len(again.attrs["skipped"]) == 2
+    assert (out / first["run_id"][0] / "meta.json").read_text() == stamp
+    changed = run_sweep(
+        _sweep(base={"duration_s": 1.5}, grid={"oscillator.omega": [1.0, 2.0]}, seeds=[1]), out
+    )
+    assert len(changed.attrs["executed"]) == 2, "a changed base config reruns every run"
+
+
+def _completed_runs(out: Path) -> set[str]:
+    return {p.name for p in out.iterdir() if (p / "summary.json").is_file()}
+
+
+def test_killed_sweep_resumes_with_only_the_missing_runs(tmp_path: Path) -> None:
+    out = tmp_path / "sweep"
+    sweep_file = tmp_path / "sweep.yaml"
+    sweep_file.write_text(yaml.safe_dump({"kind": "tiny", "base": {"work_s": 0.4}, **TWELVE}))
+    script = (
+        f"import sys; sys.path.insert(0, {str(HERE)!r}); import {TINY_KIND}; "
+        "from vscli.batch import load_sweep, run_sweep; "
+        f"run_sweep(load_sweep({str(sweep_file)!r}), {str(out)!r}, jobs=2)"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            if out.is_dir() and len(_completed_runs(out)) >= 3:
+                break
+            time.sleep(0.05)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its worker processes
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL, "the sweep was still running when killed"
+    time.sleep(0.5)  # let killed workers' files settle
+    done_before = _completed_runs(out)
+    assert 3 <= len(done_before) < 12
+    stamps = {r: (out / r / "meta.json").read_text() for r in done_before}
+    table = run_sweep(load_sweep(sweep_file), out, jobs=2)
+    assert set(table.attrs["skipped"]) == done_before
+    assert len(table.attrs["executed"]) == 12 - len(done_before)
+    assert (table["status"] == "ok").all() and len(table) == 12
+    assert all((out / r / "meta.json").read_text() == s for r, s in stamps.items())
+    assert not list(out.glob(".*.partial-*")), "staging folders of killed runs are cleaned"
+
+
+def test_dask_cluster_gives_the_same_summary_as_local_processes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    distributed = pytest.importorskip("distributed")
+    # Worker processes import the tiny kind by module name.
+    monkeypatch.setenv(
+        "PYTHONPATH", os.pathsep.join([str(HERE), str(REPO), os.environ.get("PYTHONPATH", "")])
+    )
+    sweep = _sweep(grid={"oscillator.omega": [1.0, 2.0], "oscillator.zeta": [0.1, 6.0]}, seeds=[1, 2])
+    run_sweep(sweep, tmp_path / "local", jobs=1)
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        remote = run_sweep(sweep, tmp_path / "dask", executor="dask", scheduler=cluster.scheduler_address)
+    pd.testing.assert_frame_equal(
+        pd.read_csv(tmp_path / "local" / "summary.csv"), pd.read_csv(tmp_path / "dask" / "summary.csv")
+    )
+    assert (remote["status"] == "failed").sum() == 4
+    assert (tmp_path / "dask" / remote["run_id"][0] / "config.resolved.yaml").is_file()
+
+
+def test_cli_runs_a_sweep_and_reports_failures(tmp_path: Path) -> None:
+    sweep_file = tmp_path / "sweep.yaml"
+    sweep_file.write_text(yaml.safe_dump({"kind": "tiny", "grid": {"oscillator.zeta": [0.2, 9.0]}}))
+    result = CliRunner().invoke(app, ["batch", str(sweep_file), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 0, result.output
+    assert "2 runs: 2 ran, 0 already done, 1 failed" in result.stdout
+    assert "run-001__oscillator.zeta=9.0" in result.stderr
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ({"kind": "tiny", "grid": {"oscillator.nope": [1]}}, "'nope' is not a key of oscillator"),
+        ({"kind": "tiny", "grid": {}}, "grid: expected at least one key"),
+        ({"kind": "tiny", "grid": {"seed": [1]}, "colour": 3}, "colour: unknown key"),
+    ],
+)
+def test_cli_bad_sweep_is_one_line_and_exit_1(
+    tmp_path: Path, content: dict[str, object], message: str
+) -> None:
+    sweep_file = tmp_path / "sweep.yaml"
+    sweep_file.write_text(yaml.safe_dump(content))
+    result = CliRunner().invoke(app, ["batch", str(sweep_file), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and str(sweep_file) in lines[0]
+
+
+def test_out_must_be_empty_or_an_earlier_batch(tmp_path: Path) -> None:
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "notes.txt").write_text("mine")
+    with pytest.raises(BatchError, match="expected an empty folder or an earlier batch folder"):
+        run_sweep(_sweep(seeds=[1]), tmp_path / "out")
