@@ -25,10 +25,7 @@ class SweepConfig(ConfigModel):
     )
     grid: dict[str, list[Any]] = Field(
         default_factory=dict,
-        description=(
-            "Cartesian product: dotted config key -> list of values, "
-            "e.g. controller.use_ekf: [true, false]"
-        ),
+        description="Cartesian product: dotted key -> values, e.g. controller.use_ekf: [true, false]",
     )
     zip: dict[str, list[Any]] = Field(
         default_factory=dict,
