@@ -1,0 +1,459 @@
+"""RGB-D rendering of a planar textured target in front of a textured wall, with sensor defects.
+
+The target image is mapped onto the frame by the homography ``H = K [r1 r2 t] A`` (``A`` takes target
+pixels to object-plane metres, ``[r1 r2 t]`` from ``camera_from_object``), normalised to ``h22 = 1``
+(docs/conventions.md). It is drawn with ``cv2.warpPerspective`` (bilinear) from a level of a
+half-octave area-filtered pyramid of the texture chosen by the local minification, so a far target
+is not aliased. Depth is exact plane geometry: for a plane ``n·X = d`` (camera frame) the inverse
+depth ``1/z = (K^-T n / d) · [u, v, 1]`` is affine in the pixel, quantised to ``1/depth_scale``.
+
+Defects (each off when its parameter is 0): Gaussian image noise, global illumination gain/offset
+(with a slow drift), a flat card sliding across the template in front of it (occludes colour and
+depth), motion blur along the target's image motion during the exposure, depth noise
+``σ(z) = k z²`` and depth holes (random blobs).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vscli.geometry import invert_pose, se3_exp
+from vscli.recordings.sequence import CameraIntrinsics, Target
+from vscli.scene.config import DefectsConfig
+from vscli.scene.target import object_from_target_px, target_points_object
+
+__all__ = ["RenderedFrame", "Renderer", "noise_texture", "plane_homography"]
+
+FloatArray = NDArray[np.float64]
+_PAD = 64  # margin of the pre-drawn noise fields, so each frame reads them at a random offset
+_LEVELS_PER_OCTAVE = 2
+_SHIFT = 4  # fixed-point bits for sub-pixel polygon filling
+
+
+@dataclass(frozen=True)
+class RenderedFrame:
+    """One rendered frame.
+
+    ``rgb`` (H, W, 3) uint8 RGB; ``depth_m`` (H, W) float32 metres along the optical axis, NaN = no
+    depth; ``homography`` (3, 3) target pixels -> frame pixels with ``h22 = 1``;
+    ``template_visible_fraction`` the share of the template polygon that is in the image, in front
+    of the camera and not occluded.
+    """
+
+    rgb: NDArray[np.uint8]
+    depth_m: NDArray[np.float32]
+    homography: FloatArray
+    template_visible_fraction: float
+
+
+def plane_homography(K: FloatArray, camera_from_plane: FloatArray, plane_from_px: FloatArray) -> FloatArray:
+    """Homography (3, 3), unnormalised, from plane-texture pixels to image pixels.
+
+    ``plane_from_px`` (4, 3) maps ``[u, v, 1]`` to homogeneous plane-frame points ``[x, y, 0, 1]``.
+    """
+    return np.asarray(K @ camera_from_plane[:3, :] @ plane_from_px)
+
+
+def _normalised(h: FloatArray) -> FloatArray:
+    return np.asarray(h / h[2, 2])
+
+
+def noise_texture(width: int, height: int, rng: np.random.Generator) -> NDArray[np.uint8]:
+    """Seeded smooth colour noise (height, width, 3) uint8: octaves of bicubically upsampled
+    random grids with a 1/f-like spectrum, for a textured (not flat) background."""
+    acc = np.zeros((height, width, 3), np.float32)
+    size, weight = 4, 1.0
+    while size <= max(width, height):
+        h = max(2, round(size * height / max(width, height)))
+        w = max(2, round(size * width / max(width, height)))
+        grid = rng.standard_normal((h, w, 3)).astype(np.float32)
+        acc += weight * cv2.resize(grid, (width, height), interpolation=cv2.INTER_CUBIC)
+        size *= 2
+        weight *= 0.6
+    # mix the channels so colours are correlated like a real scene's, then stretch to 8 bits
+    mix = np.array([[1.0, 0.6, 0.4], [0.5, 1.0, 0.5], [0.3, 0.6, 1.0]], np.float32)
+    acc = acc @ mix.T
+    lo, hi = np.percentile(acc, [1, 99])
+    return np.clip((acc - lo) / (hi - lo) * 215.0 + 20.0, 0, 255).astype(np.uint8)
+
+
+def _pyramid(image: NDArray[np.uint8]) -> list[tuple[NDArray[np.uint8], FloatArray]]:
+    """Half-octave area-filtered levels, each with the 3x3 map from its pixels to level-0 pixels."""
+    h, w = image.shape[:2]
+    out = [(image, np.eye(3))]
+    level = 1
+    while True:
+        r = 2.0 ** (-level / _LEVELS_PER_OCTAVE)
+        wl, hl = round(w * r), round(h * r)
+        if min(wl, hl) < 8:
+            return out
+        img = np.asarray(cv2.resize(image, (wl, hl), interpolation=cv2.INTER_AREA), np.uint8)
+        sx, sy = w / wl, h / hl
+        # cv2.resize maps destination pixel x to source (x + 0.5) * s - 0.5 (pixel centres)
+        to0 = np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5], [0.0, 0.0, 1.0]])
+        out.append((img, to0))
+        level += 1
+
+
+def _apply(h: FloatArray, pts: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Map points (n, 2) by homography h; returns pixels (n, 2) and the homogeneous scale w (n,)."""
+    hom = pts @ h[:, :2].T + h[:, 2]
+    return hom[:, :2] / hom[:, 2:3], hom[:, 2]
+
+
+class Renderer:
+    """Renders RGB-D frames of a planar target (and a background wall) with ground truth.
+
+    ``intrinsics``: the camera (frames are ``width x height``; distortion is ignored, the images are
+    ideal pinhole). ``target``: the target, its ``size_m`` set. ``defects``: None = none at all.
+    ``background``: an (h, w, 3) uint8 RGB wall texture, ``"noise"`` (seeded smooth noise) or None
+    (black, no depth). The wall is the plane ``z = 0`` of ``world_from_background`` (default: 1 m
+    behind the world origin, facing the camera), ``background_size_m`` wide and high.
+    ``seed``: seeds the noise fields and the wall; each frame's randomness comes from
+    ``render(..., rng=)`` or, when omitted, from ``(seed, t)`` so a frame depends only on its inputs.
+    """
+
+    def __init__(
+        self,
+        intrinsics: CameraIntrinsics,
+        target: Target,
+        defects: DefectsConfig | None = None,
+        background: NDArray[np.uint8] | str | None = "noise",
+        *,
+        seed: int = 0,
+        world_from_background: ArrayLike | None = None,
+        background_size_m: tuple[float, float] = (4.0, 3.0),
+    ) -> None:
+        self.intrinsics = intrinsics
+        self.target = target
+        self.defects = defects if defects is not None else DefectsConfig.off()
+        self.seed = int(seed)
+        self.size = (int(intrinsics.width), int(intrinsics.height))
+        self.K = intrinsics.K
+        self._K_inv = np.linalg.inv(self.K)
+        self._tex_levels = _pyramid(np.ascontiguousarray(target.image))
+        self._obj_from_px = object_from_target_px(target)
+        th, tw = target.image.shape[:2]
+        self._tex_corners = np.array([[0.0, 0.0], [tw - 1.0, 0.0], [tw - 1.0, th - 1.0], [0.0, th - 1.0]])
+        self._template = np.asarray(target.template_px, float).reshape(-1, 2)
+        self._template_centre = self._template.mean(axis=0)
+        self._template_samples = self._sample_template(self._template)
+        rng = np.random.default_rng([self.seed, 7])
+        bw_m, bh_m = background_size_m
+        if isinstance(background, str) and background == "noise":
+            px_per_m = 200.0  # smooth noise: half the density seen at 1.5 m is plenty
+            background = noise_texture(round(bw_m * px_per_m), round(bh_m * px_per_m), rng)
+        self._background = None if background is None else np.ascontiguousarray(background)
+        if self._background is not None:
+            bh, bw = self._background.shape[:2]
+            rho = bw_m / bw
+            self._bg_from_px = np.array(
+                [[rho, 0.0, -bw / 2.0 * rho], [0.0, bh_m / bh, -bh_m / 2.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+            )
+        default_wall = np.eye(4)
+        default_wall[2, 3] = 1.0
+        self.world_from_background = (
+            default_wall if world_from_background is None else np.asarray(world_from_background, float)
+        )
+        w, h = self.size
+        self._xs = np.arange(w, dtype=np.float32)[None, :]
+        self._ys = np.arange(h, dtype=np.float32)[:, None]
+        d = self.defects
+        if d.noise_sigma > 0:
+            bank = rng.standard_normal((h + 2 * _PAD, w + 2 * _PAD, 3)) * d.noise_sigma
+            self._noise = np.clip(np.round(bank), -32767, 32767).astype(np.int16)
+        if d.depth_noise_k > 0:
+            self._depth_noise = rng.standard_normal((h + 2 * _PAD, w + 2 * _PAD)).astype(np.float32)
+
+    # -- geometry ------------------------------------------------------------------------------
+
+    def homography(self, world_from_camera: ArrayLike, world_from_object: ArrayLike) -> FloatArray:
+        """Ground-truth homography (3, 3), target pixels -> frame pixels, ``h22 = 1``."""
+        cam_from_obj = invert_pose(world_from_camera) @ np.asarray(world_from_object, float)
+        return _normalised(plane_homography(self.K, cam_from_obj, self._obj_from_px))
+
+    def target_points_camera(
+        self, world_from_camera: ArrayLike, world_from_object: ArrayLike, target_px: ArrayLike
+    ) -> FloatArray:
+        """Exact 3D points (n, 3), camera frame, metres, of target pixels (n, 2) ``[u, v]``: the ideal
+        3D features ``s_i`` (MODEL.md section 3)."""
+        cam_from_obj = invert_pose(world_from_camera) @ np.asarray(world_from_object, float)
+        pts = target_points_object(self.target, target_px)
+        return np.asarray(pts @ cam_from_obj[:3, :3].T + cam_from_obj[:3, 3])
+
+    def _inverse_depth(self, camera_from_plane: FloatArray, offset_m: float = 0.0) -> NDArray[np.float32]:
+        """Inverse depth (H, W) of the plane ``z = -offset_m`` of ``camera_from_plane``; <= 0 where the
+        pixel's ray misses the plane in front of the camera."""
+        n = camera_from_plane[:3, 2]
+        d = float(n @ camera_from_plane[:3, 3]) - offset_m
+        if d == 0.0:
+            return np.zeros((self.size[1], self.size[0]), np.float32)
+        m = (self._K_inv.T @ n) / d
+        row = np.float32(m[0]) * self._xs
+        col = np.float32(m[1]) * self._ys + np.float32(m[2])
+        return row + col
+
+    # -- rendering -----------------------------------------------------------------------------
+
+    def render(
+        self,
+        world_from_camera: ArrayLike,
+        world_from_object: ArrayLike,
+        t: float = 0.0,
+        camera_twist: ArrayLike | None = None,
+        *,
+        rng: np.random.Generator | None = None,
+    ) -> RenderedFrame:
+        """Render one RGB-D frame at time ``t`` (s; drives the defects' schedules).
+
+        ``camera_twist`` (6,) ``[v; ω]`` (m/s, rad/s, camera frame): the camera's body twist relative
+        to the object during the exposure, used for motion blur (None = no blur).
+        """
+        if rng is None:
+            rng = np.random.default_rng([self.seed, round(t * 1e9) & ((1 << 63) - 1)])
+        d = self.defects
+        w_px, h_px = self.size
+        w_c = np.asarray(world_from_camera, float)
+        cam_from_obj = invert_pose(w_c) @ np.asarray(world_from_object, float)
+        h_raw = plane_homography(self.K, cam_from_obj, self._obj_from_px)
+        homography = _normalised(h_raw)
+
+        # background wall
+        if self._background is not None:
+            cam_from_bg = invert_pose(w_c) @ self.world_from_background
+            h_bg = plane_homography(self.K, cam_from_bg, self._bg_from_px)
+            rgb: NDArray[np.uint8] = cv2.warpPerspective(  # type: ignore[assignment]
+                self._background, h_bg, self.size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT
+            )
+            inv_depth = self._inverse_depth(cam_from_bg)
+        else:
+            rgb = np.zeros((h_px, w_px, 3), np.uint8)
+            inv_depth = np.zeros((h_px, w_px), np.float32)
+
+        # target
+        corners, corner_w = _apply(h_raw, self._tex_corners)
+        inv_target = self._inverse_depth(cam_from_obj)
+        if np.all(corner_w > 0):
+            tex, to0 = self._tex_levels[self._level(homography)]
+            cv2.warpPerspective(
+                tex,
+                h_raw @ to0,
+                self.size,
+                dst=rgb,
+                flags=cv2.INTER_LINEAR,
+                borderMode=cv2.BORDER_TRANSPARENT,
+            )
+            mask = np.zeros((h_px, w_px), np.uint8)
+            cv2.fillConvexPoly(
+                mask, np.round(corners * (1 << _SHIFT)).astype(np.int32), 255, cv2.LINE_8, _SHIFT
+            )
+            on_target = mask.view(bool)
+        else:
+            # part of the target is behind the camera: draw only where its plane is in front
+            tex, to0 = self._tex_levels[0]
+            layer = cv2.warpPerspective(tex, h_raw, self.size, flags=cv2.INTER_LINEAR)
+            ones = np.full(tex.shape[:2], 255, np.uint8)
+            cover = cv2.warpPerspective(ones, h_raw, self.size, flags=cv2.INTER_NEAREST)
+            on_target = (cover > 0) & (inv_target > 0)
+            rgb[on_target] = layer[on_target]
+        np.copyto(inv_depth, inv_target, where=on_target)
+
+        # moving occluder card
+        occluder_px = self._occluder_polygon(cam_from_obj, t)
+        if occluder_px is not None:
+            pts = np.round(occluder_px * (1 << _SHIFT)).astype(np.int32)
+            colour = tuple(float(c) for c in d.occluder.colour)
+            cv2.fillConvexPoly(rgb, pts, colour, cv2.LINE_AA, _SHIFT)
+            card = np.zeros((h_px, w_px), np.uint8)
+            cv2.fillConvexPoly(card, pts, 255, cv2.LINE_8, _SHIFT)
+            np.copyto(inv_depth, self._inverse_depth(cam_from_obj, d.occluder.gap_m), where=card.view(bool))
+
+        if d.motion_blur_exposure_s > 0 and camera_twist is not None:
+            self._blur(
+                rgb, w_c, np.asarray(world_from_object, float), np.asarray(camera_twist, float), corners
+            )
+        gain, offset = self._illumination(t)
+        if gain != 1.0 or offset != 0.0:
+            lut = np.clip(np.round(np.arange(256) * gain + offset), 0, 255).astype(np.uint8)
+            rgb = np.asarray(cv2.LUT(rgb, lut), np.uint8)
+        if d.noise_sigma > 0:
+            oy, ox = rng.integers(0, 2 * _PAD + 1, size=2)
+            rgb = np.asarray(
+                cv2.add(rgb, self._noise[oy : oy + h_px, ox : ox + w_px], dtype=cv2.CV_8U), np.uint8
+            )
+
+        depth = self._depth(inv_depth, rng)
+        visible = self._visible_fraction(homography, occluder_px)
+        return RenderedFrame(rgb=rgb, depth_m=depth, homography=homography, template_visible_fraction=visible)
+
+    def _level(self, homography: FloatArray) -> int:
+        """Pyramid level whose texel size is closest to one frame pixel at the template centre."""
+        h = homography
+        u, v = self._template_centre
+        w = h[2, 0] * u + h[2, 1] * v + h[2, 2]
+        x = (h[0, 0] * u + h[0, 1] * v + h[0, 2]) / w
+        y = (h[1, 0] * u + h[1, 1] * v + h[1, 2]) / w
+        jac = np.array(
+            [[h[0, 0] - x * h[2, 0], h[0, 1] - x * h[2, 1]], [h[1, 0] - y * h[2, 0], h[1, 1] - y * h[2, 1]]]
+        )
+        scale = np.sqrt(abs(np.linalg.det(jac))) / abs(w)
+        if not np.isfinite(scale) or scale <= 0:
+            return 0
+        level = round(_LEVELS_PER_OCTAVE * np.log2(1.0 / scale))
+        return int(min(max(level, 0), len(self._tex_levels) - 1))
+
+    def _illumination(self, t: float) -> tuple[float, float]:
+        ill = self.defects.illumination
+        phase = np.sin(2.0 * np.pi * t / ill.period_s)
+        return ill.gain + ill.gain_amplitude * phase, ill.offset + ill.offset_amplitude * phase
+
+    def _occluder_polygon(self, cam_from_obj: FloatArray, t: float) -> FloatArray | None:
+        """Frame pixels (4, 2) of the occluder card at time t, or None (off / not in front)."""
+        occ = self.defects.occluder
+        if occ.fraction <= 0:
+            return None
+        area = abs(cv2.contourArea(self._template.astype(np.float32))) * occ.fraction
+        height = np.sqrt(area / occ.aspect)
+        width = occ.aspect * height
+        lo, hi = self._template.min(axis=0), self._template.max(axis=0)
+        sweep = max(0.0, (hi[0] - lo[0] - width) / 2.0)
+        cu = (lo[0] + hi[0]) / 2.0 + sweep * np.sin(2.0 * np.pi * t / occ.period_s)
+        cv = self._template_centre[1]
+        px = np.array(
+            [
+                [cu - width / 2, cv - height / 2],
+                [cu + width / 2, cv - height / 2],
+                [cu + width / 2, cv + height / 2],
+                [cu - width / 2, cv + height / 2],
+            ]
+        )
+        pts = target_points_object(self.target, px)
+        pts[:, 2] = -occ.gap_m  # the card floats gap_m in front of the target plane
+        cam = pts @ cam_from_obj[:3, :3].T + cam_from_obj[:3, 3]
+        if np.any(cam[:, 2] <= 1e-3):
+            return None
+        img = cam @ self.K.T
+        return np.asarray(img[:, :2] / img[:, 2:3])
+
+    def _blur(
+        self,
+        rgb: NDArray[np.uint8],
+        world_from_camera: FloatArray,
+        world_from_object: FloatArray,
+        twist: FloatArray,
+        corners: FloatArray,
+    ) -> None:
+        """Blur the target's region in place along its image motion over the exposure (a line kernel)."""
+        half = self.defects.motion_blur_exposure_s / 2.0
+        c = self._template_centre[None, :]
+        ends = []
+        for s in (-half, half):
+            h = self.homography(world_from_camera @ se3_exp(twist, s), world_from_object)
+            ends.append(_apply(h, c)[0][0])
+        delta = ends[1] - ends[0]
+        length = float(np.linalg.norm(delta))
+        if length < 0.25 or not np.isfinite(length):
+            return
+        kernel = _line_kernel(delta)
+        r = kernel.shape[0] // 2
+        w_px, h_px = self.size
+        x0, y0 = np.floor(corners.min(axis=0)).astype(int) - r - 1
+        x1, y1 = np.ceil(corners.max(axis=0)).astype(int) + r + 2
+        x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w_px), min(y1, h_px)
+        if x1 - x0 <= 2 * r or y1 - y0 <= 2 * r:
+            return
+        rgb[y0:y1, x0:x1] = cv2.filter2D(rgb[y0:y1, x0:x1], -1, kernel, borderType=cv2.BORDER_REFLECT)
+
+    def _depth(self, inv_depth: NDArray[np.float32], rng: np.random.Generator) -> NDArray[np.float32]:
+        d = self.defects
+        h_px, w_px = inv_depth.shape
+        with np.errstate(divide="ignore", invalid="ignore"):
+            depth = np.float32(1.0) / inv_depth
+        depth[inv_depth <= 0] = np.nan
+        if d.depth_noise_k > 0:
+            oy, ox = rng.integers(0, 2 * _PAD + 1, size=2)
+            noise = self._depth_noise[oy : oy + h_px, ox : ox + w_px]
+            depth += np.float32(d.depth_noise_k) * depth * depth * noise
+        # quantise as the 16-bit PNG stores it, then scale back in float32 exactly as the readers
+        # do (units * float32(1 / depth_scale)), so a written and re-read frame is bit-identical
+        units = np.round(depth * np.float32(self.intrinsics.depth_scale))
+        units[(units <= 0) | (units > 65535)] = np.nan
+        depth = units * np.float32(1.0 / self.intrinsics.depth_scale)
+        if d.depth_holes_fraction > 0:
+            depth[self._holes(rng)] = np.nan
+        return depth.astype(np.float32, copy=False)
+
+    def _holes(self, rng: np.random.Generator) -> NDArray[np.bool_]:
+        """Random blobs covering about ``depth_holes_fraction`` of the image."""
+        d = self.defects
+        w_px, h_px = self.size
+        cells = (max(2, round(w_px / d.depth_hole_size_px)), max(2, round(h_px / d.depth_hole_size_px)))
+        field = rng.random((cells[1], cells[0]), dtype=np.float32)
+        field = np.asarray(cv2.resize(field, self.size, interpolation=cv2.INTER_LINEAR), np.float32)
+        sample = field[::4, ::4].ravel()
+        k = min(len(sample) - 1, int(d.depth_holes_fraction * len(sample)))
+        threshold = np.partition(sample, k)[k]
+        return np.asarray(field < threshold)
+
+    @staticmethod
+    def _sample_template(template: FloatArray) -> FloatArray:
+        """About 4000 target pixels (n, 2) on a regular grid inside the template polygon."""
+        area = abs(cv2.contourArea(template.astype(np.float32)))
+        step = max(np.sqrt(area / 4000.0), 0.25)
+        lo, hi = template.min(axis=0), template.max(axis=0)
+        uu, vv = np.meshgrid(
+            np.arange(lo[0] + step / 2, hi[0], step), np.arange(lo[1] + step / 2, hi[1], step)
+        )
+        grid = np.stack([uu.ravel(), vv.ravel()], axis=1)
+        from matplotlib.path import Path as MplPath
+
+        inside = MplPath(template).contains_points(grid)
+        return np.asarray(grid[inside])
+
+    def _visible_fraction(self, homography: FloatArray, occluder_px: FloatArray | None) -> float:
+        pts = self._template_samples
+        if len(pts) == 0:
+            return 0.0
+        px, w = _apply(homography, pts)
+        w_px, h_px = self.size
+        vis = (
+            (w > 0)
+            & (px[:, 0] >= -0.5)
+            & (px[:, 0] <= w_px - 0.5)
+            & (px[:, 1] >= -0.5)
+            & (px[:, 1] <= h_px - 0.5)
+        )
+        if occluder_px is not None:
+            vis &= ~_inside_convex(occluder_px, px)
+        return float(vis.mean())
+
+
+def _inside_convex(poly: FloatArray, pts: FloatArray) -> NDArray[np.bool_]:
+    """Which points (n, 2) lie inside the convex polygon (m, 2) (either orientation)."""
+    edges = np.roll(poly, -1, axis=0) - poly
+    rel = pts[:, None, :] - poly[None, :, :]
+    cross = edges[None, :, 0] * rel[:, :, 1] - edges[None, :, 1] * rel[:, :, 0]
+    return np.asarray(np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1))
+
+
+def _line_kernel(delta: FloatArray) -> NDArray[np.float32]:
+    """Normalised kernel (k, k) of a uniform line segment of extent ``delta`` (2,) px, centred."""
+    length = float(np.linalg.norm(delta))
+    r = int(np.ceil(length / 2.0)) + 1
+    k = 2 * r + 1
+    kernel = np.zeros((k, k), np.float64)
+    n = max(8, int(np.ceil(4 * length)))
+    s = (np.arange(n) + 0.5) / n - 0.5
+    x = r + s * delta[0]
+    y = r + s * delta[1]
+    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    fx, fy = x - x0, y - y0
+    np.add.at(kernel, (y0, x0), (1 - fx) * (1 - fy))
+    np.add.at(kernel, (y0, x0 + 1), fx * (1 - fy))
+    np.add.at(kernel, (y0 + 1, x0), (1 - fx) * fy)
+    np.add.at(kernel, (y0 + 1, x0 + 1), fx * fy)
+    return (kernel / kernel.sum()).astype(np.float32)
