@@ -7,6 +7,7 @@ Formats, topic names and defaults: ``docs/recordings.md``.
 
 from __future__ import annotations
 
+from vscli.recordings.bags import read_poses
 from vscli.recordings.config import RecordingConfig
 from vscli.recordings.io import FORMATS, detect_format, open_sequence, sequence_info, write_sequence
 from vscli.recordings.sequence import CameraIntrinsics, Frame, PoseTrack, Sequence, Target, TwistTrack
@@ -38,12 +39,3 @@ __all__ = [
     "write_sequence",
     "write_target",
 ]
-
-
-def __getattr__(name: str) -> object:
-    # read_poses lives with the bag readers; import them only when asked for
-    if name == "read_poses":
-        from vscli.recordings.bags import read_poses
-
-        return read_poses
-    raise AttributeError(name)

@@ -1,0 +1,1024 @@
+"""ROS 1 bags, ROS 2 bags (sqlite3 or mcap storage) and plain MCAP files.
+
+Reading goes through ``rosbags.highlevel.AnyReader`` (ROS 1, ROS 2) or ``mcap.reader.make_reader``
+with ``mcap_ros2.decoder.DecoderFactory`` (plain MCAP). Opening indexes the image topics once
+(log time and header stamp of every message, read from the raw bytes without decoding the
+image); frames are then decoded lazily, one message fetched by its log time.
+
+Topics read: ``sensor_msgs/Image`` (rgb8, bgr8, rgba8, bgra8, mono8; depth 16UC1 mm, 32FC1 m),
+``sensor_msgs/CompressedImage`` (``cv2.imdecode``), ``CameraInfo``, ``tf2_msgs/TFMessage`` and
+ROS 1 ``tf/tfMessage``, ``PoseStamped`` (also ``PoseWithCovarianceStamped``, ``Odometry``,
+``TransformStamped``), ``TwistStamped``, and ``std_msgs/Float64MultiArray`` for homographies.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import struct
+import weakref
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
+from typing import Any, Literal, Protocol
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from vscli.errors import RecordingError, VscliError
+from vscli.recordings.config import RecordingConfig
+from vscli.recordings.sequence import CameraIntrinsics, Frame, PoseTrack, Sequence, TwistTrack
+from vscli.recordings.timing import associate, check_increasing, format_stamp
+from vscli.recordings.tum import PRESETS
+
+__all__ = [
+    "DEPTH_ENCODINGS",
+    "RGB_ENCODINGS",
+    "decode_depth",
+    "decode_rgb",
+    "read_bag",
+    "read_poses",
+    "write_bag",
+]
+
+FloatArray = NDArray[np.float64]
+
+RGB_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8", "mono8")
+DEPTH_ENCODINGS = ("16UC1", "mono16", "32FC1")
+
+IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED = "sensor_msgs/msg/CompressedImage"
+CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
+TF_TYPES = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
+POSE_TYPES = (
+    "geometry_msgs/msg/PoseStamped",
+    "geometry_msgs/msg/PoseWithCovarianceStamped",
+    "nav_msgs/msg/Odometry",
+    "geometry_msgs/msg/TransformStamped",
+)
+TWIST_TYPES = (
+    "geometry_msgs/msg/TwistStamped",
+    "geometry_msgs/msg/TwistWithCovarianceStamped",
+    "nav_msgs/msg/Odometry",
+)
+HOMOGRAPHY_TYPE = "std_msgs/msg/Float64MultiArray"
+
+
+# --- sources: one protocol, two implementations ------------------------------------------------
+
+
+class _Source(Protocol):
+    path: Path
+    kind: str
+    cdr: bool  # raw messages are CDR (ROS 2) rather than ROS 1 serialised
+    topics: dict[str, tuple[str, int]]  # topic -> (ROS 2 style type name, message count)
+
+    def messages(self, topics: Iterable[str]) -> Iterator[tuple[str, int, bytes]]: ...
+
+    def read_at(self, topic: str, log_ns: int, ordinal: int) -> bytes: ...
+
+    def decode(self, topic: str, raw: bytes) -> Any: ...
+
+    def close(self) -> None: ...
+
+
+@contextlib.contextmanager
+def _errors(path: Path, what: str) -> Iterator[None]:
+    """Turn any library failure on a damaged file into one RecordingError line."""
+    try:
+        yield
+    except VscliError:
+        raise
+    except Exception as err:
+        text = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise RecordingError(f"{path}: {what}: {text} (truncated or corrupt recording?)") from err
+
+
+class _RosbagsSource:
+    """ROS 1 bags and ROS 2 bag folders through rosbags' AnyReader."""
+
+    def __init__(self, path: Path, kind: str) -> None:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+
+        self.path = path
+        self.cdr = kind != "rosbag1"
+        store = Stores.ROS1_NOETIC if kind == "rosbag1" else Stores.ROS2_HUMBLE
+        with _errors(path, "cannot open"):
+            self.reader = AnyReader([path], default_typestore=get_typestore(store))
+            self.reader.open()
+        self._finalizer = weakref.finalize(self, _close_quietly, self.reader)
+        self.kind = kind
+        if kind == "rosbag2":
+            storage = getattr(self.reader.readers[0], "metadata", {}).get("storage_identifier", "")
+            self.kind = f"rosbag2-{storage}" if storage else "rosbag2"
+        self.connections: dict[str, list[Any]] = {}
+        for conn in self.reader.connections:
+            self.connections.setdefault(conn.topic, []).append(conn)
+        self.topics = {
+            topic: (conns[0].msgtype, sum(c.msgcount for c in conns))
+            for topic, conns in self.connections.items()
+        }
+
+    def messages(self, topics: Iterable[str]) -> Iterator[tuple[str, int, bytes]]:
+        conns = [c for t in topics for c in self.connections.get(t, [])]
+        if not conns:
+            return
+        with _errors(self.path, "cannot read messages"):
+            for conn, log_ns, raw in self.reader.messages(connections=conns):
+                yield conn.topic, int(log_ns), bytes(raw) if not isinstance(raw, bytes) else raw
+
+    def read_at(self, topic: str, log_ns: int, ordinal: int) -> bytes:
+        with _errors(self.path, f"cannot read {topic} at {format_stamp(log_ns)} s"):
+            for k, (_, _, raw) in enumerate(
+                self.reader.messages(connections=self.connections[topic], start=log_ns, stop=log_ns + 1)
+            ):
+                if k == ordinal:
+                    return bytes(raw)
+        raise RecordingError(f"{self.path}: {topic}: message at {format_stamp(log_ns)} s vanished")
+
+    def decode(self, topic: str, raw: bytes) -> Any:
+        with _errors(self.path, f"cannot decode a message of {topic}"):
+            return self.reader.deserialize(raw, self.connections[topic][0].msgtype)
+
+    def close(self) -> None:
+        self._finalizer()
+
+
+class _McapSource:
+    """Plain MCAP files (ROS 2 CDR messages) through mcap's reader and mcap_ros2's decoder."""
+
+    def __init__(self, path: Path) -> None:
+        from mcap.reader import make_reader
+        from mcap_ros2.decoder import DecoderFactory
+
+        self.path = path
+        self.kind = "mcap"
+        self.cdr = True
+        self._file = open(path, "rb")  # noqa: SIM115 - kept open for lazy frame reads
+        self._finalizer = weakref.finalize(self, self._file.close)
+        with _errors(path, "cannot open"):
+            self.reader = make_reader(self._file, decoder_factories=[DecoderFactory()])
+            summary = self.reader.get_summary()
+        if summary is None:
+            raise RecordingError(f"{path}: no MCAP summary section (truncated or unindexed file?)")
+        self._factory = DecoderFactory()
+        self._schemas = summary.schemas
+        self._channels = {ch.topic: ch for ch in summary.channels.values()}
+        counts = summary.statistics.channel_message_counts if summary.statistics else {}
+        self.topics = {}
+        for topic, ch in self._channels.items():
+            schema = self._schemas.get(ch.schema_id)
+            self.topics[topic] = (schema.name if schema else "(no schema)", int(counts.get(ch.id, 0)))
+        self._decoders: dict[str, Callable[[bytes], Any]] = {}
+
+    def messages(self, topics: Iterable[str]) -> Iterator[tuple[str, int, bytes]]:
+        wanted = [t for t in topics if t in self._channels]
+        if not wanted:
+            return
+        with _errors(self.path, "cannot read messages"):
+            for _, channel, message in self.reader.iter_messages(topics=wanted, log_time_order=True):
+                yield channel.topic, int(message.log_time), message.data
+
+    def read_at(self, topic: str, log_ns: int, ordinal: int) -> bytes:
+        with _errors(self.path, f"cannot read {topic} at {format_stamp(log_ns)} s"):
+            found = self.reader.iter_messages([topic], **_time_range(log_ns))  # type: ignore[arg-type]
+            for k, (_, _, message) in enumerate(found):
+                if k == ordinal:
+                    return bytes(message.data)
+        raise RecordingError(f"{self.path}: {topic}: message at {format_stamp(log_ns)} s vanished")
+
+    def decode(self, topic: str, raw: bytes) -> Any:
+        decoder = self._decoders.get(topic)
+        if decoder is None:
+            channel = self._channels[topic]
+            schema = self._schemas.get(channel.schema_id)
+            with _errors(self.path, f"cannot read the schema of {topic}"):
+                found = self._factory.decoder_for(channel.message_encoding, schema)
+            if found is None:
+                enc = schema.encoding if schema else "none"
+                raise RecordingError(
+                    f"{self.path}: {topic}: unsupported message encoding {channel.message_encoding!r} "
+                    f"(schema {enc!r}); expected ROS 2 CDR with a ros2msg schema"
+                )
+            decoder = self._decoders[topic] = found
+        with _errors(self.path, f"cannot decode a message of {topic}"):
+            return decoder(raw)
+
+    def close(self) -> None:
+        self._finalizer()
+
+
+def _time_range(log_ns: int) -> dict[str, int]:
+    import inspect
+
+    from mcap.reader import SeekingReader
+
+    if "starting_at" in inspect.signature(SeekingReader.iter_messages).parameters:
+        return {"starting_at": log_ns, "ending_before": log_ns + 1}
+    return {"start_time": log_ns, "end_time": log_ns + 1}  # mcap < 1.3
+
+
+def _close_quietly(reader: Any) -> None:
+    with contextlib.suppress(Exception):
+        reader.close()
+
+
+def _open_source(path: Path, kind: str) -> _Source:
+    if kind == "mcap":
+        return _McapSource(path)
+    return _RosbagsSource(path, kind)
+
+
+# --- helpers ----------------------------------------------------------------------------------
+
+
+def _topic_list(source: _Source) -> str:
+    return ", ".join(f"{t} ({ty})" for t, (ty, _) in sorted(source.topics.items())) or "(none)"
+
+
+def _pick(source: _Source, candidates: Iterable[str]) -> str | None:
+    for topic in candidates:
+        if topic in source.topics and source.topics[topic][1] != 0:
+            return topic
+    for topic in candidates:
+        if topic in source.topics:
+            return topic
+    return None
+
+
+def _require(source: _Source, candidates: tuple[str, ...], what: str) -> str:
+    topic = _pick(source, candidates)
+    if topic is None:
+        raise RecordingError(
+            f"{source.path}: no {what} topic: expected one of {', '.join(candidates)}; "
+            f"the recording has {_topic_list(source)}"
+        )
+    return topic
+
+
+def _stamp_ns(stamp: Any) -> int:
+    sec = getattr(stamp, "sec", None)
+    if sec is None:  # ROS 1 style field names in some decoders
+        sec, nsec = stamp.secs, stamp.nsecs
+    else:
+        nsec = stamp.nanosec
+    return int(sec) * 1_000_000_000 + int(nsec)
+
+
+def _header_stamp_raw(raw: bytes, cdr: bool) -> int:
+    # ROS 1: seq(u32) sec(u32) nsec(u32), little-endian; CDR: 4-byte encapsulation (byte 1 = 1
+    # for little-endian), sec(i32) nanosec(u32). Both put the header stamp at bytes 4..12, so
+    # images need no decoding to be indexed.
+    little = raw[1] == 1 if cdr else True
+    sec, nsec = struct.unpack_from("<iI" if little else ">iI", raw, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+def _bytes(data: Any) -> NDArray[np.uint8]:
+    if isinstance(data, np.ndarray):
+        return data.view(np.uint8).reshape(-1)
+    return np.frombuffer(data, dtype=np.uint8)
+
+
+def _image_array(msg: Any, topic: str, channels: int, dtype: type) -> NDArray[Any]:
+    height, width, step = int(msg.height), int(msg.width), int(msg.step)
+    itemsize = np.dtype(dtype).itemsize
+    buf = _bytes(msg.data)
+    if step < width * channels * itemsize or len(buf) < step * height:
+        raise RecordingError(
+            f"{topic}: image data of {len(buf)} bytes does not fit "
+            f"{width}x{height} {msg.encoding} (step {step})"
+        )
+    rows = buf[: step * height].reshape(height, step)[:, : width * channels * itemsize]
+    wire = np.dtype(dtype).newbyteorder(">" if int(msg.is_bigendian) else "<")
+    arr = np.ascontiguousarray(rows).view(wire if itemsize > 1 else dtype)
+    arr = arr.reshape(height, width, channels) if channels > 1 else arr.reshape(height, width)
+    return arr.astype(dtype, copy=False)
+
+
+def decode_rgb(msg: Any, msgtype: str, topic: str) -> NDArray[np.uint8]:
+    """A colour Image (rgb8, bgr8, rgba8, bgra8, mono8) or CompressedImage as (H, W, 3) uint8 RGB."""
+    if msgtype == COMPRESSED:
+        img = cv2.imdecode(_bytes(msg.data), cv2.IMREAD_COLOR)
+        if img is None:
+            raise RecordingError(f"{topic}: cannot decode the compressed image (format {msg.format!r})")
+        return np.asarray(cv2.cvtColor(img, cv2.COLOR_BGR2RGB), dtype=np.uint8)
+    enc = str(msg.encoding)
+    codes = {
+        "rgb8": None,
+        "bgr8": cv2.COLOR_BGR2RGB,
+        "rgba8": cv2.COLOR_RGBA2RGB,
+        "bgra8": cv2.COLOR_BGRA2RGB,
+    }
+    if enc in codes:
+        arr = _image_array(msg, topic, 4 if enc.endswith("a8") else 3, np.uint8)
+        code = codes[enc]
+        return np.asarray(arr if code is None else cv2.cvtColor(arr, code), dtype=np.uint8)
+    if enc in ("mono8", "8UC1"):
+        return np.asarray(
+            cv2.cvtColor(_image_array(msg, topic, 1, np.uint8), cv2.COLOR_GRAY2RGB), dtype=np.uint8
+        )
+    raise RecordingError(
+        f"{topic}: unsupported colour encoding {enc!r}; expected one of {', '.join(RGB_ENCODINGS)}"
+    )
+
+
+def decode_depth(msg: Any, msgtype: str, topic: str) -> NDArray[np.float32]:
+    """A depth Image (16UC1/mono16 in mm, 32FC1 in m) or compressed depth as (H, W) float32 m, NaN = none."""
+    if msgtype == COMPRESSED:
+        data = _bytes(msg.data)
+        if "compresseddepth" in str(msg.format).lower():
+            data = data[12:]  # compressed_depth_image_transport's config header
+        img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+        if img is None or img.ndim != 2:
+            raise RecordingError(f"{topic}: cannot decode the compressed depth image (format {msg.format!r})")
+        raw = img
+    else:
+        enc = str(msg.encoding)
+        if enc in ("16UC1", "mono16"):
+            raw = _image_array(msg, topic, 1, np.uint16)
+        elif enc == "32FC1":
+            depth = _image_array(msg, topic, 1, np.float32).copy()
+            depth[~np.isfinite(depth) | (depth <= 0)] = np.nan
+            return depth
+        else:
+            raise RecordingError(
+                f"{topic}: unsupported depth encoding {enc!r}; expected one of {', '.join(DEPTH_ENCODINGS)}"
+            )
+    if raw.dtype == np.float32:
+        out = np.asarray(raw, dtype=np.float32).copy()
+        out[~np.isfinite(out) | (out <= 0)] = np.nan
+        return out
+    depth = raw.astype(np.float32) * np.float32(0.001)
+    depth[raw == 0] = np.nan
+    return depth
+
+
+def _pose_of(msg: Any, msgtype: str) -> tuple[int, list[float], list[float]]:
+    if msgtype == "geometry_msgs/msg/TransformStamped":
+        tr, rot = msg.transform.translation, msg.transform.rotation
+        p, q = [tr.x, tr.y, tr.z], [rot.x, rot.y, rot.z, rot.w]
+    else:
+        pose = msg.pose if msgtype == "geometry_msgs/msg/PoseStamped" else msg.pose.pose
+        p = [pose.position.x, pose.position.y, pose.position.z]
+        q = [pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w]
+    return _stamp_ns(msg.header.stamp), p, q
+
+
+def _track(samples: list[tuple[int, list[float], list[float]]], where: str) -> PoseTrack:
+    """A PoseTrack from samples in any order; for equal stamps the last sample wins."""
+    by_stamp: dict[int, tuple[list[float], list[float]]] = {}
+    for stamp, p, q in samples:
+        by_stamp[stamp] = (p, q)
+    stamps = np.array(sorted(by_stamp), dtype=np.int64)
+    pos = np.array([by_stamp[int(t)][0] for t in stamps], dtype=np.float64).reshape(-1, 3)
+    quat = np.array([by_stamp[int(t)][1] for t in stamps], dtype=np.float64).reshape(-1, 4)
+    norms = np.linalg.norm(quat, axis=1)
+    if np.any(norms < 1e-9):
+        raise RecordingError(f"{where}: expected non-zero orientation quaternions")
+    return PoseTrack(stamps_ns=stamps, positions=pos, quats_xyzw=quat / norms[:, None])
+
+
+def _read_pose_topic(source: _Source, topic: str) -> PoseTrack:
+    msgtype = source.topics[topic][0]
+    if msgtype not in POSE_TYPES:
+        raise RecordingError(
+            f"{source.path}: {topic}: expected one of {', '.join(POSE_TYPES)}, got {msgtype}"
+        )
+    samples = [_pose_of(source.decode(topic, raw), msgtype) for _, _, raw in source.messages([topic])]
+    if not samples:
+        raise RecordingError(f"{source.path}: {topic}: no pose messages")
+    return _track(samples, f"{source.path}: {topic}")
+
+
+def _read_twist_topic(source: _Source, topic: str) -> TwistTrack:
+    msgtype = source.topics[topic][0]
+    if msgtype not in TWIST_TYPES:
+        raise RecordingError(
+            f"{source.path}: {topic}: expected one of {', '.join(TWIST_TYPES)}, got {msgtype}"
+        )
+    by_stamp: dict[int, list[float]] = {}
+    for _, _, raw in source.messages([topic]):
+        msg = source.decode(topic, raw)
+        tw = msg.twist if msgtype == "geometry_msgs/msg/TwistStamped" else msg.twist.twist
+        v = [tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z]
+        by_stamp[_stamp_ns(msg.header.stamp)] = v
+    stamps = np.array(sorted(by_stamp), dtype=np.int64)
+    twists = np.array([by_stamp[int(t)] for t in stamps], dtype=np.float64).reshape(-1, 6)
+    return TwistTrack(stamps_ns=stamps, twists=twists)
+
+
+# --- TF ---------------------------------------------------------------------------------------
+
+
+class _TfTree:
+    """Every TF edge parent -> child: static edges as one pose, dynamic edges as a PoseTrack."""
+
+    def __init__(self, source: _Source, topics: Iterable[str]) -> None:
+        samples: dict[tuple[str, str], list[tuple[int, list[float], list[float]]]] = {}
+        self.static: set[tuple[str, str]] = set()
+        for topic in topics:
+            if topic not in source.topics:
+                continue
+            msgtype = source.topics[topic][0]
+            if msgtype not in TF_TYPES:
+                raise RecordingError(f"{source.path}: {topic}: expected a TF message type, got {msgtype}")
+            is_static = topic.endswith("_static")
+            for _, _, raw in source.messages([topic]):
+                for tf in source.decode(topic, raw).transforms:
+                    edge = (_frame(tf.header.frame_id), _frame(tf.child_frame_id))
+                    tr, rot = tf.transform.translation, tf.transform.rotation
+                    samples.setdefault(edge, []).append(
+                        (_stamp_ns(tf.header.stamp), [tr.x, tr.y, tr.z], [rot.x, rot.y, rot.z, rot.w])
+                    )
+                    if is_static:
+                        self.static.add(edge)
+        self.edges = {
+            edge: _track(s, f"{source.path}: TF {edge[0]} -> {edge[1]}") for edge, s in samples.items()
+        }
+        self.frames = sorted({f for edge in self.edges for f in edge})
+
+    def path(self, start: str, goal: str) -> list[tuple[str, str, bool]] | None:
+        """Edges (parent, child, forward) from ``start`` to ``goal``, or None when not connected."""
+        neighbours: dict[str, list[tuple[str, tuple[str, str, bool]]]] = {}
+        for parent, child in self.edges:
+            neighbours.setdefault(parent, []).append((child, (parent, child, True)))
+            neighbours.setdefault(child, []).append((parent, (parent, child, False)))
+        previous: dict[str, tuple[str, tuple[str, str, bool]] | None] = {start: None}
+        queue = [start]
+        while queue:
+            node = queue.pop(0)
+            if node == goal:
+                steps = []
+                while previous[node] is not None:
+                    prev = previous[node]
+                    assert prev is not None
+                    steps.append(prev[1])
+                    node = prev[0]
+                return steps[::-1]
+            for nxt, step in neighbours.get(node, []):
+                if nxt not in previous:
+                    previous[nxt] = (node, step)
+                    queue.append(nxt)
+        return None
+
+    def lookup(self, parent: str, child: str, where: str) -> PoseTrack:
+        """``parent_from_child`` at the stamps of the dynamic edges between them (statics composed)."""
+        steps = self.path(parent, child)
+        if steps is None:
+            raise RecordingError(
+                f"{where}: no TF chain from {parent!r} to {child!r}; "
+                f"frames present: {', '.join(self.frames) or '(none)'}"
+            )
+        if len(steps) == 1 and steps[0][2]:
+            return self.edges[(steps[0][0], steps[0][1])]  # the recorded samples, unchanged
+        dynamic = [s for s in steps if (s[0], s[1]) not in self.static and len(self.edges[(s[0], s[1])]) > 1]
+        if dynamic:
+            first = [self.edges[(s[0], s[1])] for s in dynamic]
+            lo = max(int(t.stamps_ns[0]) for t in first)
+            hi = min(int(t.stamps_ns[-1]) for t in first)
+            stamps = np.unique(np.concatenate([t.stamps_ns for t in first]))
+            stamps = stamps[(stamps >= lo) & (stamps <= hi)]
+        else:
+            stamps = np.array(
+                [max(int(self.edges[(s[0], s[1])].stamps_ns[-1]) for s in steps)], dtype=np.int64
+            )
+        total = np.repeat(np.eye(4)[None], len(stamps), axis=0)
+        for p, c, forward in steps:
+            track = self.edges[(p, c)]
+            if (p, c) in self.static or len(track) == 1:
+                mats = np.repeat(track.matrices()[-1:], len(stamps), axis=0)
+            else:
+                mats, _ = track.interpolate(stamps)
+            total = total @ (mats if forward else np.linalg.inv(mats))
+        quat = Rotation.from_matrix(total[:, :3, :3]).as_quat()
+        return PoseTrack(stamps_ns=stamps.astype(np.int64), positions=total[:, :3, 3].copy(), quats_xyzw=quat)
+
+
+def _frame(name: str) -> str:
+    return str(name).lstrip("/")
+
+
+# --- the reader --------------------------------------------------------------------------------
+
+
+def _index(source: _Source, topic: str, stamps: Literal["header", "log"]) -> tuple[NDArray[np.int64], ...]:
+    """(stamps, log times, ordinals) of every message on an image topic, in log-time order."""
+    log: list[int] = []
+    header: list[int] = []
+    for _, log_ns, raw in source.messages([topic]):
+        log.append(log_ns)
+        header.append(_header_stamp_raw(raw, source.cdr) if stamps == "header" else log_ns)
+    log_arr = np.asarray(log, dtype=np.int64)
+    ordinal = np.zeros(len(log_arr), dtype=np.int64)
+    if len(log_arr) > 1:
+        same = np.concatenate([[False], log_arr[1:] == log_arr[:-1]])
+        for i in np.flatnonzero(same):
+            ordinal[i] = ordinal[i - 1] + 1
+    return np.asarray(header, dtype=np.int64), log_arr, ordinal
+
+
+def _intrinsics(source: _Source, config: RecordingConfig, width: int, height: int) -> CameraIntrinsics:
+    topic = _pick(source, config.camera_info_topics)
+    if topic is None:
+        if config.intrinsics_preset is not None:
+            return PRESETS[config.intrinsics_preset]
+        raise RecordingError(
+            f"{source.path}: no camera_info topic: expected one of {', '.join(config.camera_info_topics)} "
+            f"(or set intrinsics_preset); the recording has {_topic_list(source)}"
+        )
+    for _, _, raw in source.messages([topic]):
+        msg = source.decode(topic, raw)
+        k = np.asarray(getattr(msg, "k", None) if hasattr(msg, "k") else msg.K, dtype=np.float64).reshape(-1)
+        d = np.asarray(getattr(msg, "d", None) if hasattr(msg, "d") else msg.D, dtype=np.float64).reshape(-1)
+        if len(k) != 9 or k[0] <= 0 or k[4] <= 0:
+            raise RecordingError(f"{source.path}: {topic}: expected a camera matrix K with fx, fy > 0")
+        dist = [*d[:5].tolist(), *([0.0] * max(0, 5 - len(d)))]
+        w, h = int(msg.width) or width, int(msg.height) or height
+        return CameraIntrinsics(
+            fx=float(k[0]),
+            fy=float(k[4]),
+            cx=float(k[2]),
+            cy=float(k[5]),
+            width=w,
+            height=h,
+            distortion=(dist[0], dist[1], dist[2], dist[3], dist[4]),
+        )
+    raise RecordingError(f"{source.path}: {topic}: no camera_info message")
+
+
+def _stream(topic: str, msgtype: str, stamps: NDArray[np.int64]) -> dict[str, Any]:
+    n = len(stamps)
+    duration = float(stamps[-1] - stamps[0]) * 1e-9 if n > 1 else 0.0
+    return {
+        "source": f"{topic} ({msgtype})",
+        "count": n,
+        "start_s": float(stamps[0]) * 1e-9 if n else None,
+        "duration_s": duration,
+        "rate_hz": (n - 1) / duration if duration > 0 else None,
+    }
+
+
+def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Sequence:
+    """Open a bag or MCAP file (``kind``: rosbag1, rosbag2, mcap) as a lazily loaded Sequence."""
+    config = config or RecordingConfig()
+    path = Path(path)
+    source = _open_source(path, kind)
+    rgb_topic = _require(source, config.rgb_topics, "colour image")
+    rgb_type = source.topics[rgb_topic][0]
+    if rgb_type not in (IMAGE, COMPRESSED):
+        raise RecordingError(f"{path}: {rgb_topic}: expected {IMAGE} or {COMPRESSED}, got {rgb_type}")
+    rgb_stamps, rgb_log, rgb_ord = _index(source, rgb_topic, config.stamps)
+    if len(rgb_stamps) == 0:
+        raise RecordingError(f"{path}: {rgb_topic}: no messages")
+    check_increasing(rgb_stamps, f"{path}: {rgb_topic}")
+    metadata: dict[str, Any] = {
+        "format": source.kind,
+        "topics": {t: {"type": ty, "count": n} for t, (ty, n) in sorted(source.topics.items())},
+        "streams": {"rgb": _stream(rgb_topic, rgb_type, rgb_stamps)},
+    }
+    depth_topic = _pick(source, config.depth_topics)
+    stamps = rgb_stamps
+    keep = np.arange(len(rgb_stamps))
+    depth_sel: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None
+    depth_type = ""
+    unmatched = 0
+    if depth_topic is not None:
+        depth_type = source.topics[depth_topic][0]
+        if depth_type not in (IMAGE, COMPRESSED):
+            raise RecordingError(f"{path}: {depth_topic}: expected {IMAGE} or {COMPRESSED}, got {depth_type}")
+        d_stamps, d_log, d_ord = _index(source, depth_topic, config.stamps)
+        check_increasing(d_stamps, f"{path}: {depth_topic}")
+        metadata["streams"]["depth"] = _stream(depth_topic, depth_type, d_stamps)
+        ia, ib, missing = associate(rgb_stamps, d_stamps, config.tolerance_ns)
+        dt = np.abs(rgb_stamps[ia] - d_stamps[ib]).astype(float) * 1e-6
+        metadata["association"] = {
+            "tolerance_s": config.tolerance_s,
+            "matched": len(ia),
+            "unmatched_rgb": len(missing),
+            "unused_depth": len(d_stamps) - len(ib),
+            "mean_dt_ms": float(dt.mean()) if len(dt) else None,
+            "max_dt_ms": float(dt.max()) if len(dt) else None,
+        }
+        if len(ia) == 0:
+            raise RecordingError(
+                f"{path}: {depth_topic}: no depth image within {config.tolerance_s} s of any colour image"
+            )
+        unmatched = len(missing)
+        keep = ia
+        stamps = rgb_stamps[ia]
+        depth_sel = (d_log[ib], d_ord[ib])
+    sel_log, sel_ord = rgb_log[keep], rgb_ord[keep]
+
+    def load(i: int) -> Frame:
+        raw = source.read_at(rgb_topic, int(sel_log[i]), int(sel_ord[i]))
+        rgb = decode_rgb(source.decode(rgb_topic, raw), rgb_type, rgb_topic)
+        depth = None
+        if depth_sel is not None:
+            assert depth_topic is not None
+            raw_d = source.read_at(depth_topic, int(depth_sel[0][i]), int(depth_sel[1][i]))
+            depth = decode_depth(source.decode(depth_topic, raw_d), depth_type, depth_topic)
+            if depth.shape != rgb.shape[:2]:
+                raise RecordingError(
+                    f"{path}: {depth_topic}: depth image is {depth.shape[1]}x{depth.shape[0]}, "
+                    f"expected the colour image size {rgb.shape[1]}x{rgb.shape[0]} ({rgb_topic})"
+                )
+        return Frame(stamp_ns=int(stamps[i]), rgb=rgb, depth_m=depth)
+
+    first = load(0)
+    h, w = first.rgb.shape[:2]
+    intrinsics = _intrinsics(source, config, w, h)
+    if (intrinsics.width, intrinsics.height) != (w, h):
+        raise RecordingError(
+            f"{path}: {rgb_topic}: image is {w}x{h}, "
+            f"expected {intrinsics.width}x{intrinsics.height} (camera_info)"
+        )
+    camera_poses, object_poses = _ground_truth(source, config)
+    for name, track in (("camera_poses", camera_poses), ("object_poses", object_poses)):
+        if track is not None:
+            metadata["streams"][name] = _stream(name, "poses", track.stamps_ns)
+    camera_twist = vd_true = None
+    if config.camera_twist_topic in source.topics:
+        camera_twist = _read_twist_topic(source, config.camera_twist_topic)
+        metadata["streams"]["camera_twist"] = _stream(
+            config.camera_twist_topic, "twist", camera_twist.stamps_ns
+        )
+    if config.vd_true_topic in source.topics:
+        vd_true = _read_twist_topic(source, config.vd_true_topic)
+        metadata["streams"]["vd_true"] = _stream(config.vd_true_topic, "twist", vd_true.stamps_ns)
+    homographies = None
+    if config.homography_topic in source.topics:
+        homographies = _read_homographies(source, config.homography_topic, stamps, config.tolerance_ns)
+    return Sequence(
+        name=path.stem if path.is_file() else path.name,
+        intrinsics=intrinsics,
+        stamps_ns=stamps,
+        load_frame=load,
+        camera_poses=camera_poses,
+        object_poses=object_poses,
+        camera_twist=camera_twist,
+        homographies=homographies,
+        vd_true=vd_true,
+        source=path,
+        unmatched_frames=unmatched,
+        has_depth=depth_sel is not None,
+        metadata=metadata,
+    )
+
+
+def _read_homographies(
+    source: _Source, topic: str, stamps: NDArray[np.int64], tolerance_ns: int
+) -> FloatArray:
+    if source.topics[topic][0] != HOMOGRAPHY_TYPE:
+        raise RecordingError(
+            f"{source.path}: {topic}: expected {HOMOGRAPHY_TYPE}, got {source.topics[topic][0]}"
+        )
+    h_stamps, values = [], []
+    for _, log_ns, raw in source.messages([topic]):
+        data = np.asarray(source.decode(topic, raw).data, dtype=np.float64).reshape(-1)
+        if len(data) != 9:
+            raise RecordingError(f"{source.path}: {topic}: expected 9 values h00..h22, got {len(data)}")
+        h_stamps.append(log_ns)
+        values.append(data.reshape(3, 3))
+    out = np.full((len(stamps), 3, 3), np.nan)
+    if h_stamps:
+        ia, ib, _ = associate(stamps, np.asarray(h_stamps, dtype=np.int64), tolerance_ns)
+        out[ia] = np.asarray(values)[ib]
+    return out
+
+
+def _ground_truth(source: _Source, config: RecordingConfig) -> tuple[PoseTrack | None, PoseTrack | None]:
+    tree: _TfTree | None = None
+
+    def tf() -> _TfTree:
+        nonlocal tree
+        if tree is None:
+            tree = _TfTree(source, config.tf_topics)
+        return tree
+
+    camera: PoseTrack | None = None
+    if config.camera_pose_topic is not None:
+        if config.camera_pose_topic not in source.topics:
+            raise RecordingError(
+                f"{source.path}: camera_pose_topic {config.camera_pose_topic}: not in the recording; "
+                f"it has {_topic_list(source)}"
+            )
+        camera = _read_pose_topic(source, config.camera_pose_topic)
+    elif any(t in source.topics for t in config.tf_topics):
+        world = _frame(config.world_frame)
+        for name in config.camera_frames:
+            if tf().path(world, _frame(name)) is not None:
+                camera = tf().lookup(world, _frame(name), str(source.path))
+                break
+    obj: PoseTrack | None = None
+    if config.object_pose_topic in source.topics:
+        obj = _read_pose_topic(source, config.object_pose_topic)
+    elif any(t in source.topics for t in config.tf_topics):
+        world, name = _frame(config.world_frame), _frame(config.object_frame)
+        if tf().path(world, name) is not None:
+            obj = tf().lookup(world, name, str(source.path))
+    return camera, obj
+
+
+def read_poses(path: Path, source: str | tuple[str, str], config: RecordingConfig | None = None) -> PoseTrack:
+    """Poses from a recording: ``source`` is a pose topic (PoseStamped, PoseWithCovarianceStamped,
+    Odometry, TransformStamped) or a ``(parent, child)`` frame pair looked up in TF
+    (``parent_from_child``, static transforms composed, dynamic ones interpolated). A TUM text
+    file is read with :func:`vscli.recordings.read_pose_file`."""
+    from vscli.recordings.io import detect_format
+
+    config = config or RecordingConfig()
+    kind, inner = detect_format(Path(path))
+    if kind == "tum":
+        from vscli.recordings.tum import read_pose_file
+
+        if isinstance(source, tuple):
+            raise RecordingError(f"{path}: a TUM folder has no TF; give a file name such as groundtruth.txt")
+        return read_pose_file(inner / source)
+    src = _open_source(inner, kind)
+    try:
+        if isinstance(source, tuple):
+            return _TfTree(src, config.tf_topics).lookup(_frame(source[0]), _frame(source[1]), str(inner))
+        if source not in src.topics:
+            raise RecordingError(
+                f"{inner}: pose topic {source}: not in the recording; it has {_topic_list(src)}"
+            )
+        return _read_pose_topic(src, source)
+    finally:
+        src.close()
+
+
+# --- writing -----------------------------------------------------------------------------------
+
+
+class _Writer(Protocol):
+    ros1: bool
+
+    def add(self, topic: str, msgtype: str) -> Any: ...
+
+    def make(self, msgtype: str, **fields: Any) -> Any: ...
+
+    def u8(self, data: NDArray[Any]) -> Any: ...
+
+    def f64(self, data: Iterable[float]) -> Any: ...
+
+    def write(self, handle: Any, log_ns: int, msg: Any, msgtype: str) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class _RosbagsWriter:
+    def __init__(self, path: Path, fmt: str, storage: str) -> None:
+        from rosbags.typesys import Stores, get_typestore
+
+        self.ros1 = fmt == "rosbag1"
+        self.ts = get_typestore(Stores.ROS1_NOETIC if self.ros1 else Stores.ROS2_HUMBLE)
+        if self.ros1:
+            from rosbags.typesys import get_types_from_msg
+
+            # the Noetic store lacks tf2_msgs; its definition is this one line
+            self.ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", TF_TYPES[0]))
+            from rosbags.rosbag1 import Writer as Writer1
+
+            self.writer: Any = Writer1(path)
+        else:
+            from rosbags.rosbag2 import StoragePlugin
+            from rosbags.rosbag2 import Writer as Writer2
+
+            plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+            self.writer = Writer2(path, version=9, storage_plugin=plugin)
+        self.writer.open()
+
+    def add(self, topic: str, msgtype: str) -> Any:
+        return self.writer.add_connection(topic, msgtype, typestore=self.ts)
+
+    def make(self, msgtype: str, **fields: Any) -> Any:
+        return self.ts.types[msgtype](**fields)
+
+    def u8(self, data: NDArray[Any]) -> Any:
+        return np.ascontiguousarray(data).view(np.uint8).reshape(-1)
+
+    def f64(self, data: Iterable[float]) -> Any:
+        return np.asarray(list(data), dtype=np.float64)
+
+    def write(self, handle: Any, log_ns: int, msg: Any, msgtype: str) -> None:
+        raw = self.ts.serialize_ros1(msg, msgtype) if self.ros1 else self.ts.serialize_cdr(msg, msgtype)
+        self.writer.write(handle, log_ns, raw)
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+class _McapWriter:
+    def __init__(self, path: Path) -> None:
+        from mcap_ros2.writer import Writer
+        from rosbags.typesys import Stores, get_typestore
+
+        self.ros1 = False
+        self.ts = get_typestore(Stores.ROS2_HUMBLE)
+        self.file = open(path, "wb")  # noqa: SIM115 - closed in close()
+        self.writer = Writer(self.file)
+        self.schemas: dict[str, Any] = {}
+
+    def add(self, topic: str, msgtype: str) -> Any:
+        if msgtype not in self.schemas:
+            text = self.ts.generate_msgdef(msgtype, ros_version=2)[0]
+            self.schemas[msgtype] = self.writer.register_msgdef(msgtype, text)
+        return (topic, self.schemas[msgtype])
+
+    def make(self, msgtype: str, **fields: Any) -> Any:
+        return fields
+
+    def u8(self, data: NDArray[Any]) -> Any:
+        return np.ascontiguousarray(data).tobytes()
+
+    def f64(self, data: Iterable[float]) -> Any:
+        return [float(x) for x in data]
+
+    def write(self, handle: Any, log_ns: int, msg: Any, msgtype: str) -> None:
+        topic, schema = handle
+        self.writer.write_message(topic, schema, msg, log_time=log_ns, publish_time=log_ns)
+
+    def close(self) -> None:
+        self.writer.finish()
+        self.file.close()
+
+
+def _header(w: _Writer, stamp_ns: int, frame_id: str) -> Any:
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    stamp = w.make("builtin_interfaces/msg/Time", sec=sec, nanosec=nsec)
+    if w.ros1:
+        return w.make("std_msgs/msg/Header", seq=0, stamp=stamp, frame_id=frame_id)
+    return w.make("std_msgs/msg/Header", stamp=stamp, frame_id=frame_id)
+
+
+def _image(w: _Writer, stamp_ns: int, frame_id: str, arr: NDArray[Any], encoding: str) -> Any:
+    h, width = arr.shape[:2]
+    step = (
+        int(arr.strides[0])
+        if arr.flags.c_contiguous
+        else width * arr.itemsize * (arr.shape[2] if arr.ndim == 3 else 1)
+    )
+    return w.make(
+        IMAGE,
+        header=_header(w, stamp_ns, frame_id),
+        height=h,
+        width=width,
+        encoding=encoding,
+        is_bigendian=0,
+        step=step,
+        data=w.u8(arr),
+    )
+
+
+def _camera_info(w: _Writer, stamp_ns: int, frame_id: str, intr: CameraIntrinsics) -> Any:
+    k = [intr.fx, 0.0, intr.cx, 0.0, intr.fy, intr.cy, 0.0, 0.0, 1.0]
+    r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    p = [intr.fx, 0.0, intr.cx, 0.0, 0.0, intr.fy, intr.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+    roi = w.make(
+        "sensor_msgs/msg/RegionOfInterest", x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+    )
+    names = ("D", "K", "R", "P") if w.ros1 else ("d", "k", "r", "p")
+    arrays = dict(zip(names, (w.f64(intr.distortion), w.f64(k), w.f64(r), w.f64(p)), strict=True))
+    return w.make(
+        CAMERA_INFO,
+        header=_header(w, stamp_ns, frame_id),
+        height=intr.height,
+        width=intr.width,
+        distortion_model="plumb_bob",
+        binning_x=0,
+        binning_y=0,
+        roi=roi,
+        **arrays,
+    )
+
+
+def _vec3(w: _Writer, v: Iterable[float]) -> Any:
+    x, y, z = (float(c) for c in v)
+    return w.make("geometry_msgs/msg/Vector3", x=x, y=y, z=z)
+
+
+def _quat(w: _Writer, q: Iterable[float]) -> Any:
+    x, y, z, qw = (float(c) for c in q)
+    return w.make("geometry_msgs/msg/Quaternion", x=x, y=y, z=z, w=qw)
+
+
+def _pose_stamped(w: _Writer, stamp_ns: int, frame_id: str, p: FloatArray, q: FloatArray) -> Any:
+    x, y, z = (float(c) for c in p)
+    pose = w.make(
+        "geometry_msgs/msg/Pose",
+        position=w.make("geometry_msgs/msg/Point", x=x, y=y, z=z),
+        orientation=_quat(w, q),
+    )
+    return w.make("geometry_msgs/msg/PoseStamped", header=_header(w, stamp_ns, frame_id), pose=pose)
+
+
+def _tf(w: _Writer, stamp_ns: int, parent: str, child: str, p: FloatArray, q: FloatArray) -> Any:
+    transform = w.make("geometry_msgs/msg/Transform", translation=_vec3(w, p), rotation=_quat(w, q))
+    stamped = w.make(
+        "geometry_msgs/msg/TransformStamped",
+        header=_header(w, stamp_ns, parent),
+        child_frame_id=child,
+        transform=transform,
+    )
+    return w.make("tf2_msgs/msg/TFMessage", transforms=[stamped])
+
+
+def _twist(w: _Writer, stamp_ns: int, frame_id: str, v: FloatArray) -> Any:
+    twist = w.make("geometry_msgs/msg/Twist", linear=_vec3(w, v[:3]), angular=_vec3(w, v[3:]))
+    return w.make("geometry_msgs/msg/TwistStamped", header=_header(w, stamp_ns, frame_id), twist=twist)
+
+
+def _homography(w: _Writer, h: FloatArray) -> Any:
+    dims = [
+        w.make("std_msgs/msg/MultiArrayDimension", label="row", size=3, stride=9),
+        w.make("std_msgs/msg/MultiArrayDimension", label="col", size=3, stride=3),
+    ]
+    layout = w.make("std_msgs/msg/MultiArrayLayout", dim=dims, data_offset=0)
+    return w.make(HOMOGRAPHY_TYPE, layout=layout, data=w.f64(np.asarray(h, dtype=np.float64).reshape(-1)))
+
+
+def write_bag(
+    seq: Sequence,
+    path: Path,
+    fmt: str,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+    storage: str = "sqlite3",
+) -> None:
+    """Write ``seq`` as a bag at ``path`` (``fmt``: mcap, rosbag2, rosbag1), topics named by the
+    first entries of :class:`RecordingConfig`'s defaults; log time = header stamp everywhere.
+
+    Colour rgb8, depth 32FC1 metres (NaN = none), camera_info per frame, camera poses on ``/tf``
+    (world -> camera frame), object poses PoseStamped, twists TwistStamped, homographies
+    Float64MultiArray (9 values, row-major, stamped by log time).
+    """
+    cfg = RecordingConfig()
+    cam_frame, world = cfg.camera_frames[0], cfg.world_frame
+    writer: _Writer = _McapWriter(path) if fmt == "mcap" else _RosbagsWriter(path, fmt, storage)
+    try:
+        h_rgb = writer.add(cfg.rgb_topics[0], IMAGE)
+        h_depth = writer.add(cfg.depth_topics[0], IMAGE) if seq.has_depth else None
+        h_info = writer.add(cfg.camera_info_topics[0], CAMERA_INFO)
+        events: list[tuple[int, int, int]] = [(int(t), 0, i) for i, t in enumerate(seq.stamps_ns)]
+        tracks: dict[int, Any] = {}
+        if seq.camera_poses is not None:
+            tracks[1] = (writer.add(cfg.tf_topics[0], "tf2_msgs/msg/TFMessage"), seq.camera_poses)
+        if seq.object_poses is not None:
+            tracks[2] = (writer.add(cfg.object_pose_topic, "geometry_msgs/msg/PoseStamped"), seq.object_poses)
+        if seq.camera_twist is not None:
+            tracks[3] = (
+                writer.add(cfg.camera_twist_topic, "geometry_msgs/msg/TwistStamped"),
+                seq.camera_twist,
+            )
+        if seq.vd_true is not None:
+            tracks[4] = (writer.add(cfg.vd_true_topic, "geometry_msgs/msg/TwistStamped"), seq.vd_true)
+        if seq.homographies is not None:
+            tracks[5] = (writer.add(cfg.homography_topic, HOMOGRAPHY_TYPE), seq.homographies)
+        for kind, (_, track) in tracks.items():
+            if kind == 5:
+                events.extend((int(seq.stamps_ns[i]), 5, i) for i in range(len(seq)))
+            else:
+                events.extend((int(t), kind, i) for i, t in enumerate(track.stamps_ns))
+        events.sort()
+        n, done = len(seq), 0
+        for stamp, kind, i in events:
+            if kind == 0:
+                frame = seq.frame(i)
+                writer.write(
+                    h_info, stamp, _camera_info(writer, stamp, cam_frame, seq.intrinsics), CAMERA_INFO
+                )
+                writer.write(
+                    h_rgb,
+                    stamp,
+                    _image(writer, stamp, cam_frame, np.ascontiguousarray(frame.rgb), "rgb8"),
+                    IMAGE,
+                )
+                if h_depth is not None:
+                    if frame.depth_m is None:
+                        raise RecordingError(f"{seq.name}: frame {i}: expected a depth image (has_depth)")
+                    depth = np.ascontiguousarray(frame.depth_m, dtype=np.float32)
+                    writer.write(h_depth, stamp, _image(writer, stamp, cam_frame, depth, "32FC1"), IMAGE)
+                done += 1
+                if progress is not None:
+                    progress(done, n)
+                continue
+            handle, track = tracks[kind]
+            if kind == 1:
+                msg = _tf(writer, stamp, world, cam_frame, track.positions[i], track.quats_xyzw[i])
+                writer.write(handle, stamp, msg, "tf2_msgs/msg/TFMessage")
+            elif kind == 2:
+                msg = _pose_stamped(writer, stamp, world, track.positions[i], track.quats_xyzw[i])
+                writer.write(handle, stamp, msg, "geometry_msgs/msg/PoseStamped")
+            elif kind in (3, 4):
+                writer.write(
+                    handle,
+                    stamp,
+                    _twist(writer, stamp, cam_frame, track.twists[i]),
+                    "geometry_msgs/msg/TwistStamped",
+                )
+            elif np.all(np.isfinite(track[i])):
+                writer.write(handle, stamp, _homography(writer, track[i]), HOMOGRAPHY_TYPE)
+    finally:
+        writer.close()
