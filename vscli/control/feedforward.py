@@ -11,6 +11,7 @@ from vscli.model.sampled_data import (
     check_points,
     check_twist,
     dp3_domega,
+    interaction_matrix,
     interaction_pinv_apply,
     p3,
 )
@@ -42,8 +43,7 @@ def feedforward(s: ArrayLike, delta_s_star: ArrayLike, T: float, x0: ArrayLike |
     start = interaction_pinv_apply(pts, ds) / T if x0 is None else check_twist(x0, "x0")
     target = ds.reshape(-1)
     n = pts.shape[0]
-    # ∂(L_i v)/∂ω_j = s_i × e_j = S(s_i) e_j
-    ds_dw = np.stack([np.cross(pts, e) for e in np.eye(3)], axis=-1)  # (n, 3, 3)
+    ds_dw = interaction_matrix(pts).reshape(n, 3, 6)[:, :, 3:]  # ∂(L_i v)/∂ω = S(s_i)
 
     def residual(v: FloatArray) -> FloatArray:
         out: FloatArray = (apply_interaction(pts, v) @ p3(v[3:], T).T).reshape(-1) - target

@@ -93,7 +93,17 @@ def apply_interaction(s: ArrayLike, twist: ArrayLike) -> FloatArray:
     """``L(s) v`` as (n, 3) without building L: ``-v + s_i × ω`` per point (m/s)."""
     pts = check_points(s)
     tw = check_twist(twist)
-    return np.cross(pts, tw[3:]) - tw[:3]
+    return _cross(pts, tw[3:]) - tw[:3]
+
+
+def _cross(pts: FloatArray, w: FloatArray) -> FloatArray:
+    """Row-wise ``pts_i × w`` (n, 3); np.cross costs ~20 us per call on small arrays."""
+    out = np.empty_like(pts)
+    x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
+    out[:, 0] = y * w[2] - z * w[1]
+    out[:, 1] = z * w[0] - x * w[2]
+    out[:, 2] = x * w[1] - y * w[0]
+    return out
 
 
 def interaction_pinv_apply(s: ArrayLike, e: ArrayLike) -> FloatArray:
@@ -106,32 +116,36 @@ def interaction_pinv_apply(s: ArrayLike, e: ArrayLike) -> FloatArray:
     return np.asarray(sol, dtype=float)
 
 
-def _even_series(x: float, offset: int) -> float:
-    """Σ_k (-1)^k x^{2k} / (2k + offset)!  (the Taylor series of the functions below)."""
-    x2 = x * x
-    total = 0.0
-    term = 1.0 / math.factorial(offset)
-    for k in range(_SERIES_TERMS):
-        total += term
-        term *= -x2 / ((2 * k + offset + 1) * (2 * k + offset + 2))
-    return total
+def _series_coefficients(offset: int) -> tuple[float, ...]:
+    """Coefficients in x² of Σ_k (-1)^k x^{2k} / (2k + offset)!, lowest order first."""
+    return tuple((-1) ** k / math.factorial(2 * k + offset) for k in range(_SERIES_TERMS))
 
 
-def _even_series_dx_over_x(x: float, offset: int) -> float:
-    """(d/dx Σ_k (-1)^k x^{2k}/(2k+offset)!) / x = Σ_{k>=1} (-1)^k 2k x^{2k-2}/(2k+offset)!."""
-    x2 = x * x
+def _derivative_coefficients(offset: int) -> tuple[float, ...]:
+    """Coefficients in x² of (d/dx Σ_k (-1)^k x^{2k}/(2k+offset)!) / x, lowest order first:
+    Σ_{k>=1} (-1)^k 2k x^{2k-2} / (2k+offset)!."""
+    return tuple((-1) ** k * 2 * k / math.factorial(2 * k + offset) for k in range(1, _SERIES_TERMS + 1))
+
+
+_SINC = _series_coefficients(1)  # sin(x)/x
+_F = _series_coefficients(2)  # (1 - cos x)/x²
+_G = _series_coefficients(3)  # (x - sin x)/x³
+_DF = _derivative_coefficients(2)  # f'(x)/x
+_DG = _derivative_coefficients(3)  # g'(x)/x
+
+
+def _horner(coefficients: tuple[float, ...], x2: float) -> float:
     total = 0.0
-    power = 1.0
-    for k in range(1, _SERIES_TERMS + 1):
-        total += (-1) ** k * 2 * k * power / math.factorial(2 * k + offset)
-        power *= x2
+    for c in reversed(coefficients):
+        total = total * x2 + c
     return total
 
 
 def _coefficients(x: float) -> tuple[float, float, float]:
     """sin(x)/x, f(x) = (1 - cos x)/x², g(x) = (x - sin x)/x³."""
     if x < _SERIES_BELOW:
-        return _even_series(x, 1), _even_series(x, 2), _even_series(x, 3)
+        x2 = x * x
+        return _horner(_SINC, x2), _horner(_F, x2), _horner(_G, x2)
     sx, cx = math.sin(x), math.cos(x)
     return sx / x, (1.0 - cx) / x**2, (x - sx) / x**3
 
@@ -139,7 +153,7 @@ def _coefficients(x: float) -> tuple[float, float, float]:
 def _coefficient_derivatives(x: float) -> tuple[float, float]:
     """f'(x)/x and g'(x)/x for f, g of :func:`_coefficients`."""
     if x < _SERIES_BELOW:
-        return _even_series_dx_over_x(x, 2), _even_series_dx_over_x(x, 3)
+        return _horner(_DF, x * x), _horner(_DG, x * x)
     sx, cx = math.sin(x), math.cos(x)
     df = (x * sx - 2.0 * (1.0 - cx)) / x**4
     dg = (1.0 - cx) / x**4 - 3.0 * (x - sx) / x**5
@@ -157,7 +171,11 @@ def p3(omega: ArrayLike, T: float) -> FloatArray:
     x = float(np.linalg.norm(w)) * T
     _, f, g = _coefficients(x)
     sw = skew(w)
-    return T * np.eye(3) - (T * T * f) * sw + (T**3 * g) * (sw @ sw)
+    b = T**3 * g
+    # S(ω)² = ωωᵀ - |ω|² I
+    out = np.outer(w * b, w) - (T * T * f) * sw
+    out.flat[::4] += T - b * float(w @ w)
+    return out
 
 
 def dp3_domega(omega: ArrayLike, T: float) -> FloatArray:
@@ -192,7 +210,10 @@ def exp_neg_skew(omega: ArrayLike, T: float) -> FloatArray:
     x = float(np.linalg.norm(w)) * T
     sinc, f, _ = _coefficients(x)
     sw = skew(w)
-    return np.eye(3) - (T * sinc) * sw + (T * T * f) * (sw @ sw)
+    b = T * T * f
+    out = np.outer(w * b, w) - (T * sinc) * sw
+    out.flat[::4] += 1.0 - b * float(w @ w)
+    return out
 
 
 def step(s: ArrayLike, twist: ArrayLike, T: float) -> FloatArray:
@@ -203,7 +224,7 @@ def step(s: ArrayLike, twist: ArrayLike, T: float) -> FloatArray:
     """
     pts = check_points(s)
     tw = check_twist(twist)
-    return pts + apply_interaction(pts, tw) @ p3(tw[3:], T).T
+    return pts + (_cross(pts, tw[3:]) - tw[:3]) @ p3(tw[3:], T).T
 
 
 def step_euler(s: ArrayLike, twist: ArrayLike, T: float) -> FloatArray:
