@@ -23,6 +23,7 @@ from vscli.model import (
     skew_bar,
     step,
     step_euler,
+    step_jacobian_twist,
 )
 
 T = 1.0 / 30.0
@@ -202,3 +203,29 @@ def test_P_norm_and_small_angle_bound(w: NDArray[np.float64]) -> None:
     block = p3(omega, T)
     assert np.linalg.norm(block.T @ block, 2) <= T * T * (1 + 1e-12)
     assert np.linalg.norm(block - T * np.eye(3), 2) <= np.linalg.norm(omega) * T * T / 2 * (1 + 1e-9) + 1e-18
+
+
+@pytest.mark.parametrize("x", [0.0, 1e-7, 0.3, 2.0])
+def test_step_jacobians_match_central_differences(x: float) -> None:
+    """∂s_{k+1}/∂twist (the ∂f/∂η, ∂f/∂ζ blocks of (22)) and ∂s_{k+1}/∂s = e^{-S̄T} vs central FD."""
+    rng = np.random.default_rng(RNG_SEED + 6 + int(1e6 * x))
+    s = rng.normal(size=(4, 3)) + np.array([0.0, 0.0, 1.0])
+    twist = np.concatenate([rng.normal(size=3) * 0.3, _unit(rng) * x / T])
+    jac = step_jacobian_twist(s, twist, T)
+    h = 1e-6
+    fd = np.stack(
+        [(step(s, twist + h * e, T) - step(s, twist - h * e, T)).reshape(-1) / (2 * h) for e in np.eye(6)], -1
+    )
+    assert np.abs(jac - fd).max() <= 1e-6 * np.abs(fd).max()
+    np.testing.assert_allclose(
+        jac[:, :3], -P_matrix(twist[3:], T, 4) @ np.kron(np.ones((4, 1)), np.eye(3)), atol=1e-15
+    )
+    fd_s = np.stack(
+        [
+            (step(s + h * d.reshape(4, 3), twist, T) - step(s - h * d.reshape(4, 3), twist, T)).reshape(-1)
+            / (2 * h)
+            for d in np.eye(12)
+        ],
+        -1,
+    )
+    np.testing.assert_allclose(fd_s, np.kron(np.eye(4), exp_neg_skew(twist[3:], T)), rtol=0, atol=1e-9)

@@ -10,10 +10,9 @@ from vscli.model.sampled_data import (
     apply_interaction,
     check_points,
     check_twist,
-    dp3_domega,
-    interaction_matrix,
     interaction_pinv_apply,
     p3,
+    step_jacobian_twist,
 )
 
 __all__ = ["feedforward", "feedforward_residual"]
@@ -43,20 +42,13 @@ def feedforward(s: ArrayLike, delta_s_star: ArrayLike, T: float, x0: ArrayLike |
     start = interaction_pinv_apply(pts, ds) / T if x0 is None else check_twist(x0, "x0")
     target = ds.reshape(-1)
     n = pts.shape[0]
-    ds_dw = interaction_matrix(pts).reshape(n, 3, 6)[:, :, 3:]  # ∂(L_i v)/∂ω = S(s_i)
 
     def residual(v: FloatArray) -> FloatArray:
         out: FloatArray = (apply_interaction(pts, v) @ p3(v[3:], T).T).reshape(-1) - target
         return out
 
     def jacobian(v: FloatArray) -> FloatArray:
-        block = p3(v[3:], T)
-        dblock = dp3_domega(v[3:], T)
-        lv = apply_interaction(pts, v)
-        jac = np.empty((n, 3, 6))
-        jac[:, :, :3] = -block
-        jac[:, :, 3:] = np.einsum("abj,nb->naj", dblock, lv) + np.einsum("ab,nbj->naj", block, ds_dw)
-        return jac.reshape(3 * n, 6)
+        return step_jacobian_twist(pts, v, T)
 
     method = "lm" if 3 * n >= 6 else "trf"
     sol = least_squares(residual, start, jac=jacobian, method=method, xtol=1e-15, ftol=1e-15, gtol=1e-15)

@@ -16,6 +16,7 @@ from vscli.model.sampled_data import (
     skew_bar,
     step,
     step_euler,
+    step_jacobian_twist,
 )
 
 __all__ = [
@@ -32,4 +33,5 @@ __all__ = [
     "skew_bar",
     "step",
     "step_euler",
+    "step_jacobian_twist",
 ]

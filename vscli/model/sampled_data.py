@@ -28,6 +28,7 @@ __all__ = [
     "skew_bar",
     "step",
     "step_euler",
+    "step_jacobian_twist",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -225,6 +226,26 @@ def step(s: ArrayLike, twist: ArrayLike, T: float) -> FloatArray:
     pts = check_points(s)
     tw = check_twist(twist)
     return pts + (_cross(pts, tw[3:]) - tw[:3]) @ p3(tw[3:], T).T
+
+
+def step_jacobian_twist(s: ArrayLike, twist: ArrayLike, T: float) -> FloatArray:
+    """∂s_{k+1}/∂twist (3n, 6) of the exact step (10) (s, and m·s per rad).
+
+    Linear part ``-P(ω)`` per point; angular part ``∂P/∂ω_j L(s) v + P(ω) S(s_i)`` (the ∂f/∂ζ
+    column block of (22) when twist = v_c + v_d). ``∂s_{k+1}/∂s_k = e^{-S̄(ω)T}`` (see
+    :func:`exp_neg_skew`).
+    """
+    pts = check_points(s)
+    tw = check_twist(twist)
+    n = pts.shape[0]
+    block = p3(tw[3:], T)
+    dblock = dp3_domega(tw[3:], T)
+    lv = _cross(pts, tw[3:]) - tw[:3]
+    jac = np.empty((n, 3, 6))
+    jac[:, :, :3] = -block
+    s_skew = interaction_matrix(pts).reshape(n, 3, 6)[:, :, 3:]
+    jac[:, :, 3:] = np.einsum("abj,nb->naj", dblock, lv) + np.einsum("ab,nbj->naj", block, s_skew)
+    return jac.reshape(3 * n, 6)
 
 
 def step_euler(s: ArrayLike, twist: ArrayLike, T: float) -> FloatArray:
