@@ -1,0 +1,287 @@
+"""The simulation config (kind ``simulate``): robot, scene, feature source, controller, EKF.
+
+``SimulationConfig()`` is the built-in default task of ``vscli simulate``: the iiwa 7 with an
+eye-in-hand D435i-class camera approaches a static planar target along the reference trajectory
+(t_f = 6 s), ideal features, the proposed controller with the EKF. SI units (m, s, rad) unless a
+suffix says otherwise (``_deg``, ``_hz``, ``_px``).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import Field, field_validator, model_validator
+
+from vscli.config.base import ConfigModel
+from vscli.estimation.config import PAPER_CHI, PAPER_GAMMA, PAPER_SIGMA, Covariance, EstimateConfig
+from vscli.scene.config import CameraConfig, DefectsConfig, ObjectMotionConfig, TargetConfig
+from vscli.tracking.config import TrackConfig
+
+__all__ = [
+    "ControllerConfig",
+    "EkfConfig",
+    "FeaturesConfig",
+    "GainConfig",
+    "ObjectConfig",
+    "PoseConfig",
+    "RobotConfig",
+    "SimulationConfig",
+    "TaskConfig",
+]
+
+Vec3 = tuple[float, float, float]
+FloatArray = NDArray[np.float64]
+
+# The camera sits 4 cm ahead of the flange, 6 cm off its axis, looking along the flange's z axis,
+# its image rows along the flange's x axis (a RealSense on a side bracket).
+DEFAULT_HAND_EYE: list[list[float]] = [
+    [0.0, 1.0, 0.0, 0.0],
+    [-1.0, 0.0, 0.0, 0.06],
+    [0.0, 0.0, 1.0, 0.04],
+    [0.0, 0.0, 0.0, 1.0],
+]
+# Elbow up, flange pointing down at a table in front of the robot.
+DEFAULT_Q0: list[float] = [0.0, 0.55, 0.0, -1.45, 0.0, 1.15, 0.0]
+
+
+class RobotConfig(ConfigModel):
+    """The robot carrying the camera and its low-level joint-velocity loop."""
+
+    kind: Literal["iiwa7", "free_camera"] = Field(
+        "iiwa7",
+        description="iiwa7: KUKA LBR iiwa 7 R800 (or robot.urdf) with joint limits and velocity lag; "
+        "free_camera: a perfect velocity generator holding the camera twist exactly over each period",
+    )
+    urdf: Path | None = Field(None, description="another robot's URDF; null = the shipped iiwa 7 R800")
+    flange_frame: str | None = Field(
+        None, description="URDF frame the camera is mounted on; null = the last frame of the URDF"
+    )
+    hand_eye: list[list[float]] = Field(
+        DEFAULT_HAND_EYE, description="flange_from_camera: 4x4 rigid transform (rows, metres)"
+    )
+    q0: list[float] = Field(DEFAULT_Q0, description="initial joint positions (rad)")
+    velocity_lag_s: float = Field(
+        0.01, ge=0, description="time constant of the first-order joint velocity tracking (s); 0 = perfect"
+    )
+    control_rate_hz: float = Field(
+        1000.0,
+        gt=0,
+        description="rate of the low-level joint velocity loop (Hz), rounded to a whole "
+        "number of steps per vision period",
+    )
+    dls_damping: float = Field(
+        0.05, ge=0, description="largest damping μ of the damped least squares (m, rad scale)"
+    )
+    dls_threshold: float = Field(
+        0.05, gt=0, description="smallest singular value of J below which the damping sets in"
+    )
+    speed_fraction: float = Field(
+        0.8, gt=0, le=1, description="fraction of each joint's speed limit the camera limits may use"
+    )
+    linear_share: float = Field(
+        0.5, gt=0, lt=1, description="share of the joint speed budget given to ‖v‖ (the rest to ‖ω‖)"
+    )
+    v_max: float = Field(
+        0.25, gt=0, description="task cap on the camera's linear speed ‖v‖ (m/s), on top of the joint limits"
+    )
+    w_max: float = Field(
+        0.8,
+        gt=0,
+        description="task cap on the camera's angular speed ‖ω‖ (rad/s), on top of joint limits",
+    )
+
+    @field_validator("hand_eye")
+    @classmethod
+    def _check_shape(cls, value: list[list[float]]) -> list[list[float]]:
+        if len(value) != 4 or any(len(row) != 4 for row in value):
+            raise ValueError("a 4x4 matrix (4 rows of 4 numbers)")
+        return value
+
+
+class PoseConfig(ConfigModel):
+    """A pose ``camera_from_object``: the object (target) frame seen from the camera."""
+
+    position_m: Vec3 = Field((0.0, 0.0, 0.4), description="target centre in the camera frame (m)")
+    rotation_deg: Vec3 = Field(
+        (0.0, 0.0, 0.0),
+        description="target rotation w.r.t. the camera as a rotation vector (deg); 0 = fronto-parallel",
+    )
+
+    def matrix(self) -> FloatArray:
+        """The pose (4, 4)."""
+        from scipy.spatial.transform import Rotation
+
+        out = np.eye(4)
+        out[:3, :3] = Rotation.from_rotvec(np.deg2rad(self.rotation_deg)).as_matrix()
+        out[:3, 3] = self.position_m
+        return out
+
+
+class TaskConfig(ConfigModel):
+    """Start and goal of the task: where the target is seen at t = 0 and where it must be seen."""
+
+    start: PoseConfig = Field(
+        default_factory=lambda: PoseConfig(position_m=(0.06, -0.04, 0.55), rotation_deg=(8.0, -6.0, 25.0)),
+        description="camera_from_object at t = 0 (places the object in the world)",
+    )
+    goal: PoseConfig = Field(
+        default_factory=lambda: PoseConfig(position_m=(0.0, 0.0, 0.35), rotation_deg=(0.0, 0.0, 0.0)),
+        description="desired camera_from_object: the target features s*_f",
+    )
+
+
+class ObjectConfig(ConfigModel):
+    """How the object moves (``world_from_object(t)``); the vscli.scene motions."""
+
+    motion: Literal["static", "conveyor", "handheld"] = Field(
+        "static",
+        description="static; conveyor (constant velocity); handheld (smooth seeded translation and "
+        "rotation, like a person moving the object)",
+    )
+    start_s: float = Field(0.0, ge=0, description="time at which the object starts moving (s)")
+    velocity_mps: Vec3 = Field(
+        (0.02, 0.0, 0.0), description="conveyor: constant velocity [x, y, z] in the world frame (m/s)"
+    )
+    amplitude_m: Vec3 = Field((0.03, 0.03, 0.02), description="handheld: peak translation per world axis (m)")
+    rotation_amplitude_deg: Vec3 = Field(
+        (5.0, 5.0, 8.0), description="handheld: peak rotation about the object axes (deg)"
+    )
+    frequency_hz: float = Field(0.4, gt=0, description="handheld: highest frequency of the seeded sinusoids")
+    n_harmonics: int = Field(3, ge=1, le=16, description="handheld: sinusoids summed per axis")
+    ramp_s: float = Field(1.0, ge=0, description="handheld: smooth fade-in after start_s (s)")
+
+    def motion_config(self) -> ObjectMotionConfig:
+        """The same motion as the scene's :class:`ObjectMotionConfig`."""
+        data = self.model_dump()
+        data["kind"] = data.pop("motion")
+        return ObjectMotionConfig(**data)
+
+
+class FeaturesConfig(ConfigModel):
+    """Where the 3D features come from."""
+
+    source: Literal["ideal", "tracker"] = Field(
+        "ideal",
+        description="ideal: exact projection of the target features (plus noise_m); tracker: the ZNCC "
+        "tracker and depth lifting on RGB-D frames rendered from the true poses",
+    )
+    noise_m: float = Field(0.0, ge=0, description="ideal: Gaussian noise std added per axis (m)")
+    tracking: TrackConfig = Field(
+        default_factory=lambda: TrackConfig.model_validate({}),
+        description="tracker: config of the tracker (kind track)",
+    )
+    defects: DefectsConfig = Field(
+        default_factory=DefectsConfig.off, description="tracker: sensor defects of the rendered frames"
+    )
+    max_lost_frames: int = Field(
+        10, ge=1, description="tracker: stop the run when this many consecutive frames are lost"
+    )
+
+
+class GainConfig(ConfigModel):
+    """Landing function (30) and α of the gain law (31)."""
+
+    beta: float = Field(0.1, gt=0, le=1, description="landing gain scale β once the RMSE is below e_L")
+    e_L: float = Field(0.005, ge=0, description="RMSE below which l = β (m)")  # noqa: N815
+    e_H: float = Field(0.05, gt=0, description="RMSE above which l = 1 (m)")  # noqa: N815
+    noise_level: float = Field(0.002, ge=0, description="RMSE below which α = 1 (m)")
+
+    @model_validator(mode="after")
+    def _check_order(self) -> GainConfig:
+        if not self.e_L < self.e_H:
+            raise ValueError("e_L < e_H")
+        return self
+
+
+class EkfConfig(ConfigModel):
+    """Covariances of the velocity EKF (19)-(22), per vision period."""
+
+    gamma: Covariance = Field(list(PAPER_GAMMA), description="Γ: v_d random walk, 6 variances (paper)")
+    sigma: Covariance = Field(PAPER_SIGMA, description="Σ: feature process noise (m²) (paper: 1e-9)")
+    chi: Covariance = Field(PAPER_CHI, description="X: feature measurement noise (m²) (paper: 1e-7)")
+    model: Literal["exact", "euler"] = Field("exact", description="process model: exact (20) or euler")
+    initial_velocity_std: tuple[float, float] = Field(
+        (0.01, 0.03), description="initial std of the v_d estimate: linear (m/s), angular (rad/s)"
+    )
+
+    def estimate_config(self, period_s: float) -> EstimateConfig:
+        """This EKF as the estimation package's :class:`EstimateConfig`."""
+        return EstimateConfig(
+            gamma=self.gamma,
+            sigma=self.sigma,
+            chi=self.chi,
+            model=self.model,
+            initial_velocity_std=self.initial_velocity_std,
+            reference_period_s=period_s,
+        )
+
+
+class ControllerConfig(ConfigModel):
+    """The visual controller (24)-(31) or the classic baseline."""
+
+    kind: Literal["proposed", "classic"] = Field(
+        "proposed",
+        description="proposed: reference over t_f, feed-forward (26), gain law (31), EKF compensation; "
+        "classic: v = -λ L^† (s - s*_f) with a constant gain, no reference",
+    )
+    use_ekf: bool = Field(True, description="add -v̂_d of the EKF to the command (24)")
+    t_f: float = Field(6.0, gt=0, description="duration of the reference trajectory (s)")
+    gain: GainConfig = Field(
+        default_factory=lambda: GainConfig.model_validate({}), description="gain law parameters"
+    )
+    classic_gain: float = Field(1.0, gt=0, description="classic: constant gain λ (1/s)")
+    ekf: EkfConfig = Field(default_factory=lambda: EkfConfig.model_validate({}), description="velocity EKF")
+
+
+class SimulationConfig(ConfigModel):
+    """A closed-loop visual tracking task on a simulated robot with an eye-in-hand RGB-D camera."""
+
+    duration_s: float = Field(10.0, gt=0, description="simulated time (s)")
+    seed: int = Field(0, ge=0, description="seed of every random choice (object motion, noise)")
+    fps: float = Field(30.0, gt=0, description="vision rate (Hz); the sampling period T = 1/fps")
+    camera: CameraConfig = Field(
+        default_factory=lambda: CameraConfig.model_validate({}), description="camera intrinsics"
+    )
+    target: TargetConfig = Field(
+        default_factory=lambda: TargetConfig.model_validate({}), description="the planar target"
+    )
+    robot: RobotConfig = Field(
+        default_factory=lambda: RobotConfig.model_validate({}), description="robot and low-level loop"
+    )
+    task: TaskConfig = Field(
+        default_factory=lambda: TaskConfig.model_validate({}), description="start and goal"
+    )
+    object: ObjectConfig = Field(
+        default_factory=lambda: ObjectConfig.model_validate({}), description="object motion"
+    )
+    features: FeaturesConfig = Field(
+        default_factory=lambda: FeaturesConfig.model_validate({}), description="feature source"
+    )
+    controller: ControllerConfig = Field(
+        default_factory=lambda: ControllerConfig.model_validate({}), description="controller"
+    )
+    hidden_oscillation_tol_m: float = Field(
+        1e-5,
+        ge=0,
+        description="a period counts as a hidden oscillation when the continuous error RMSE rises by "
+        "more than this above its running minimum inside the period (m)",
+    )
+
+    @property
+    def period_s(self) -> float:
+        """The vision sampling period T (s)."""
+        return 1.0 / self.fps
+
+    @property
+    def n_periods(self) -> int:
+        """Number of vision periods simulated."""
+        return max(1, math.floor(self.duration_s * self.fps + 1e-9))
+
+    @property
+    def substeps(self) -> int:
+        """Low-level steps per vision period, ``round(T · control_rate_hz)`` (at least 1)."""
+        return max(1, round(self.period_s * self.robot.control_rate_hz))

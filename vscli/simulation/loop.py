@@ -1,0 +1,371 @@
+"""The closed loop: features → EKF → controller → robot, one vision period at a time.
+
+Per period k (t = kT): measure the features ``s_k`` (ideal projection or the tracker on a rendered
+RGB-D frame), update the EKF with the twist commanded over the previous period, compute the command
+(24) with the limits ``v_M``, ``ω_M`` of the current configuration, and hold it over the period
+through the carrier (free camera or robot arm with its low-level loop). Between samples the true
+error is evaluated at the low-level rate to detect hidden oscillations.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from vscli.control import (
+    ClassicController,
+    ControlStep,
+    GainParams,
+    ProposedController,
+    VelocityLimits,
+)
+from vscli.estimation.ekf import VelocityEKF
+from vscli.geometry import invert_pose, se3_log
+from vscli.reference import ReferenceTrajectory
+from vscli.robot.kinematics import CameraLimits
+from vscli.simulation.config import SimulationConfig
+from vscli.simulation.plant import ArmPlant, FreeCameraPlant, Plant
+from vscli.simulation.scenario import Scenario, build_scenario, check_feasible, in_view
+
+__all__ = ["FeatureSource", "IdealFeatures", "SimulationResult", "simulate_loop"]
+
+FloatArray = NDArray[np.float64]
+TWIST = ("vx", "vy", "vz", "wx", "wy", "wz")
+Progress = Callable[[int, int], None]
+
+
+class FeatureSource(Protocol):
+    """Measures the features at one vision sample."""
+
+    def measure(
+        self,
+        k: int,
+        t: float,
+        world_from_camera: FloatArray,
+        world_from_object: FloatArray,
+        twist: FloatArray,
+    ) -> tuple[FloatArray, str]:
+        """Features (n, 3) m in the camera frame (NaN rows: not measured) and a note ('' = fine,
+        'lost' = nothing measured)."""
+        ...
+
+
+@dataclass
+class IdealFeatures:
+    """Exact projection of the target points, plus Gaussian noise ``noise_m`` (m) per axis."""
+
+    points_object: FloatArray
+    noise_m: float
+    rng: np.random.Generator
+
+    def measure(
+        self,
+        k: int,
+        t: float,
+        world_from_camera: FloatArray,
+        world_from_object: FloatArray,
+        twist: FloatArray,
+    ) -> tuple[FloatArray, str]:
+        rel = invert_pose(world_from_camera) @ world_from_object
+        s = self.points_object @ rel[:3, :3].T + rel[:3, 3]
+        if self.noise_m > 0:
+            s = s + self.rng.normal(0.0, self.noise_m, size=s.shape)
+        return s, ""
+
+
+def _log_small(rel: FloatArray) -> FloatArray:
+    """Body twist (6,) ``[v; ω]`` with ``exp(twist) = rel`` (4, 4), for rotations well below π.
+
+    Plain numpy (the per-period displacement is small); larger angles go through
+    :func:`vscli.geometry.se3_log`.
+    """
+    rot = rel[:3, :3]
+    cos = min(1.0, max(-1.0, 0.5 * (rot[0, 0] + rot[1, 1] + rot[2, 2] - 1.0)))
+    theta = math.acos(cos)
+    if theta > 3.0:
+        return se3_log(rel)
+    skew_part = np.array([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]])
+    if theta < 1e-5:
+        w = 0.5 * skew_part * (1.0 + theta * theta / 6.0)
+    else:
+        w = skew_part * (0.5 * theta / math.sin(theta))
+    wx = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    if theta < 1e-5:
+        coef = 1.0 / 12.0 + theta * theta / 720.0
+    else:
+        half = 0.5 * theta
+        coef = (1.0 - half * math.cos(half) / math.sin(half)) / (theta * theta)
+    v = rel[:3, 3] - 0.5 * (wx @ rel[:3, 3]) + coef * (wx @ (wx @ rel[:3, 3]))
+    return np.concatenate([v, w])
+
+
+def _twist_between(a_from_b0: FloatArray, a_from_b1: FloatArray, T: float) -> FloatArray:
+    """Constant body twist (6,) moving pose ``a_from_b0`` to ``a_from_b1`` (4, 4) in ``T`` s."""
+    rel = np.empty((4, 4))
+    r0t = a_from_b0[:3, :3].T
+    rel[:3, :3] = r0t @ a_from_b1[:3, :3]
+    rel[:3, 3] = r0t @ (a_from_b1[:3, 3] - a_from_b0[:3, 3])
+    rel[3] = (0.0, 0.0, 0.0, 1.0)
+    return _log_small(rel) / T
+
+
+def _reference_batch(reference: ReferenceTrajectory, times: FloatArray) -> FloatArray:
+    """s*(t) (m, n, 3) of (13) at times (m,) s, vectorised."""
+    tau = np.clip(times / reference.t_f, 0.0, 1.0)
+    sigma = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+    phi = sigma * reference.theta_f
+    a = reference.axis
+    kx = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    # Rodrigues about the fixed axis
+    rot = np.eye(3) + np.sin(phi)[:, None, None] * kx + (1.0 - np.cos(phi))[:, None, None] * (kx @ kx)
+    return np.asarray(
+        np.einsum("mij,nj->mni", rot, reference.s0) + sigma[:, None, None] * reference.p_f[None, None, :]
+    )
+
+
+@dataclass
+class SimulationResult:
+    """The table (one row per vision period, CONTRACTS.md ``timeseries.csv``) and the run's
+    bookkeeping: ``status`` ('completed' or 'stopped'), ``reason``, wall time (s)."""
+
+    table: pd.DataFrame
+    status: str
+    reason: str
+    wall_s: float
+    simulated_s: float
+    n_features: int
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _make_plant(cfg: SimulationConfig, scenario: Scenario) -> Plant:
+    caps = CameraLimits(cfg.robot.v_max, cfg.robot.w_max)
+    if scenario.robot is None:
+        return FreeCameraPlant(scenario.world_from_camera0, caps)
+    return ArmPlant(
+        scenario.robot,
+        cfg.robot.q0,
+        lag_s=cfg.robot.velocity_lag_s,
+        caps=caps,
+        speed_fraction=cfg.robot.speed_fraction,
+        linear_share=cfg.robot.linear_share,
+    )
+
+
+def _make_features(cfg: SimulationConfig, scenario: Scenario, rng: np.random.Generator) -> FeatureSource:
+    if cfg.features.source == "ideal":
+        return IdealFeatures(scenario.points_object, cfg.features.noise_m, rng)
+    from vscli.simulation.tracked import TrackedFeatures
+
+    return TrackedFeatures.create(cfg, scenario, rng)
+
+
+def simulate_loop(
+    cfg: SimulationConfig, *, progress: Progress | None = None, scenario: Scenario | None = None
+) -> SimulationResult:
+    """Run the closed loop of ``cfg`` and return its time series (see the module docstring)."""
+    scenario = build_scenario(cfg) if scenario is None else scenario
+    T = cfg.period_s
+    m = cfg.substeps
+    n = scenario.s0.shape[0]
+    rng = np.random.default_rng(cfg.seed + 1)
+    plant = _make_plant(cfg, scenario)
+    features = _make_features(cfg, scenario, rng)
+    gain_cfg = cfg.controller.gain
+    params = GainParams(gain_cfg.beta, gain_cfg.e_L, gain_cfg.e_H, gain_cfg.noise_level)
+    lim0 = plant.limits()
+    limits0 = VelocityLimits(lim0.v_max, lim0.w_max)
+
+    reference: ReferenceTrajectory | None = None
+    controller: ProposedController | ClassicController
+    if cfg.controller.kind == "proposed":
+        reference = ReferenceTrajectory.from_features(scenario.s0, scenario.s_goal, cfg.controller.t_f)
+        origin = (
+            "the joint speed limits at robot.q0" if scenario.robot is not None else "robot.v_max, robot.w_max"
+        )
+        check_feasible(reference, lim0, origin)
+        controller = ProposedController(reference, T, limits0, params, use_ekf=cfg.controller.use_ekf)
+    else:
+        controller = ClassicController(scenario.s_goal, cfg.controller.classic_gain, limits0, T)
+    s_goal = scenario.s_goal
+    ekf = VelocityEKF(n, cfg.controller.ekf.estimate_config(T))
+
+    n_periods = cfg.n_periods
+    n_joints = scenario.robot.n_joints if scenario.robot is not None else 7
+    columns = _columns(n, n_joints)
+    col = {name: i for i, name in enumerate(columns)}
+    log = np.full((n_periods, len(columns)), np.nan)
+    c_vc, c_s, c_q = col["vc_vx"], col["s1_x"], col["q1"]
+    status, reason = "completed", ""
+    vc_prev = np.zeros(6)
+    lost_run = 0
+    sub_t = np.linspace(0.0, T, m + 1)
+    static_object = cfg.object.motion == "static"
+    world_from_object0 = scenario.world_from_object0
+    pts = scenario.points_object
+    tol = cfg.hidden_oscillation_tol_m
+    sqrt_n = math.sqrt(n)
+    rows = 0
+    started = time.perf_counter()
+    for k in range(n_periods):
+        t = k * T
+        world_from_camera = plant.camera_pose()
+        world_from_object = world_from_object0 if static_object else scenario.motion.pose(t)
+        rel = _relative(world_from_camera, world_from_object)
+        s_true = pts @ rel[:3, :3].T + rel[:3, 3]
+        visible = in_view(s_true, scenario.intrinsics)
+        if not visible.all():
+            status = "stopped"
+            reason = f"target out of view at t = {t:.3f} s ({int((~visible).sum())} of {n} features)"
+            break
+        y, note = features.measure(k, t, world_from_camera, world_from_object, vc_prev)
+        est = ekf.step(None if note == "lost" else y, vc_prev, T)
+        lost_run = lost_run + 1 if note == "lost" else 0
+        if lost_run >= cfg.features.max_lost_frames:
+            status, reason = "stopped", f"tracker lost the target for {lost_run} frames at t = {t:.3f} s"
+            break
+        vd_hat = est.vd_hat if np.all(np.isfinite(est.vd_hat)) else np.zeros(6)
+        s_meas = y if np.all(np.isfinite(y)) else np.where(np.isfinite(y), y, est.s_hat)
+        if not np.all(np.isfinite(s_meas)):
+            s_meas = np.where(np.isfinite(s_meas), s_meas, s_true)  # no estimate yet: hold the truth
+        lim = plant.limits()
+        controller.limits = VelocityLimits(lim.v_max, lim.w_max)
+        step: ControlStep = controller.step(k, s_meas, vd_hat)
+        command = step.command
+        if not np.all(np.isfinite(command)):
+            status, reason = "stopped", f"non-finite command at t = {t:.3f} s"
+            break
+        motion = plant.apply(command, T, m)
+
+        # the true continuous error inside the period, at the low-level rate
+        times = t + sub_t
+        if static_object:
+            objs = world_from_object[None]
+        else:
+            objs = np.stack([world_from_object, *(scenario.motion.pose(float(tt)) for tt in times[1:])])
+        rels = _relative_batch(motion.poses, objs)
+        s_sub = np.einsum("mij,nj->mni", rels[:, :3, :3], pts) + rels[:, None, :3, 3]
+        if reference is None:
+            s_ref_sub = s_goal[None]
+        elif t > reference.t_f:
+            s_ref_sub = step.s_ref[None]
+        else:
+            s_ref_sub = _reference_batch(reference, times)
+        e_sub = np.sqrt(np.sum((s_sub - s_ref_sub) ** 2, axis=(1, 2))) / sqrt_n
+        rise = float(np.max(e_sub - np.minimum.accumulate(e_sub)))
+
+        vcam = _twist_between(world_from_camera, motion.poses[-1], T)
+        rel_twist = _twist_between(invert_pose(rel), invert_pose(rels[-1]), T)
+        gain = step.gain
+        row = log[k]
+        row[:23] = (
+            t,
+            float(np.linalg.norm(step.e)) / sqrt_n,
+            float(np.linalg.norm(s_true - step.s_ref)) / sqrt_n,
+            gain.x,
+            gain.x_star,
+            gain.x_max,
+            gain.alpha,
+            gain.landing,
+            math.nan,
+            gain.saturated,
+            gain.x_max - gain.x,
+            gain.pi,
+            gain.dV_bound,
+            rise,
+            rise > tol,
+            math.sqrt(command[0] ** 2 + command[1] ** 2 + command[2] ** 2),
+            math.sqrt(command[3] ** 2 + command[4] ** 2 + command[5] ** 2),
+            lim.v_max,
+            lim.w_max,
+            motion.joint_contact,
+            motion.speed_clipped,
+            est.n_measured,
+            est.reset,
+        )
+        row[c_vc : c_vc + 6] = command
+        row[c_vc + 6 : c_vc + 12] = vcam
+        row[c_vc + 12 : c_vc + 18] = rel_twist - command
+        row[c_vc + 18 : c_vc + 24] = vd_hat
+        row[c_s : c_s + 3 * n] = s_meas.ravel()
+        row[c_s + 3 * n : c_s + 6 * n] = step.s_ref.ravel()
+        row[c_s + 6 * n : c_s + 9 * n] = s_true.ravel()
+        if motion.q.size:
+            row[c_q : c_q + n_joints] = motion.q
+            row[c_q + n_joints : c_q + 2 * n_joints] = motion.qd
+        rows = k + 1
+        vc_prev = command
+        if progress is not None and (k % 30 == 0 or k == n_periods - 1):
+            progress(k + 1, n_periods)
+    wall = time.perf_counter() - started
+    data = log[:rows]
+    if rows > 1:
+        e2 = data[:, col["rmse"]] ** 2 * n
+        data[:-1, col["dV"]] = e2[1:] - e2[:-1]
+    table = pd.DataFrame(data, columns=columns)
+    return SimulationResult(table, status, reason, wall, rows * T, n)
+
+
+_SCALARS = (
+    "t",
+    "rmse",
+    "rmse_true",
+    "lambda_T",
+    "lambda_T_star",
+    "lambda_T_max",
+    "alpha",
+    "landing",
+    "dV",
+    "saturated",
+    "margin",
+    "pi",
+    "dV_bound",
+    "hidden_rise",
+    "hidden_osc",
+    "v_norm",
+    "w_norm",
+    "v_max",
+    "w_max",
+    "joint_contact",
+    "speed_clipped",
+    "n_measured",
+    "ekf_reset",
+)
+
+
+def _columns(n: int, n_joints: int) -> list[str]:
+    """timeseries.csv columns: CONTRACTS.md's, then the extras (``strue{i}_*`` true features)."""
+    out = list(_SCALARS)
+    for name in ("vc", "vcam", "vd_true", "vd_hat"):
+        out += [f"{name}_{c}" for c in TWIST]
+    for name in ("s", "sref", "strue"):
+        out += [f"{name}{i + 1}_{axis}" for i in range(n) for axis in "xyz"]
+    out += [f"q{j + 1}" for j in range(n_joints)]
+    out += [f"qd{j + 1}" for j in range(n_joints)]
+    return out
+
+
+def _relative(world_from_a: FloatArray, world_from_b: FloatArray) -> FloatArray:
+    """``a_from_b`` (4, 4) of two rigid poses (4, 4)."""
+    out = np.empty((4, 4))
+    rt = world_from_a[:3, :3].T
+    out[:3, :3] = rt @ world_from_b[:3, :3]
+    out[:3, 3] = rt @ (world_from_b[:3, 3] - world_from_a[:3, 3])
+    out[3] = (0.0, 0.0, 0.0, 1.0)
+    return out
+
+
+def _relative_batch(world_from_a: FloatArray, world_from_b: FloatArray) -> FloatArray:
+    """``a_from_b`` (m, 4, 4) of pose stacks (m, 4, 4) (``world_from_b`` may be (1, 4, 4))."""
+    rt = np.swapaxes(world_from_a[:, :3, :3], 1, 2)
+    out = np.zeros((world_from_a.shape[0], 4, 4))
+    out[:, :3, :3] = rt @ world_from_b[:, :3, :3]
+    out[:, :3, 3] = np.einsum("mij,mj->mi", rt, world_from_b[:, :3, 3] - world_from_a[:, :3, 3])
+    out[:, 3, 3] = 1.0
+    return out

@@ -1,0 +1,168 @@
+"""The camera carriers of the simulation: a perfect velocity generator and a robot arm.
+
+Both hold the commanded camera twist (6,) ``[v; ω]`` (m/s, rad/s, camera frame) over one vision
+period ``T`` and report the camera pose ``world_from_camera`` (4, 4) at every low-level step of the
+period, so that the error between samples can be checked (hidden oscillations).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vscli.robot.kinematics import CameraLimits, RobotModel
+
+__all__ = ["ArmPlant", "FreeCameraPlant", "PeriodMotion", "Plant", "exp_twist_batch"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class PeriodMotion:
+    """What one vision period did: ``poses`` (m+1, 4, 4) ``world_from_camera`` at the low-level
+    steps ``0, T/m, …, T`` (the first is the pose at the period's start); ``q``, ``qd`` (n,) joint
+    positions (rad) and velocities (rad/s) at the end (empty for a free camera);
+    ``joint_contact``: a joint hit a position limit; ``speed_clipped``: joint speeds were scaled
+    down to their limits during the period."""
+
+    poses: FloatArray
+    q: FloatArray
+    qd: FloatArray
+    joint_contact: bool = False
+    speed_clipped: bool = False
+
+
+class Plant(Protocol):
+    """A camera carrier driven by a camera twist held over each vision period."""
+
+    def camera_pose(self) -> FloatArray:
+        """Current ``world_from_camera`` (4, 4)."""
+        ...
+
+    def limits(self) -> CameraLimits:
+        """Camera velocity limits ``v_M``, ``ω_M`` at the current configuration."""
+        ...
+
+    def apply(self, twist: ArrayLike, T: float, substeps: int) -> PeriodMotion:
+        """Hold ``twist`` (6,) for ``T`` s, with ``substeps`` low-level steps."""
+        ...
+
+
+def exp_twist_batch(twist: ArrayLike, taus: ArrayLike) -> FloatArray:
+    """``exp(τ [v; ω]^)`` (m, 4, 4) of one constant body twist (6,) at durations ``taus`` (m,) s."""
+    tw = np.asarray(twist, dtype=float).reshape(6)
+    tau = np.asarray(taus, dtype=float).reshape(-1)
+    v, w = tw[:3], tw[3:]
+    theta_rate = float(np.linalg.norm(w))
+    wx = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    wx2 = wx @ wx
+    th = theta_rate * tau
+    small = th < 1e-4
+    # coefficients of exp and of the left Jacobian, as functions of τ (series for small angles)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.where(small, tau * (1 - th**2 / 6), np.sin(th) / np.where(small, 1, theta_rate))
+        b = np.where(small, tau**2 * (0.5 - th**2 / 24), (1 - np.cos(th)) / np.where(small, 1, theta_rate**2))
+        c = np.where(
+            small, tau**3 * (1 / 6 - th**2 / 120), (th - np.sin(th)) / np.where(small, 1, theta_rate**3)
+        )
+    out = np.zeros((len(tau), 4, 4))
+    out[:, :3, :3] = np.eye(3) + a[:, None, None] * wx + b[:, None, None] * wx2
+    # translation: V(τ) v τ with V τ = τ I + b S + c S²
+    out[:, :3, 3] = tau[:, None] * v + b[:, None] * (wx @ v) + c[:, None] * (wx2 @ v)
+    out[:, 3, 3] = 1.0
+    return out
+
+
+class FreeCameraPlant:
+    """A perfect velocity generator: ``world_from_camera ← world_from_camera · exp(T v)``, like
+    ViSP's simulated camera; its limits are the task caps only."""
+
+    def __init__(self, world_from_camera: ArrayLike, limits: CameraLimits) -> None:
+        self._pose = np.array(world_from_camera, dtype=float)
+        self._limits = limits
+
+    def camera_pose(self) -> FloatArray:
+        return self._pose.copy()
+
+    def limits(self) -> CameraLimits:
+        return self._limits
+
+    def apply(self, twist: ArrayLike, T: float, substeps: int) -> PeriodMotion:
+        taus = np.linspace(0.0, T, substeps + 1)
+        poses = self._pose @ exp_twist_batch(twist, taus)
+        poses[0] = self._pose
+        self._pose = poses[-1].copy()
+        empty = np.zeros(0)
+        return PeriodMotion(poses, empty, empty)
+
+
+class ArmPlant:
+    """A robot arm under a low-level joint-velocity loop.
+
+    Every low-level step ``dt = T / substeps``: the camera twist maps to joint velocities by damped
+    least squares at the current configuration, scaled down (whole vector, direction kept) to the
+    joint speed limits; the actual joint velocities follow with a first-order lag of time constant
+    ``lag_s`` (exact discretisation); the joints integrate and stop at their position limits.
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        q0: ArrayLike,
+        *,
+        lag_s: float,
+        caps: CameraLimits,
+        speed_fraction: float = 0.8,
+        linear_share: float = 0.5,
+        world_from_base: ArrayLike | None = None,
+    ) -> None:
+        self.robot = robot
+        self.q = robot.check_configuration(q0)
+        self.qd = np.zeros_like(self.q)
+        self.lag_s = float(lag_s)
+        self.caps = caps
+        self.speed_fraction = float(speed_fraction)
+        self.linear_share = float(linear_share)
+        self.world_from_base = np.eye(4) if world_from_base is None else np.asarray(world_from_base, float)
+
+    def camera_pose(self) -> FloatArray:
+        return np.asarray(self.world_from_base @ self.robot.base_from_camera(self.q))
+
+    def limits(self) -> CameraLimits:
+        joint = self.robot.camera_limits(
+            self.q, speed_fraction=self.speed_fraction, linear_share=self.linear_share
+        )
+        return CameraLimits(min(joint.v_max, self.caps.v_max), min(joint.w_max, self.caps.w_max))
+
+    def apply(self, twist: ArrayLike, T: float, substeps: int) -> PeriodMotion:
+        tw = np.asarray(twist, dtype=float).reshape(6)
+        dt = T / substeps
+        blend = 1.0 if self.lag_s <= 0.0 else 1.0 - np.exp(-dt / self.lag_s)
+        lower, upper, speed = self.robot.limits.lower, self.robot.limits.upper, self.robot.limits.velocity
+        poses = np.zeros((substeps + 1, 4, 4))
+        q, qd = self.q.copy(), self.qd.copy()
+        contact = clipped = False
+        robot = self.robot
+        for j in range(substeps):
+            pose, jac = robot.pose_and_jacobian(q)
+            poses[j] = pose
+            cmd = robot.dls(jac, tw)
+            ratio = float(np.max(np.abs(cmd) / speed))
+            if ratio > 1.0:
+                cmd = cmd / ratio
+                clipped = True
+            qd = qd + blend * (cmd - qd)
+            q_next = q + qd * dt
+            hit = (q_next < lower) | (q_next > upper)
+            if hit.any():
+                contact = True
+                q_next = np.clip(q_next, lower, upper)
+                qd = np.where(hit, 0.0, qd)
+            q = q_next
+        poses[substeps] = robot.base_from_camera(q)
+        poses = self.world_from_base @ poses
+        self.q, self.qd = q, qd
+        return PeriodMotion(poses, q.copy(), qd.copy(), contact, clipped)

@@ -1,0 +1,154 @@
+"""The task geometry: target, robot, start and goal, object motion, and its pre-flight checks.
+
+The world frame is the robot's base. The camera starts where the robot's forward kinematics at
+``robot.q0`` puts it (also for the free camera, so both carriers see the same scene); the object is
+placed so that the camera sees it as ``task.start`` (``camera_from_object``); the target features
+``s*_f`` are the target points seen as ``task.goal``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vscli.errors import SimulationError
+from vscli.geometry import invert_pose
+from vscli.recordings.sequence import CameraIntrinsics, Target
+from vscli.reference import ReferenceTrajectory
+from vscli.robot.kinematics import DEFAULT_URDF, CameraLimits, RobotModel
+from vscli.scene.motion import ObjectMotion, make_object_motion
+from vscli.scene.target import build_target, target_points_object
+from vscli.simulation.config import SimulationConfig
+
+__all__ = ["Scenario", "build_scenario", "in_view", "points_in_camera", "reference_peak_twist"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """Everything fixed about a task.
+
+    ``points_object`` (n, 3) m: the target feature points in the object frame;
+    ``corners_object`` (M, 3) m: the template polygon; ``world_from_camera0``,
+    ``world_from_object0`` (4, 4); ``s0``, ``s_goal`` (n, 3) m: features at the start and at the
+    goal (camera frame); ``robot``: the arm model (None for a free camera).
+    """
+
+    target: Target
+    intrinsics: CameraIntrinsics
+    points_object: FloatArray
+    corners_object: FloatArray
+    world_from_camera0: FloatArray
+    world_from_object0: FloatArray
+    motion: ObjectMotion
+    s0: FloatArray
+    s_goal: FloatArray
+    robot: RobotModel | None
+
+
+def points_in_camera(
+    world_from_camera: FloatArray, world_from_object: FloatArray, pts: FloatArray
+) -> FloatArray:
+    """Object points (n, 3) m expressed in the camera frame (n, 3) m."""
+    camera_from_object = invert_pose(world_from_camera) @ world_from_object
+    return np.asarray(pts @ camera_from_object[:3, :3].T + camera_from_object[:3, 3])
+
+
+def in_view(points: FloatArray, intrinsics: CameraIntrinsics, min_depth_m: float = 0.05) -> NDArray[np.bool_]:
+    """Which camera-frame points (n, 3) m are in front of the camera and project inside the image."""
+    z = points[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = intrinsics.fx * points[:, 0] / z + intrinsics.cx
+        v = intrinsics.fy * points[:, 1] / z + intrinsics.cy
+    return np.asarray(
+        (z > min_depth_m) & (u >= 0) & (u <= intrinsics.width - 1) & (v >= 0) & (v <= intrinsics.height - 1)
+    )
+
+
+def reference_peak_twist(reference: ReferenceTrajectory, samples: int = 61) -> tuple[float, float]:
+    """Peak ``‖v‖`` (m/s) and ``‖ω‖`` (rad/s) of the camera twist that realises the reference (13)
+    exactly, ``L(s*)^† ṡ*`` sampled over ``[0, t_f]`` (a rigid motion, so the fit is exact)."""
+    from vscli.model import interaction_matrix
+
+    v_peak = w_peak = 0.0
+    for t in np.linspace(0.0, reference.t_f, samples):
+        s = reference.at(float(t))
+        twist = np.linalg.lstsq(interaction_matrix(s), reference.velocity(float(t)).reshape(-1), rcond=None)[
+            0
+        ]
+        v_peak = max(v_peak, float(np.linalg.norm(twist[:3])))
+        w_peak = max(w_peak, float(np.linalg.norm(twist[3:])))
+    return v_peak, w_peak
+
+
+def _check_view(points: FloatArray, intrinsics: CameraIntrinsics, what: str, key: str) -> None:
+    inside = in_view(points, intrinsics)
+    if not inside.all():
+        i = int(np.flatnonzero(~inside)[0])
+        x, y, z = points[i]
+        if z <= 0.05:
+            where = f"at depth {z:.3f} m"
+        else:
+            u, v = intrinsics.fx * x / z + intrinsics.cx, intrinsics.fy * y / z + intrinsics.cy
+            where = f"at pixel ({u:.0f}, {v:.0f})"
+        raise SimulationError(
+            f"{key}: the target is out of view {what} ({i + 1}th point {where}, image "
+            f"{intrinsics.width}x{intrinsics.height}); expected the whole template in view"
+        )
+
+
+def build_scenario(cfg: SimulationConfig) -> Scenario:
+    """Build the task of ``cfg`` and check it can start: target in view at the start and at the goal,
+    a loadable robot with ``q0`` inside its limits, and limits that let the reference be followed."""
+    intrinsics = cfg.camera.intrinsics()
+    target = build_target(cfg.target)
+    pts = target_points_object(target, target.features_px)
+    corners = target_points_object(target, target.template_px)
+    robot = RobotModel(
+        cfg.robot.urdf if cfg.robot.urdf is not None else DEFAULT_URDF,
+        cfg.robot.hand_eye,
+        flange_frame=cfg.robot.flange_frame,
+        damping=cfg.robot.dls_damping,
+        damping_threshold=cfg.robot.dls_threshold,
+    )
+    q0 = robot.check_configuration(cfg.robot.q0)
+    world_from_camera0 = robot.base_from_camera(q0)
+    start = cfg.task.start.matrix()
+    goal = cfg.task.goal.matrix()
+    world_from_object0 = world_from_camera0 @ start
+    _check_view(
+        np.vstack([pts, corners]) @ start[:3, :3].T + start[:3, 3], intrinsics, "at the start", "task.start"
+    )
+    _check_view(
+        np.vstack([pts, corners]) @ goal[:3, :3].T + goal[:3, 3], intrinsics, "at the goal", "task.goal"
+    )
+    rng = np.random.default_rng(cfg.seed)
+    motion = make_object_motion(cfg.object.motion_config(), rng, world_from_object0)
+    s0 = points_in_camera(world_from_camera0, world_from_object0, pts)
+    s_goal = np.asarray(pts @ goal[:3, :3].T + goal[:3, 3])
+    return Scenario(
+        target=target,
+        intrinsics=intrinsics,
+        points_object=pts,
+        corners_object=corners,
+        world_from_camera0=world_from_camera0,
+        world_from_object0=world_from_object0,
+        motion=motion,
+        s0=s0,
+        s_goal=s_goal,
+        robot=robot if cfg.robot.kind == "iiwa7" else None,
+    )
+
+
+def check_feasible(reference: ReferenceTrajectory, limits: CameraLimits, origin: str) -> None:
+    """Raise :class:`SimulationError` when the reference needs more than the camera limits allow."""
+    v_peak, w_peak = reference_peak_twist(reference)
+    if v_peak > limits.v_max or w_peak > limits.w_max:
+        raise SimulationError(
+            f"controller.t_f: the reference needs ‖v‖ up to {v_peak:.3g} m/s and ‖ω‖ up to "
+            f"{w_peak:.3g} rad/s but {origin} allow {limits.v_max:.3g} m/s and {limits.w_max:.3g} rad/s; "
+            "expected a longer controller.t_f or higher limits"
+        )
