@@ -176,3 +176,19 @@ def test_reference_is_rigid_at_all_times(
     for t in (0.5, 2.5, 4.5):
         st_ = ref.at(t)
         np.testing.assert_allclose(np.linalg.norm(st_[:, None] - st_[None], axis=-1), d0, rtol=0, atol=1e-12)
+
+
+def test_direct_construction_converts_integer_arrays_and_checks_fields() -> None:
+    ref = ReferenceTrajectory(
+        s0=np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 1.0], [0.0, 0.1, 1.0]]),
+        axis=np.array([0, 0, 1]),
+        theta_f=0.5,
+        p_f=np.array([0, 0, 0.1]),
+        t_f=2,
+    )
+    assert ref.axis.dtype == np.float64 and isinstance(ref.t_f, float)
+    np.testing.assert_allclose(ref.final()[0], [0.0, 0.0, 1.1], atol=1e-15)
+    with pytest.raises(ValueError, match="axis: expected a unit vector"):
+        ReferenceTrajectory(s0=np.ones((3, 3)), axis=np.array([0, 0, 2]), theta_f=0.5, p_f=np.zeros(3), t_f=2)
+    with pytest.raises(ValueError, match="t_f: expected a duration > 0"):
+        ReferenceTrajectory.from_features(np.eye(3), np.eye(3), 0.0)

@@ -85,7 +85,15 @@ class ReferenceTrajectory:
     t_f: float
 
     def __post_init__(self) -> None:
-        check_points(self.s0, "s0")
+        # accept any array-like; store float arrays (frozen: set through object.__setattr__)
+        object.__setattr__(self, "s0", check_points(self.s0, "s0"))
+        for name in ("axis", "p_f"):
+            arr = np.asarray(getattr(self, name), dtype=float)
+            if arr.shape != (3,):
+                raise ValueError(f"{name}: expected shape (3,), got {arr.shape}")
+            object.__setattr__(self, name, arr)
+        object.__setattr__(self, "theta_f", float(self.theta_f))
+        object.__setattr__(self, "t_f", float(self.t_f))
         if not self.t_f > 0:
             raise ValueError(f"t_f: expected a duration > 0 s, got {self.t_f}")
         if abs(float(np.linalg.norm(self.axis)) - 1.0) > 1e-9:
