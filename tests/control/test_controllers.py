@@ -73,9 +73,10 @@ def test_ekf_estimate_cancels_object_motion() -> None:
             errs.append(_rmse(out.e))
             s = step(s, out.command + vd, T)
         results[use_ekf] = max(errs)
-    # not exactly 0: the model adds the twists v_c + v_d, the feed-forward solves with v_f alone
-    assert results[True] < 2e-4
-    assert results[False] > 10 * results[True]
+    # v_c + v_d = v_f exactly, so the reference is followed to round-off; without v̂_d the error
+    # settles at the offset where the closed loop balances v_d (about 6 mm here), bounded
+    assert results[True] < 1e-12
+    assert 1e-3 < results[False] < 2e-2
 
 
 def test_proposed_controller_respects_velocity_limits() -> None:
