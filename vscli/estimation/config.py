@@ -57,17 +57,19 @@ def covariance_block(value: Covariance, size: int, name: str) -> FloatArray:
 
 
 class ResetConfig(ConfigModel):
-    """When the filter is declared diverged and restarted from the current measurement."""
+    """When the filter is declared diverged and restarted from the current measurement.
 
-    nis_probability: float = Field(
-        default=1e-9,
-        gt=0.0,
-        lt=1.0,
-        description="a frame is an outlier when its NIS exceeds the chi-square quantile with this "
-        "upper-tail probability (dof = measured coordinates)",
+    A frame is an outlier when its NIS exceeds ``nis_per_dof`` times its degrees of freedom (the
+    measured coordinates): innovations about sqrt(nis_per_dof) standard deviations on average. A
+    velocity that merely changes faster than Γ allows raises the NIS far less; that is lag, not
+    divergence, and is left to the filter.
+    """
+
+    nis_per_dof: float = Field(
+        default=1000.0, gt=1.0, description="outlier frame: NIS above this many times its degrees of freedom"
     )
     consecutive: int = Field(
-        default=10,
+        default=5,
         ge=0,
         description="restart after this many consecutive outlier frames; 0 never restarts on NIS "
         "(a non-finite state always restarts)",
@@ -75,17 +77,16 @@ class ResetConfig(ConfigModel):
 
 
 class SettlingConfig(ConfigModel):
-    """Settling criterion of the metrics: the error norms stay within tolerance for ``hold_s``."""
+    """Settling criterion of the metrics: the end of the initial transient, the first time from
+    which the RMS of each error norm over the next ``window_s`` is within its tolerance."""
 
     linear_tol: float = Field(
-        default=0.02, gt=0.0, description="tolerance on the linear error norm |η̂ - η| (m/s)"
+        default=0.05, gt=0.0, description="tolerance on the RMS of the linear error norm |η̂ - η| (m/s)"
     )
     angular_tol: float = Field(
-        default=0.05, gt=0.0, description="tolerance on the angular error norm |ζ̂ - ζ| (rad/s)"
+        default=0.1, gt=0.0, description="tolerance on the RMS of the angular error norm |ζ̂ - ζ| (rad/s)"
     )
-    hold_s: float = Field(
-        default=1.0, gt=0.0, description="the error must stay within both tolerances this long (s) to settle"
-    )
+    window_s: float = Field(default=0.5, gt=0.0, description="length of the window (s) the RMS is taken over")
 
 
 class EstimateConfig(ConfigModel):

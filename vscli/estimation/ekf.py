@@ -24,10 +24,9 @@ from typing import Any, Literal
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 from numpy.typing import ArrayLike, NDArray
-from scipy.stats import chi2
 
 from vscli.estimation.config import EstimateConfig
-from vscli.model import dp3_domega, exp_neg_skew, p3
+from vscli.model import p3
 
 __all__ = [
     "EkfStep",
@@ -66,6 +65,12 @@ def _skew3(a: FloatArray) -> FloatArray:
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
 
+_EYE3 = np.eye(3)
+_G = np.array([_skew3(np.eye(3)[j]) for j in range(3)])  # G[j] = S(e_j) = ∂S(ω)/∂ω_j
+_I1 = np.array([1, 2, 0])
+_I2 = np.array([2, 0, 1])
+
+
 class _JacobianLayout:
     """Flat indices of the diagonal 3x3 blocks ∂f_i/∂s_i in the (6+3n)² Jacobian, built once."""
 
@@ -89,6 +94,49 @@ def _layout(n: int) -> _JacobianLayout:
     return layout
 
 
+# Taylor coefficients in x² of sinc(x), f(x) = (1 - cos x)/x², g(x) = (x - sin x)/x³, f'(x)/x and
+# g'(x)/x (the functions of the closed form (23) and of its derivative), used below x = 0.5 where
+# the closed forms lose accuracy; 9 terms truncate at x^18 (< 1e-20 there).
+_SERIES_BELOW = 0.5
+_SERIES = np.array(
+    [
+        [(-1) ** k / math.factorial(2 * k + 1) for k in range(9)],
+        [(-1) ** k / math.factorial(2 * k + 2) for k in range(9)],
+        [(-1) ** k / math.factorial(2 * k + 3) for k in range(9)],
+        [(-1) ** (k + 1) * 2 * (k + 1) / math.factorial(2 * k + 4) for k in range(9)],
+        [(-1) ** (k + 1) * 2 * (k + 1) / math.factorial(2 * k + 5) for k in range(9)],
+    ]
+)
+_POWERS = np.arange(9)
+
+
+def _zoh_blocks(w: FloatArray, T: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """p3(ω, T), e^{-S(ω)T} and ∂p3/∂ω (3, 3, 3) ``[j]`` = ∂p3/∂ω_j, in one pass.
+
+    The same closed form (23) and derivative as :func:`vscli.model.p3`, :func:`exp_neg_skew` and
+    :func:`dp3_domega` (the tests hold them equal to 1e-14), fused and vectorised because the
+    filter evaluates them every frame and the separate calls dominated its cost.
+    """
+    x2 = float(w @ w) * T * T
+    if x2 < _SERIES_BELOW**2:
+        sinc, f, g, df, dg = _SERIES @ (x2**_POWERS)
+    else:
+        x = math.sqrt(x2)
+        sx, cx = math.sin(x), math.cos(x)
+        sinc, f, g = sx / x, (1.0 - cx) / x2, (x - sx) / (x2 * x)
+        df = (x * sx - 2.0 * (1.0 - cx)) / (x2 * x2)
+        dg = (1.0 - cx) / (x2 * x2) - 3.0 * (x - sx) / (x2 * x2 * x)
+    sw = _skew3(w)
+    sw2 = sw @ sw
+    a, b = T * T * f, T**3 * g
+    p = T * _EYE3 - a * sw + b * sw2
+    e = _EYE3 - (T * sinc) * sw + a * sw2
+    # ∂p3/∂ω_j = -a G_j - (∂a/∂ω_j) S + (∂b/∂ω_j) S² + b (G_j S + S G_j), ∂a/∂ω_j = T⁴ (f'/x) ω_j.
+    radial = (-(T**4) * df) * sw + (T**5 * dg) * sw2
+    dp = -a * _G + w[:, None, None] * radial + b * (_G @ sw + sw @ _G)
+    return p, e, dp
+
+
 def _propagate(
     x: FloatArray, v_c: FloatArray, T: float, model: ProcessModel, with_jacobian: bool
 ) -> tuple[FloatArray, FloatArray | None]:
@@ -98,31 +146,31 @@ def _propagate(
     n = s.shape[0]
     tw = v_c + vd
     w = tw[3:]
-    lv = np.cross(s, w) - tw[:3]  # L(s) (v_c + v_d), per point (n, 3)
+    # L(s) (v_c + v_d) = s × ω - v per point (n, 3)
+    lv = s[:, _I1] * w[_I2] - s[:, _I2] * w[_I1] - tw[:3]
     x_next = np.empty_like(x)
     x_next[:6] = vd
-    if model == "exact":
-        p = p3(w, T)
-        x_next[6:] = (s + lv @ p.T).ravel()
-    else:
+    if model == "euler":
         x_next[6:] = (s + T * lv).ravel()
-    if not with_jacobian:
+        if not with_jacobian:
+            return x_next, None
+        d_eta = -T * _EYE3
+        d_s = _EYE3 - T * _skew3(w)
+        d_zeta = T * _batch_skew(s)  # L(s)[0; e_j] = S(s_i) e_j
+    elif not with_jacobian:
+        x_next[6:] = (s + lv @ p3(w, T).T).ravel()
         return x_next, None
-
-    layout = _layout(n)
-    F = layout.eye.copy()
-    ss = _batch_skew(s)  # L(s)[0; e_j] = S(s_i) e_j
-    if model == "exact":
+    else:
+        p, d_s, dp = _zoh_blocks(w, T)
+        x_next[6:] = (s + lv @ p.T).ravel()
         # ∂f/∂η = -P (1_n ⊗ I3); ∂f/∂s = I - P S̄(ω) = e^{-S̄(ω) T} (the printed (22) drops the T);
         # ∂f/∂ζ_j = ∂P/∂ω_j L(s) v + P L(s) [0; e_j], with ∂P/∂ω_j differentiated from (23).
         d_eta = -p
-        d_s = exp_neg_skew(w, T)
-        dp = dp3_domega(w, T)  # (3, 3, 3), [:, :, j] = ∂p3/∂ω_j
-        d_zeta = np.tensordot(lv, dp, axes=([1], [1])) + np.matmul(p, ss)  # (n, 3, 3)
-    else:
-        d_eta = -T * np.eye(3)
-        d_s = np.eye(3) - T * _skew3(w)
-        d_zeta = T * ss
+        term1 = (lv @ dp.reshape(9, 3).T).reshape(n, 3, 3).transpose(0, 2, 1)
+        d_zeta = term1 + np.matmul(p, _batch_skew(s))  # (n, 3, 3): [i, :, j] = ∂f_i/∂ζ_j
+
+    layout = _layout(n)
+    F = layout.eye.copy()
     F[6:, 0:3] = np.tile(d_eta, (n, 1))
     F[6:, 3:6] = d_zeta.reshape(3 * n, 3)
     F[layout.rows, layout.cols] = np.tile(d_s.ravel(), n)
@@ -229,7 +277,6 @@ class VelocityEKF:
         self._r_full = np.kron(eye_n, self._chi)
         self._h_full = np.zeros((3 * n_features, self.dim))
         self._h_full[:, 6:] = np.eye(3 * n_features)
-        self._nis_limit: dict[int, float] = {}
         self._outliers = 0
         self._last_seen = np.full((n_features, 3), np.nan)
         self.kf = _SampledDataEKF(self.dim, 3 * n_features, self.model)
@@ -320,7 +367,7 @@ class VelocityEKF:
             self.kf.x_post = self.kf.x.copy()
             self.kf.P_post = self.kf.P.copy()
             why = "lost frame" if meas is None else f"{n_meas} valid features < min_features"
-            return self._output(math.nan, math.nan, n_meas, False, f"predicted only: {why}")
+            return self._output(math.nan, math.nan, 0, False, f"predicted only: {why}")
 
         assert meas is not None
         if n_meas == self.n:
@@ -338,14 +385,14 @@ class VelocityEKF:
         if not self._finite() or not math.isfinite(nis):
             return self._restart(meas, valid, n_meas, "non-finite state after the update")
 
-        if nis > self._nis_threshold(3 * n_meas):
+        if nis > self.config.reset.nis_per_dof * 3 * n_meas:
             self._outliers += 1
         else:
             self._outliers = 0
         consecutive = self.config.reset.consecutive
         if consecutive and self._outliers >= consecutive:
             reason = (
-                f"NIS above its {self.config.reset.nis_probability:g} upper-tail quantile "
+                f"NIS above {self.config.reset.nis_per_dof:g} x its degrees of freedom "
                 f"for {self._outliers} consecutive frames"
             )
             return self._restart(meas, valid, n_meas, reason, innovation_norm, nis)
@@ -354,12 +401,6 @@ class VelocityEKF:
     # -- helpers -----------------------------------------------------------------------------
     def _finite(self) -> bool:
         return bool(np.all(np.isfinite(self.kf.x)) and np.all(np.isfinite(self.kf.P)))
-
-    def _nis_threshold(self, dof: int) -> float:
-        limit = self._nis_limit.get(dof)
-        if limit is None:
-            limit = self._nis_limit[dof] = float(chi2.isf(self.config.reset.nis_probability, dof))
-        return limit
 
     def _restart(
         self,

@@ -1,0 +1,103 @@
+"""The EKF's process model (19)-(20) and its Jacobian (22), against independent oracles."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vscli.estimation.ekf import _zoh_blocks, process_jacobian, process_model
+from vscli.estimation.synthetic import rigid_motion_features, square_target
+from vscli.model import dp3_domega, exp_neg_skew, p3, step, step_euler, step_jacobian_twist
+
+
+def _random_state(rng: np.random.Generator, n: int, omega_scale: float) -> tuple[np.ndarray, np.ndarray]:
+    s = rng.normal(size=(n, 3)) * 0.2 + [0.0, 0.0, 0.8]
+    vd = np.concatenate([rng.normal(size=3) * 0.2, rng.normal(size=3) * omega_scale])
+    v_c = np.concatenate([rng.normal(size=3) * 0.2, rng.normal(size=3) * omega_scale])
+    return np.concatenate([vd, s.ravel()]), v_c
+
+
+def _central_differences(x: np.ndarray, v_c: np.ndarray, T: float, model: str, h: float = 1e-6) -> np.ndarray:
+    jac = np.empty((x.size, x.size))
+    for i in range(x.size):
+        e = np.zeros(x.size)
+        e[i] = h
+        jac[:, i] = (process_model(x + e, v_c, T, model) - process_model(x - e, v_c, T, model)) / (2 * h)
+    return jac
+
+
+@pytest.mark.parametrize("model", ["exact", "euler"])
+@pytest.mark.parametrize("omega_scale", [2.0, 0.3, 1e-3, 1e-9, 0.0])
+@pytest.mark.parametrize("T", [1 / 30, 0.1])
+def test_jacobian_matches_central_differences(model: str, omega_scale: float, T: float) -> None:
+    rng = np.random.default_rng([7, int(omega_scale * 1e9) % 1000, int(T * 1000)])
+    for n in (1, 4):
+        x, v_c = _random_state(rng, n, omega_scale)
+        analytic = process_jacobian(x, v_c, T, model)
+        numeric = _central_differences(x, v_c, T, model)
+        scale = np.abs(analytic).max()
+        assert np.abs(analytic - numeric).max() <= 1e-6 * scale, (model, omega_scale, T, n)
+
+
+@pytest.mark.parametrize("model", ["exact", "euler"])
+def test_jacobian_when_object_cancels_camera_rotation(model: str) -> None:
+    """ω = ω_c + ζ exactly 0 while each part is not: the series branch of (23) and its derivative."""
+    rng = np.random.default_rng(3)
+    x, v_c = _random_state(rng, 3, 1.0)
+    x[3:6] = -v_c[3:]
+    analytic = process_jacobian(x, v_c, 1 / 30, model)
+    numeric = _central_differences(x, v_c, 1 / 30, model)
+    assert np.abs(analytic - numeric).max() <= 1e-6 * np.abs(analytic).max()
+
+
+def test_jacobian_structure_of_eq_22() -> None:
+    """Identity rows for v_d, ∂f/∂η = -P(ω)(1_n ⊗ I3), ∂f/∂s = e^{-S̄(ω)T} with ω = ω_c + ζ."""
+    rng = np.random.default_rng(11)
+    n, T = 3, 1 / 30
+    x, v_c = _random_state(rng, n, 1.5)
+    jac = process_jacobian(x, v_c, T)
+    omega = v_c[3:] + x[3:6]
+    assert np.array_equal(jac[:6], np.eye(6 + 3 * n)[:6])
+    np.testing.assert_allclose(jac[6:, :3], np.tile(-p3(omega, T), (n, 1)), atol=1e-15)
+    np.testing.assert_allclose(jac[6:, 6:], np.kron(np.eye(n), exp_neg_skew(omega, T)), atol=1e-15)
+    twist_block = step_jacobian_twist(x[6:].reshape(n, 3), v_c + x[:6], T)
+    np.testing.assert_allclose(jac[6:, :6], twist_block, atol=1e-14)
+
+
+def test_fused_blocks_equal_the_model_functions() -> None:
+    rng = np.random.default_rng(5)
+    for magnitude in (0.0, 1e-12, 1e-4, 0.1, 3.0, 14.9, 15.1, 40.0):
+        omega = rng.normal(size=3)
+        omega *= magnitude / max(np.linalg.norm(omega), 1e-300)
+        for T in (1 / 30, 0.1):
+            p, e, dp = _zoh_blocks(omega, T)
+            np.testing.assert_allclose(p, p3(omega, T), rtol=0, atol=1e-14)
+            np.testing.assert_allclose(e, exp_neg_skew(omega, T), rtol=0, atol=1e-14)
+            np.testing.assert_allclose(dp, np.moveaxis(dp3_domega(omega, T), 2, 0), rtol=0, atol=1e-14)
+
+
+def test_process_model_moves_features_like_rigid_motion() -> None:
+    """The exact model (20) reproduces exact rigid motion; forward Euler does not at 1.5 rad/s."""
+    rng = np.random.default_rng(2)
+    pts = square_target(6)
+    start = np.eye(4)
+    start[:3, 3] = [0.0, 0.0, -0.7]
+    vd = np.array([0.1, -0.05, 0.2, 0.9, -1.0, 0.6])
+    v_c = np.concatenate([rng.normal(size=3) * 0.1, rng.normal(size=3) * 0.5])
+    T = 0.1
+    s, _ = rigid_motion_features(pts, start, [v_c + vd], [T])
+    x = np.concatenate([vd, s[0].ravel()])
+    exact = process_model(x, v_c, T)
+    np.testing.assert_allclose(exact[6:].reshape(-1, 3), s[1], atol=1e-13)
+    np.testing.assert_allclose(exact[:6], vd)
+    np.testing.assert_allclose(exact[6:], step(s[0], v_c + vd, T).ravel(), atol=1e-15)
+    euler = process_model(x, v_c, T, "euler")
+    np.testing.assert_allclose(euler[6:], step_euler(s[0], v_c + vd, T).ravel(), atol=1e-15)
+    assert np.abs(euler[6:].reshape(-1, 3) - s[1]).max() > 1e-3
+
+
+def test_bad_state_shapes_raise() -> None:
+    with pytest.raises(ValueError, match="6 \\+ 3n"):
+        process_model(np.zeros(7), np.zeros(6), 0.1)
+    with pytest.raises(ValueError, match="v_c"):
+        process_jacobian(np.zeros(9), np.zeros(5), 0.1)

@@ -1,0 +1,452 @@
+"""``vscli estimate`` as a library call: features in, velocity estimate and metrics out.
+
+Inputs (``EstimateConfig.input``): a tracking run folder (``tracking.csv`` plus the sequence named
+in its ``config.resolved.yaml``), a sequence (tracked first, or ideal features from its ground
+truth), or, with ``input`` null, an inline ``scene`` synthesised in memory.
+
+Per frame k (stamps ``t_k``): predict over ``T_k = t_k - t_{k-1}`` with the camera twist held
+from ``t_{k-1}`` (the recording's ``camera_twist``; zeros when it has none: open loop), then update
+with the features valid in frame k. Ground truth for row k is the true ``v_d`` of the period
+``(t_{k-1}, t_k]``: the sequence's ``vd_true`` sample at ``t_{k-1}`` (zero-order hold), else the
+body twist of ``object_from_camera`` between the two stamps minus ``v_c``.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import yaml
+from numpy.typing import NDArray
+
+from vscli.errors import EstimationError
+from vscli.estimation.config import EstimateConfig
+from vscli.estimation.ekf import EkfStep, VelocityEKF
+from vscli.estimation.metrics import COMPONENTS, estimation_metrics
+from vscli.geometry import body_twist_between, invert_pose
+from vscli.recordings.sequence import Sequence
+from vscli.runs import run_folder, write_csv, write_json
+
+__all__ = [
+    "EstimationInput",
+    "estimate_features",
+    "ground_truth_rows",
+    "read_tracking_table",
+    "resolve_input",
+    "run_estimation",
+]
+
+FloatArray = NDArray[np.float64]
+ProgressCallback = Callable[[int, int], None]
+
+
+@dataclass
+class EstimationInput:
+    """What the filter consumes, one row per frame.
+
+    ``stamps_ns`` (N,) int64; ``features`` (N, n, 3) m, camera frame, NaN where invalid;
+    ``frame_ok`` (N,) False for a lost frame; ``v_c`` (N, 6) the camera twist held over the period
+    ending at row k (row 0 unused); ``vd_true`` (N, 6) or None, NaN where unknown.
+    """
+
+    stamps_ns: NDArray[np.int64]
+    features: FloatArray
+    frame_ok: NDArray[np.bool_]
+    v_c: FloatArray
+    vd_true: FloatArray | None
+    description: dict[str, Any] = field(default_factory=dict)
+    inputs: list[Path] = field(default_factory=list)
+
+
+# -- tracking tables ---------------------------------------------------------------------------
+
+
+def _parse_bool(values: pd.Series, path: Path) -> NDArray[np.bool_]:
+    if values.dtype == bool:
+        return values.to_numpy(bool)
+    text = values.astype(str).str.strip().str.lower()
+    mapping = {"true": True, "1": True, "1.0": True, "false": False, "0": False, "0.0": False}
+    bad = ~text.isin(list(mapping))
+    if bad.any():
+        raise EstimationError(f"{path}: ok: expected true/false or 1/0, got {values[bad].iloc[0]!r}")
+    return text.map(mapping).to_numpy(bool)
+
+
+def read_tracking_table(path: Path) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.bool_]]:
+    """Read ``tracking.csv``: stamps (N,) ns, features (N, n, 3) m (NaN where invalid), ok (N,).
+
+    Needs ``stamp_ns``, ``ok`` and ``x{i}, y{i}, z{i}`` for i = 0..n-1 (CONTRACTS.md).
+    """
+    path = Path(path)
+    try:
+        table = pd.read_csv(path)
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+        raise EstimationError(f"{path}: not a readable CSV table ({type(err).__name__})") from err
+    cols = set(table.columns)
+    n = 0
+    while f"x{n}" in cols or f"y{n}" in cols or f"z{n}" in cols:
+        n += 1
+    required = ["stamp_ns", "ok"] + [f"{a}{i}" for i in range(n) for a in "xyz"]
+    missing = [c for c in required if c not in cols]
+    if n == 0:
+        missing.append("x0, y0, z0")
+    if missing:
+        raise EstimationError(
+            f"{path}: columns: expected stamp_ns, ok and x{{i}}, y{{i}}, z{{i}} per feature, "
+            f"missing {', '.join(missing)}"
+        )
+    if len(table) < 2:
+        raise EstimationError(f"{path}: rows: expected at least 2 frames, got {len(table)}")
+    stamps = pd.to_numeric(table["stamp_ns"], errors="coerce")
+    if stamps.isna().any():
+        raise EstimationError(f"{path}: stamp_ns: expected integer nanoseconds in every row")
+    stamps_ns = stamps.to_numpy().astype(np.int64)
+    if np.any(np.diff(stamps_ns) <= 0):
+        raise EstimationError(f"{path}: stamp_ns: expected strictly increasing time stamps")
+    ok = _parse_bool(table["ok"], path)
+    xyz = np.stack(
+        [pd.to_numeric(table[f"{a}{i}"], errors="coerce").to_numpy(float) for i in range(n) for a in "xyz"],
+        axis=1,
+    ).reshape(len(table), n, 3)
+    return stamps_ns, xyz, ok
+
+
+# -- ground truth and commanded twist -----------------------------------------------------------
+
+
+def _twist_rows(sequence: Sequence, stamps_ns: NDArray[np.int64]) -> FloatArray:
+    """v_c held over each period (t_{k-1}, t_k]: the camera twist sample at t_{k-1}; zeros when
+    the recording has none (open loop) or before its first sample."""
+    v_c = np.zeros((len(stamps_ns), 6))
+    if sequence.camera_twist is not None and len(sequence.camera_twist):
+        held, covered = sequence.camera_twist.at(stamps_ns[:-1])
+        v_c[1:][covered] = held[covered]
+    return v_c
+
+
+def ground_truth_rows(sequence: Sequence, stamps_ns: NDArray[np.int64], v_c: FloatArray) -> FloatArray | None:
+    """True v_d per row (N, 6) for the period (t_{k-1}, t_k]; NaN where unknown; None without any
+    ground truth. From ``vd_true`` when present, else from the poses (object fixed in the world
+    when the sequence has no object poses)."""
+    n = len(stamps_ns)
+    out = np.full((n, 6), np.nan)
+    if sequence.vd_true is not None and len(sequence.vd_true):
+        held, covered = sequence.vd_true.at(stamps_ns[:-1])
+        out[1:][covered] = held[covered]
+        return out
+    if sequence.camera_poses is None or len(sequence.camera_poses) < 2:
+        return None
+    cams, cam_ok = sequence.camera_poses.interpolate(stamps_ns)
+    if sequence.object_poses is not None and len(sequence.object_poses):
+        objs, obj_ok = sequence.object_poses.interpolate(stamps_ns)
+        ok = cam_ok & obj_ok
+        rel = np.where(
+            ok[:, None, None], invert_pose(np.where(ok[:, None, None], objs, np.eye(4))) @ cams, np.nan
+        )
+    else:
+        ok = cam_ok
+        rel = cams
+    for k in range(1, n):
+        if ok[k - 1] and ok[k]:
+            dt = (stamps_ns[k] - stamps_ns[k - 1]) / 1e9
+            out[k] = body_twist_between(rel[k - 1], rel[k], dt) - v_c[k]
+    return out
+
+
+def _check_sources(sequence: Sequence, origin: str) -> None:
+    has_pose = sequence.camera_poses is not None and len(sequence.camera_poses) > 0
+    has_twist = sequence.camera_twist is not None and len(sequence.camera_twist) > 0
+    has_vd = sequence.vd_true is not None and len(sequence.vd_true) > 0
+    if not (has_pose or has_twist or has_vd):
+        raise EstimationError(
+            f"{origin}: camera twist: expected camera_twist.txt, a ground-truth pose source "
+            "(groundtruth.txt) or vd_groundtruth.txt; the sequence has none"
+        )
+
+
+# -- feature sources ---------------------------------------------------------------------------
+
+
+def _ideal_features(sequence: Sequence, config: EstimateConfig, origin: str) -> FloatArray:
+    """True 3D target features (N, n, 3) from the ground-truth poses plus Gaussian noise."""
+    from vscli.scene.target import target_points_object
+
+    target = sequence.target
+    if target is None or target.size_m is None or len(target.features_px) == 0:
+        raise EstimationError(
+            f"{origin}: target: ideal features need a target with features and its metric size (size_m)"
+        )
+    if sequence.camera_poses is None:
+        raise EstimationError(f"{origin}: groundtruth: ideal features need the camera poses")
+    pts = target_points_object(target, target.features_px)
+    cams, cam_ok = sequence.camera_poses.interpolate(sequence.stamps_ns)
+    if sequence.object_poses is not None:
+        objs, obj_ok = sequence.object_poses.interpolate(sequence.stamps_ns)
+    else:
+        objs, obj_ok = np.broadcast_to(np.eye(4), cams.shape), np.ones(len(cams), bool)
+    ok = cam_ok & obj_ok
+    cam_from_obj = invert_pose(np.where(ok[:, None, None], cams, np.eye(4))) @ np.where(
+        ok[:, None, None], objs, np.eye(4)
+    )
+    s = np.einsum("kab,nb->kna", cam_from_obj[:, :3, :3], pts) + cam_from_obj[:, None, :3, 3]
+    s[~ok] = np.nan
+    std = config.ideal_noise_m
+    if std is None:
+        std = math.sqrt(float(np.mean(np.diag(config.chi_block()))))
+    rng = np.random.default_rng(config.seed)
+    return np.asarray(s + std * rng.standard_normal(s.shape))
+
+
+def _tracked(sequence_path: Path, config: EstimateConfig, out_dir: Path) -> Path:
+    """Run the tracker's library call on ``sequence_path`` into ``out_dir``; its tracking.csv."""
+    try:
+        from vscli.tracking import run_tracking  # type: ignore[attr-defined, unused-ignore]
+        from vscli.tracking.config import TrackConfig
+    except ImportError as err:  # pragma: no cover - the tracker ships with vscli
+        raise EstimationError(
+            f"{sequence_path}: features: tracked features need the tracker (vscli.tracking)"
+        ) from err
+    from vscli.config import load_config
+
+    track_cfg = load_config(TrackConfig, data={**config.tracking, "sequence": str(sequence_path)})
+    run_tracking(track_cfg, out_dir)
+    return out_dir / "tracking.csv"
+
+
+def _sequence_named_by(run_dir: Path, config: EstimateConfig) -> Path:
+    if config.sequence is not None:
+        return config.sequence
+    resolved = run_dir / "config.resolved.yaml"
+    data: Any = None
+    if resolved.is_file():
+        try:
+            data = yaml.safe_load(resolved.read_text(encoding="utf-8"))
+        except yaml.YAMLError as err:
+            raise EstimationError(f"{resolved}: not valid YAML") from err
+    name = data.get("sequence") if isinstance(data, dict) else None
+    if not name:
+        raise EstimationError(
+            f"{resolved}: sequence: expected the path of the tracked sequence (or --set sequence=PATH)"
+        )
+    path = Path(str(name))
+    if not path.is_absolute() and not path.exists() and (run_dir / path).exists():
+        path = run_dir / path
+    return path
+
+
+def _open(path: Path) -> Sequence:
+    from vscli.recordings import open_sequence
+
+    return open_sequence(path)
+
+
+def resolve_input(config: EstimateConfig, work_dir: Path) -> EstimationInput:
+    """Gather features, commanded twist and ground truth for ``config``; tracker runs (if any)
+    write their run folder inside ``work_dir``."""
+    source = config.input
+    if source is None:
+        if config.scene is None:
+            raise EstimationError(
+                "estimate: input: expected a tracking run folder, a sequence or an inline scene"
+            )
+        from vscli.config import load_config
+        from vscli.scene.config import SceneConfig
+        from vscli.scene.synth import synthesise
+
+        scene_cfg = load_config(SceneConfig, data=config.scene)
+        sequence = synthesise(scene_cfg)
+        origin = f"scene {scene_cfg.name!r}"
+        if config.features == "ideal":
+            return _sequence_input(sequence, _ideal_features(sequence, config, origin), None, origin, [])
+        from vscli.recordings import write_sequence
+
+        with tempfile.TemporaryDirectory(prefix="vscli-estimate-") as tmp:
+            seq_dir = Path(tmp) / "sequence"
+            write_sequence(sequence, seq_dir, "tum")
+            table = _tracked(seq_dir, config, work_dir / "tracking")
+            stamps, xyz, ok = read_tracking_table(table)
+        return _table_input(stamps, xyz, ok, sequence, origin, [])
+
+    source = Path(source)
+    if not source.exists():
+        raise EstimationError(f"{source}: input: no such file or folder")
+    if source.is_dir() and (source / "tracking.csv").is_file():
+        table = source / "tracking.csv"
+        stamps, xyz, ok = read_tracking_table(table)
+        seq_path = _sequence_named_by(source, config)
+        sequence = _open(seq_path)
+        _check_sources(sequence, str(seq_path))
+        return _table_input(stamps, xyz, ok, sequence, str(source), [table, seq_path])
+
+    sequence = _open(source)
+    _check_sources(sequence, str(source))
+    if config.features == "ideal":
+        return _sequence_input(
+            sequence, _ideal_features(sequence, config, str(source)), None, str(source), [source]
+        )
+    table = _tracked(source, config, work_dir / "tracking")
+    stamps, xyz, ok = read_tracking_table(table)
+    return _table_input(stamps, xyz, ok, sequence, str(source), [source])
+
+
+def _sequence_input(
+    sequence: Sequence, features: FloatArray, ok: NDArray[np.bool_] | None, origin: str, inputs: list[Path]
+) -> EstimationInput:
+    stamps = np.asarray(sequence.stamps_ns, dtype=np.int64)
+    frame_ok = np.ones(len(stamps), bool) if ok is None else ok
+    v_c = _twist_rows(sequence, stamps)
+    return EstimationInput(
+        stamps_ns=stamps,
+        features=features,
+        frame_ok=frame_ok,
+        v_c=v_c,
+        vd_true=ground_truth_rows(sequence, stamps, v_c),
+        description={"source": origin, "features": "ideal", "open_loop": sequence.camera_twist is None},
+        inputs=inputs,
+    )
+
+
+def _table_input(
+    stamps: NDArray[np.int64],
+    xyz: FloatArray,
+    ok: NDArray[np.bool_],
+    sequence: Sequence,
+    origin: str,
+    inputs: list[Path],
+) -> EstimationInput:
+    v_c = _twist_rows(sequence, stamps)
+    return EstimationInput(
+        stamps_ns=stamps,
+        features=xyz,
+        frame_ok=ok,
+        v_c=v_c,
+        vd_true=ground_truth_rows(sequence, stamps, v_c),
+        description={"source": origin, "features": "tracked", "open_loop": sequence.camera_twist is None},
+        inputs=inputs,
+    )
+
+
+# -- the filter over a whole input --------------------------------------------------------------
+
+
+def estimate_features(
+    data: EstimationInput, config: EstimateConfig, *, progress: ProgressCallback | None = None
+) -> tuple[pd.DataFrame, list[dict[str, Any]]]:
+    """Run :class:`VelocityEKF` over every row; the estimate table and the reset events."""
+    stamps = data.stamps_ns
+    n_rows, n_feat = data.features.shape[:2]
+    if n_rows < 2:
+        raise EstimationError(f"{data.description.get('source', 'input')}: expected at least 2 frames")
+    periods = np.diff(stamps) / 1e9
+    reference = config.reference_period_s or float(np.median(periods))
+    ekf = VelocityEKF(n_feat, config, reference_period_s=reference)
+    hat = np.full((n_rows, 6), np.nan)
+    var = np.full((n_rows, 6), np.nan)
+    innov = np.full(n_rows, np.nan)
+    nis = np.full(n_rows, np.nan)
+    nees = np.full(n_rows, np.nan)
+    n_meas = np.zeros(n_rows, np.int64)
+    reset = np.zeros(n_rows, bool)
+    events: list[dict[str, Any]] = []
+    for k in range(n_rows):
+        y = data.features[k] if data.frame_ok[k] else None
+        T = float(periods[k - 1]) if k else reference
+        out: EkfStep = ekf.step(y, data.v_c[k], T)
+        hat[k], var[k] = out.vd_hat, out.vd_var
+        innov[k], nis[k], n_meas[k], reset[k] = out.innovation_norm, out.nis, out.n_measured, out.reset
+        if out.reset:
+            events.append({"stamp_ns": int(stamps[k]), "row": k, "reason": out.reason})
+        if (
+            data.vd_true is not None
+            and np.all(np.isfinite(data.vd_true[k]))
+            and np.all(np.isfinite(out.vd_cov))
+        ):
+            e = out.vd_hat - data.vd_true[k]
+            try:
+                nees[k] = float(e @ np.linalg.solve(out.vd_cov, e))
+            except np.linalg.LinAlgError:
+                nees[k] = math.nan
+        if progress is not None and (k % 50 == 0 or k == n_rows - 1):
+            progress(k + 1, n_rows)
+    columns: dict[str, Any] = {"stamp_ns": stamps}
+    for i, c in enumerate(COMPONENTS):
+        columns[f"vd_hat_{c}"] = hat[:, i]
+    if data.vd_true is not None:
+        for i, c in enumerate(COMPONENTS):
+            columns[f"vd_true_{c}"] = data.vd_true[:, i]
+    for i, c in enumerate(COMPONENTS):
+        columns[f"var_{c}"] = var[:, i]
+    columns.update(innovation_norm=innov, nis=nis, nees=nees, reset=reset, n_measured=n_meas)
+    return pd.DataFrame(columns), events
+
+
+def run_estimation(
+    config: EstimateConfig, out: Path, *, progress: ProgressCallback | None = None
+) -> dict[str, Any]:
+    """Run ``vscli estimate``: writes ``estimate.csv``, ``metrics.json``, ``summary.json`` (and a
+    ``tracking/`` run folder when the tracker ran) into the run folder ``out``; returns the summary."""
+    inputs = [p for p in (config.input, config.sequence) if p is not None]
+    with run_folder(out, command="estimate", config=config, inputs=inputs, seed=config.seed) as run:
+        data = resolve_input(config, run.path)
+        table, events = estimate_features(data, config, progress=progress)
+        truth = None
+        if data.vd_true is not None:
+            truth = table[[f"vd_true_{c}" for c in COMPONENTS]].to_numpy(float)
+        metrics = estimation_metrics(
+            table["stamp_ns"].to_numpy(np.int64),
+            table[[f"vd_hat_{c}" for c in COMPONENTS]].to_numpy(float),
+            truth,
+            table["nis"].to_numpy(float),
+            table["n_measured"].to_numpy(float),
+            table["nees"].to_numpy(float) if truth is not None else None,
+            linear_tol=config.settling.linear_tol,
+            angular_tol=config.settling.angular_tol,
+            window_s=config.settling.window_s,
+            max_lag_s=config.max_lag_s,
+        )
+        metrics["model"] = config.model
+        metrics["features"] = int(data.features.shape[1])
+        metrics["input"] = data.description
+        metrics["resets"] = {"count": len(events), "events": events}
+        metrics["alignment"] = (
+            "row k: estimate after the update with frame k; truth: v_d of the period (t_{k-1}, t_k]"
+        )
+        write_csv(run.file("estimate.csv"), table)
+        write_json(run.file("metrics.json"), metrics)
+        summary = _summary(metrics)
+        write_json(run.file("summary.json"), summary)
+        run.meta["sources"] = [str(p) for p in data.inputs]
+    return summary
+
+
+def _summary(metrics: dict[str, Any]) -> dict[str, Any]:
+    def rmse(block: dict[str, Any] | None, key: str) -> float:
+        return math.nan if not block else float(block[key]["rmse"])
+
+    err = metrics.get("error")
+    settled = metrics.get("error_after_settling")
+    cons = metrics["consistency"]
+    return {
+        "command": "estimate",
+        "model": metrics["model"],
+        "frames": metrics["frames"],
+        "features": metrics["features"],
+        "period_s": metrics["period_s"],
+        "ground_truth": metrics["ground_truth"],
+        "rmse_linear_mps": rmse(err, "linear_norm"),
+        "rmse_angular_radps": rmse(err, "angular_norm"),
+        "rmse_linear_settled_mps": rmse(settled, "linear_norm"),
+        "rmse_angular_settled_radps": rmse(settled, "angular_norm"),
+        "settling_time_s": metrics.get("settling", {}).get("time_s", math.nan),
+        "lag_linear_ms": metrics.get("lag_ms", {}).get("linear", math.nan),
+        "lag_angular_ms": metrics.get("lag_ms", {}).get("angular", math.nan),
+        "nis_inside_95": cons["nis"]["inside"],
+        "nees_inside_95": cons.get("nees", {}).get("inside", math.nan),
+        "resets": metrics["resets"]["count"],
+    }
