@@ -101,7 +101,7 @@ def test_nees_and_nis_are_consistent_when_the_noise_matches_the_covariances() ->
     gamma, sigma, chi = cfg.gamma_matrix(), cfg.sigma_block(), cfg.chi_block()
     p0 = cfg.initial_velocity_cov()
     vd = rng.multivariate_normal(np.zeros(6), p0)
-    s = square_target(n) + [0.0, 0.0, 0.6]
+    s = square_target(n) + np.array([0.0, 0.0, 0.6])
     v_c = np.array([0.02, 0.0, -0.01, 0.0, 0.3, 0.1])
     ekf = VelocityEKF(n, cfg)
     ekf.initialise(s + rng.multivariate_normal(np.zeros(3), chi, size=n))
@@ -127,7 +127,7 @@ def test_nees_and_nis_are_consistent_when_the_noise_matches_the_covariances() ->
 def test_lost_frames_and_dropped_periods_are_predicted_through() -> None:
     true = np.array([0.04, 0.02, -0.03, -0.1, 0.2, 0.05])
     T = 1 / 30
-    y, truth = _simulate(lambda t: true, T, 6.0)
+    y, _ = _simulate(lambda t: true, T, 6.0)
     ekf = VelocityEKF(6)
     hats, predicted_only = [], []
     last = -1
@@ -192,7 +192,7 @@ def test_first_steps_and_api_shapes() -> None:
     ekf = VelocityEKF(3, EstimateConfig(initial_velocity=[0.1, 0, 0, 0, 0, 0]))
     waiting = ekf.step(None, np.zeros(6), 1 / 30)
     assert not ekf.initialised and np.isnan(waiting.vd_hat).all() and not waiting.reset
-    s0 = square_target(3) + [0, 0, 0.5]
+    s0 = square_target(3) + np.array([0.0, 0.0, 0.5])
     first = ekf.step(s0, np.zeros(6), 1 / 30)
     assert first.reset and first.reason == "initialised" and first.n_measured == 3
     np.testing.assert_allclose(first.vd_hat, [0.1, 0, 0, 0, 0, 0])

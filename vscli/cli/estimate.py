@@ -2,18 +2,73 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
-from vscli.cli.common import OutOption, SetOption, fail
+from vscli.cli.common import OutOption, SetOption, progress_bar, user_errors
+
+
+def _fmt(value: Any, scale: float = 1.0, unit: str = "") -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "n/a"
+    return f"{value * scale:.4g}{unit}"
 
 
 def estimate(
-    input_: Annotated[Path, typer.Argument(metavar="INPUT", help="A tracking run folder or a sequence.")],
+    input_: Annotated[
+        Path,
+        typer.Argument(
+            metavar="INPUT",
+            help="A tracking run folder (tracking.csv + its config), a sequence, or an estimate "
+            "config YAML (e.g. configs/paper_exp1.yaml).",
+        ),
+    ],
     out: OutOption = Path("reports/estimate"),
+    model: Annotated[
+        str | None,
+        typer.Option("--model", help="Process model: exact (zero-order hold, eq. (20)) or euler."),
+    ] = None,
     set_: SetOption = None,
 ) -> None:
     """Estimate the object's relative velocity v_d; writes estimate.csv and metrics.json."""
-    raise fail("estimate is not available yet")
+    with user_errors():
+        from vscli.config import load_config
+        from vscli.errors import ConfigError
+        from vscli.estimation.config import EstimateConfig
+        from vscli.estimation.run import run_estimation
+
+        overrides = list(set_ or [])
+        if model is not None:
+            if model not in ("exact", "euler"):
+                raise ConfigError(f"--model {model}: expected exact or euler")
+            overrides.append(f"model={model}")
+        is_config = input_.suffix.lower() in (".yaml", ".yml") and input_.is_file()
+        if is_config:
+            config = load_config(EstimateConfig, input_, overrides)
+        else:
+            config = load_config(EstimateConfig, None, overrides, data={"input": str(input_)})
+        with progress_bar("estimating") as progress:
+            summary = run_estimation(config, out, progress=progress)
+    typer.echo(
+        f"{out}: {summary['frames']} frames, {summary['features']} features, model {summary['model']}, "
+        f"{summary['resets']} resets"
+    )
+    if summary["ground_truth"]:
+        typer.echo(
+            f"  RMSE linear {_fmt(summary['rmse_linear_mps'], unit=' m/s')}, "
+            f"angular {_fmt(summary['rmse_angular_radps'], unit=' rad/s')}; "
+            f"after settling ({_fmt(summary['settling_time_s'], unit=' s')}): "
+            f"{_fmt(summary['rmse_linear_settled_mps'], unit=' m/s')}, "
+            f"{_fmt(summary['rmse_angular_settled_radps'], unit=' rad/s')}"
+        )
+        typer.echo(
+            f"  lag linear {_fmt(summary['lag_linear_ms'], unit=' ms')}, "
+            f"angular {_fmt(summary['lag_angular_ms'], unit=' ms')}; "
+            f"NIS inside 95% {_fmt(summary['nis_inside_95'], 100, '%')}, "
+            f"NEES inside 95% {_fmt(summary['nees_inside_95'], 100, '%')}"
+        )
+    else:
+        typer.echo(f"  no ground truth; NIS inside 95% {_fmt(summary['nis_inside_95'], 100, '%')}")
