@@ -18,7 +18,7 @@ import struct
 import weakref
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import Any, Literal, Protocol
+from typing import Any, Protocol
 
 import cv2
 import numpy as np
@@ -62,6 +62,8 @@ TWIST_TYPES = (
     "nav_msgs/msg/Odometry",
 )
 HOMOGRAPHY_TYPE = "std_msgs/msg/Float64MultiArray"
+# MCAP metadata record vscli writes: its log times equal the header stamps (no scan on open)
+VSCLI_METADATA = "vscli"
 
 
 # --- sources: one protocol, two implementations ------------------------------------------------
@@ -71,11 +73,17 @@ class _Source(Protocol):
     path: Path
     kind: str
     cdr: bool  # raw messages are CDR (ROS 2) rather than ROS 1 serialised
+    log_is_header: bool  # vscli wrote it: log time = header stamp
     topics: dict[str, tuple[str, int]]  # topic -> (ROS 2 style type name, message count)
 
     def messages(self, topics: Iterable[str]) -> Iterator[tuple[str, int, bytes]]: ...
 
-    def read_at(self, topic: str, log_ns: int, ordinal: int) -> bytes: ...
+    def index(self, topic: str, header: bool) -> tuple[NDArray[np.int64], list[Any]]:
+        """Stamps (header or log time, ns) of every message on ``topic`` in log-time order, and
+        one opaque key per message for :meth:`read`."""
+        ...
+
+    def read(self, topic: str, key: Any) -> bytes: ...
 
     def decode(self, topic: str, raw: bytes) -> Any: ...
 
@@ -103,6 +111,7 @@ class _RosbagsSource:
 
         self.path = path
         self.cdr = kind != "rosbag1"
+        self.log_is_header = False
         store = Stores.ROS1_NOETIC if kind == "rosbag1" else Stores.ROS2_HUMBLE
         with _errors(path, "cannot open"):
             self.reader = AnyReader([path], default_typestore=get_typestore(store))
@@ -128,7 +137,11 @@ class _RosbagsSource:
             for conn, log_ns, raw in self.reader.messages(connections=conns):
                 yield conn.topic, int(log_ns), bytes(raw) if not isinstance(raw, bytes) else raw
 
-    def read_at(self, topic: str, log_ns: int, ordinal: int) -> bytes:
+    def index(self, topic: str, header: bool) -> tuple[NDArray[np.int64], list[Any]]:
+        return _index_by_scan(self, topic, header)
+
+    def read(self, topic: str, key: Any) -> bytes:
+        log_ns, ordinal = key
         with _errors(self.path, f"cannot read {topic} at {format_stamp(log_ns)} s"):
             for k, (_, _, raw) in enumerate(
                 self.reader.messages(connections=self.connections[topic], start=log_ns, stop=log_ns + 1)
@@ -171,6 +184,13 @@ class _McapSource:
             schema = self._schemas.get(ch.schema_id)
             self.topics[topic] = (schema.name if schema else "(no schema)", int(counts.get(ch.id, 0)))
         self._decoders: dict[str, Callable[[bytes], Any]] = {}
+        self._chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+        self._cache: dict[int, bytes] = {}
+        self.log_is_header = False
+        with _errors(path, "cannot read the metadata"):
+            for record in self.reader.iter_metadata():
+                if record.name == VSCLI_METADATA and record.metadata.get("stamps") == "log_time=header":
+                    self.log_is_header = True
 
     def messages(self, topics: Iterable[str]) -> Iterator[tuple[str, int, bytes]]:
         wanted = [t for t in topics if t in self._channels]
@@ -180,7 +200,78 @@ class _McapSource:
             for _, channel, message in self.reader.iter_messages(topics=wanted, log_time_order=True):
                 yield channel.topic, int(message.log_time), message.data
 
-    def read_at(self, topic: str, log_ns: int, ordinal: int) -> bytes:
+    def index(self, topic: str, header: bool) -> tuple[NDArray[np.int64], list[Any]]:
+        """From the MCAP message indexes (no chunk is decompressed) when the file has them; the
+        header stamps then need one pass unless vscli wrote the file (log time = header stamp)."""
+        if not self._chunks or topic not in self._channels:
+            return _index_by_scan(self, topic, header)
+        cid = self._channels[topic].id
+        logs, chunk_no, offsets = [], [], []
+        with _errors(self.path, f"cannot read the message index of {topic}"):
+            for k, chunk in enumerate(self._chunks):
+                where = chunk.message_index_offsets.get(cid)
+                if where is None:
+                    continue
+                self._file.seek(where)
+                head = self._file.read(9)
+                if len(head) < 9 or head[0] != 0x07:
+                    raise RecordingError(f"{self.path}: {topic}: damaged message index (truncated file?)")
+                body = self._file.read(struct.unpack_from("<Q", head, 1)[0])
+                count = struct.unpack_from("<I", body, 2)[0] // 16
+                entries = np.frombuffer(body, dtype="<u8", count=2 * count, offset=6).reshape(-1, 2)
+                logs.append(entries[:, 0].astype(np.int64))
+                offsets.append(entries[:, 1].astype(np.int64))
+                chunk_no.append(np.full(len(entries), k, dtype=np.int64))
+        if not logs:
+            return np.zeros(0, np.int64), []
+        log_arr, chunk_arr, off_arr = np.concatenate(logs), np.concatenate(chunk_no), np.concatenate(offsets)
+        order = np.lexsort((off_arr, chunk_arr, log_arr))
+        log_arr, chunk_arr, off_arr = log_arr[order], chunk_arr[order], off_arr[order]
+        keys = list(zip(chunk_arr.tolist(), off_arr.tolist(), strict=True))
+        if not header or self.log_is_header:
+            return log_arr, keys
+        stamps = np.array([_header_stamp_raw(self.read(topic, key), True) for key in keys], dtype=np.int64)
+        return stamps, keys
+
+    def read(self, topic: str, key: Any) -> bytes:
+        if not self._chunks:
+            return self._read_by_time(topic, key)
+        chunk_no, offset = key
+        buf = self._chunk_data(chunk_no)
+        if buf[offset] != 0x05:
+            raise RecordingError(f"{self.path}: {topic}: damaged chunk (expected a message record)")
+        length = struct.unpack_from("<Q", buf, offset + 1)[0]
+        return buf[offset + 9 + 22 : offset + 9 + length]
+
+    def _chunk_data(self, chunk_no: int) -> bytes:
+        if chunk_no in self._cache:
+            return self._cache[chunk_no]
+        from mcap.data_stream import ReadDataStream
+        from mcap.records import Chunk
+
+        index = self._chunks[chunk_no]
+        with _errors(self.path, f"cannot read chunk {chunk_no}"):
+            self._file.seek(index.chunk_start_offset + 1 + 8)
+            chunk = Chunk.read(ReadDataStream(self._file))
+            if chunk.compression == "zstd":
+                import zstandard
+
+                data = zstandard.decompress(chunk.data, chunk.uncompressed_size)
+            elif chunk.compression == "lz4":
+                import lz4.frame
+
+                data = lz4.frame.decompress(chunk.data)
+            elif chunk.compression == "":
+                data = bytes(chunk.data)
+            else:
+                raise RecordingError(f"{self.path}: unsupported MCAP chunk compression {chunk.compression!r}")
+        if len(self._cache) >= 2:  # colour and depth of one frame may sit in two chunks
+            self._cache.pop(next(iter(self._cache)))
+        self._cache[chunk_no] = data
+        return data
+
+    def _read_by_time(self, topic: str, key: Any) -> bytes:
+        log_ns, ordinal = key
         with _errors(self.path, f"cannot read {topic} at {format_stamp(log_ns)} s"):
             found = self.reader.iter_messages([topic], **_time_range(log_ns))  # type: ignore[arg-type]
             for k, (_, _, message) in enumerate(found):
@@ -314,7 +405,10 @@ def decode_rgb(msg: Any, msgtype: str, topic: str) -> NDArray[np.uint8]:
     if enc in codes:
         arr = _image_array(msg, topic, 4 if enc.endswith("a8") else 3, np.uint8)
         code = codes[enc]
-        return np.asarray(arr if code is None else cv2.cvtColor(arr, code), dtype=np.uint8)
+        # copy: decoded message buffers are read-only
+        return (
+            np.array(arr, dtype=np.uint8) if code is None else np.asarray(cv2.cvtColor(arr, code), np.uint8)
+        )
     if enc in ("mono8", "8UC1"):
         return np.asarray(
             cv2.cvtColor(_image_array(msg, topic, 1, np.uint8), cv2.COLOR_GRAY2RGB), dtype=np.uint8
@@ -339,8 +433,10 @@ def decode_depth(msg: Any, msgtype: str, topic: str) -> NDArray[np.float32]:
         if enc in ("16UC1", "mono16"):
             raw = _image_array(msg, topic, 1, np.uint16)
         elif enc == "32FC1":
-            depth = _image_array(msg, topic, 1, np.float32).copy()
-            depth[~np.isfinite(depth) | (depth <= 0)] = np.nan
+            depth = np.array(_image_array(msg, topic, 1, np.float32), dtype=np.float32)
+            bad = ~(depth > 0)  # NaN, 0 and negative
+            bad |= depth == np.inf
+            depth[bad] = np.nan
             return depth
         else:
             raise RecordingError(
@@ -503,20 +599,18 @@ def _frame(name: str) -> str:
 # --- the reader --------------------------------------------------------------------------------
 
 
-def _index(source: _Source, topic: str, stamps: Literal["header", "log"]) -> tuple[NDArray[np.int64], ...]:
-    """(stamps, log times, ordinals) of every message on an image topic, in log-time order."""
-    log: list[int] = []
-    header: list[int] = []
+def _index_by_scan(source: _Source, topic: str, header: bool) -> tuple[NDArray[np.int64], list[Any]]:
+    """One pass over ``topic``: stamps (header or log) and keys ``(log_ns, ordinal)``, where the
+    ordinal tells apart messages with equal log times."""
+    stamps: list[int] = []
+    keys: list[tuple[int, int]] = []
+    previous, ordinal = None, 0
     for _, log_ns, raw in source.messages([topic]):
-        log.append(log_ns)
-        header.append(_header_stamp_raw(raw, source.cdr) if stamps == "header" else log_ns)
-    log_arr = np.asarray(log, dtype=np.int64)
-    ordinal = np.zeros(len(log_arr), dtype=np.int64)
-    if len(log_arr) > 1:
-        same = np.concatenate([[False], log_arr[1:] == log_arr[:-1]])
-        for i in np.flatnonzero(same):
-            ordinal[i] = ordinal[i - 1] + 1
-    return np.asarray(header, dtype=np.int64), log_arr, ordinal
+        ordinal = ordinal + 1 if log_ns == previous else 0
+        previous = log_ns
+        keys.append((log_ns, ordinal))
+        stamps.append(_header_stamp_raw(raw, source.cdr) if header else log_ns)
+    return np.asarray(stamps, dtype=np.int64), keys
 
 
 def _intrinsics(source: _Source, config: RecordingConfig, width: int, height: int) -> CameraIntrinsics:
@@ -569,7 +663,8 @@ def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Se
     rgb_type = source.topics[rgb_topic][0]
     if rgb_type not in (IMAGE, COMPRESSED):
         raise RecordingError(f"{path}: {rgb_topic}: expected {IMAGE} or {COMPRESSED}, got {rgb_type}")
-    rgb_stamps, rgb_log, rgb_ord = _index(source, rgb_topic, config.stamps)
+    header = config.stamps == "header"
+    rgb_stamps, rgb_keys = source.index(rgb_topic, header)
     if len(rgb_stamps) == 0:
         raise RecordingError(f"{path}: {rgb_topic}: no messages")
     check_increasing(rgb_stamps, f"{path}: {rgb_topic}")
@@ -581,14 +676,14 @@ def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Se
     depth_topic = _pick(source, config.depth_topics)
     stamps = rgb_stamps
     keep = np.arange(len(rgb_stamps))
-    depth_sel: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None
+    depth_keys: list[Any] | None = None
     depth_type = ""
     unmatched = 0
     if depth_topic is not None:
         depth_type = source.topics[depth_topic][0]
         if depth_type not in (IMAGE, COMPRESSED):
             raise RecordingError(f"{path}: {depth_topic}: expected {IMAGE} or {COMPRESSED}, got {depth_type}")
-        d_stamps, d_log, d_ord = _index(source, depth_topic, config.stamps)
+        d_stamps, d_keys = source.index(depth_topic, header)
         check_increasing(d_stamps, f"{path}: {depth_topic}")
         metadata["streams"]["depth"] = _stream(depth_topic, depth_type, d_stamps)
         ia, ib, missing = associate(rgb_stamps, d_stamps, config.tolerance_ns)
@@ -608,16 +703,16 @@ def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Se
         unmatched = len(missing)
         keep = ia
         stamps = rgb_stamps[ia]
-        depth_sel = (d_log[ib], d_ord[ib])
-    sel_log, sel_ord = rgb_log[keep], rgb_ord[keep]
+        depth_keys = [d_keys[j] for j in ib]
+    sel_keys = [rgb_keys[j] for j in keep]
 
     def load(i: int) -> Frame:
-        raw = source.read_at(rgb_topic, int(sel_log[i]), int(sel_ord[i]))
+        raw = source.read(rgb_topic, sel_keys[i])
         rgb = decode_rgb(source.decode(rgb_topic, raw), rgb_type, rgb_topic)
         depth = None
-        if depth_sel is not None:
+        if depth_keys is not None:
             assert depth_topic is not None
-            raw_d = source.read_at(depth_topic, int(depth_sel[0][i]), int(depth_sel[1][i]))
+            raw_d = source.read(depth_topic, depth_keys[i])
             depth = decode_depth(source.decode(depth_topic, raw_d), depth_type, depth_topic)
             if depth.shape != rgb.shape[:2]:
                 raise RecordingError(
@@ -662,7 +757,7 @@ def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Se
         vd_true=vd_true,
         source=path,
         unmatched_frames=unmatched,
-        has_depth=depth_sel is not None,
+        has_depth=depth_keys is not None,
         metadata=metadata,
     )
 
@@ -812,13 +907,17 @@ class _RosbagsWriter:
 
 class _McapWriter:
     def __init__(self, path: Path) -> None:
+        from mcap.writer import CompressionType
         from mcap_ros2.writer import Writer
         from rosbags.typesys import Stores, get_typestore
 
         self.ros1 = False
         self.ts = get_typestore(Stores.ROS2_HUMBLE)
         self.file = open(path, "wb")  # noqa: SIM115 - closed in close()
-        self.writer = Writer(self.file)
+        # LZ4: 3-4x faster to decompress than zstd at a similar ratio on images
+        self.writer = Writer(self.file, compression=CompressionType.LZ4)
+        # the ros2 writer keeps its mcap writer as _writer; metadata has no other way in
+        self.writer._writer.add_metadata(VSCLI_METADATA, {"stamps": "log_time=header", "writer": "vscli"})
         self.schemas: dict[str, Any] = {}
 
     def add(self, topic: str, msgtype: str) -> Any:

@@ -140,13 +140,15 @@ def write_sequence(
     *,
     progress: Callable[[int, int], None] | None = None,
     rosbag2_storage: Literal["sqlite3", "mcap"] = "sqlite3",
+    png_compression: int = 0,
 ) -> None:
     """Write ``seq`` into the folder ``out`` as ``fmt``, atomically (nothing is left on failure).
 
     ``tum``: the TUM layout directly in ``out``. ``mcap``: ``out/sequence.mcap``; ``rosbag2``:
     the ROS 2 bag folder ``out/sequence/`` (``rosbag2_storage``); ``rosbag1``: ``out/sequence.bag``;
     for these the target goes beside the recording as ``target.yaml`` + ``target.png``.
-    ``progress(done, total)`` is called after each frame.
+    ``progress(done, total)`` is called after each frame. ``png_compression`` (TUM only): 0
+    stores PNGs unfiltered and uncompressed (fastest to read), 1-9 trade read speed for size.
     """
     if fmt not in FORMATS:
         raise RecordingError(f"format {fmt!r}: expected one of {', '.join(FORMATS)}")
@@ -156,7 +158,7 @@ def write_sequence(
 
     with _staged(Path(out)) as stage:
         if fmt == "tum":
-            write_tum(seq, stage, progress=progress)
+            write_tum(seq, stage, progress=progress, png_compression=png_compression)
         else:
             from vscli.recordings.bags import write_bag
 

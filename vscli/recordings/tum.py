@@ -331,9 +331,26 @@ def _assoc_stats(
     }
 
 
-def write_tum(seq: Sequence, folder: Path, *, progress: Callable[[int, int], None] | None = None) -> None:
+def png_params(level: int) -> list[int]:
+    """OpenCV PNG options: level 0 stores the pixels unfiltered (fastest to read, about 5x
+    faster than level 1, files about 2x larger); 1-9 are zlib levels with the SUB filter."""
+    if not 0 <= level <= 9:
+        raise RecordingError(f"png_compression: expected 0..9, got {level}")
+    if level == 0:
+        return [cv2.IMWRITE_PNG_COMPRESSION, 0, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE]
+    return [cv2.IMWRITE_PNG_COMPRESSION, level, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB]
+
+
+def write_tum(
+    seq: Sequence,
+    folder: Path,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+    png_compression: int = 0,
+) -> None:
     """Write ``seq`` as a TUM folder into the (existing, empty) ``folder``: PNG colour (lossless),
-    16-bit PNG depth scaled by ``intrinsics.depth_scale`` (0 = no depth), every ground-truth file."""
+    16-bit PNG depth scaled by ``intrinsics.depth_scale`` (0 = no depth), every ground-truth file.
+    ``png_compression``: see :func:`png_params`."""
     intr = seq.intrinsics
     (folder / "rgb").mkdir()
     rgb_lines = ["# color images", f"# file: '{seq.name}'", "# timestamp filename"]
@@ -341,7 +358,7 @@ def write_tum(seq: Sequence, folder: Path, *, progress: Callable[[int, int], Non
     if seq.has_depth:
         (folder / "depth").mkdir()
     n = len(seq)
-    png = [cv2.IMWRITE_PNG_COMPRESSION, 1]
+    png = png_params(png_compression)
     for i in range(n):
         frame = seq.frame(i)
         stamp = format_stamp(frame.stamp_ns)
