@@ -1,0 +1,161 @@
+"""3D features: pixels mapped by H_k (17), lifted to the camera frame with the depth image.
+
+``s_i = z · K⁻¹ [u, v, 1]ᵀ`` (MODEL.md section 3). Real depth has holes and noise, and the target
+is planar, so by default a plane is fitted (RANSAC, then least squares on the inliers) to the
+valid depth inside the tracked template and each feature's viewing ray is intersected with it.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from vscli.recordings.sequence import CameraIntrinsics
+from vscli.tracking.config import LiftConfig
+
+__all__ = ["fit_plane", "lift_features", "map_pixels"]
+
+FloatArray = NDArray[np.float64]
+
+_HYPOTHESES = 32
+
+
+def map_pixels(H: FloatArray, pixels: FloatArray) -> FloatArray:
+    """Target pixels (n, 2) mapped by the homography H (3, 3): ``[μu, μv, μ]ᵀ = H [u, v, 1]ᵀ`` (17)."""
+    pts = np.c_[np.asarray(pixels, float).reshape(-1, 2), np.ones(len(pixels))] @ np.asarray(H, float).T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return pts[:, :2] / pts[:, 2:]
+
+
+def _rays(pixels: FloatArray, K: CameraIntrinsics) -> FloatArray:
+    """Viewing rays (n, 3) ``K⁻¹ [u, v, 1]ᵀ`` (z = 1), camera frame."""
+    return np.c_[(pixels[:, 0] - K.cx) / K.fx, (pixels[:, 1] - K.cy) / K.fy, np.ones(len(pixels))]
+
+
+def fit_plane(points: FloatArray, inlier_m: float, *, seed: int = 0) -> tuple[FloatArray, float, int] | None:
+    """Plane ``n·X + d = 0`` (unit n (3,), d m) fitted to points (N, 3) m: RANSAC over
+    vectorised 3-point hypotheses, then least squares (SVD) on the inliers, twice.
+    Returns (n, d, inlier count), or None when no plane is supported by three points."""
+    N = len(points)
+    if N < 3:
+        return None
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, N, size=(_HYPOTHESES, 3))
+    p0, p1, p2 = points[idx[:, 0]], points[idx[:, 1]], points[idx[:, 2]]
+    normals = np.cross(p1 - p0, p2 - p0)
+    norm = np.linalg.norm(normals, axis=1)
+    ok = norm > 1e-12
+    if not ok.any():
+        return None
+    normals = normals[ok] / norm[ok, None]
+    d = -np.einsum("ij,ij->i", normals, p0[ok])
+    dist = np.abs(points @ normals.T + d)  # (N, hypotheses)
+    counts = (dist < inlier_m).sum(axis=0)
+    best = int(np.argmax(counts))
+    inliers = dist[:, best] < inlier_m
+    n_vec, d0 = normals[best], float(d[best])
+    for _ in range(2):
+        if inliers.sum() < 3:
+            return None
+        sel = points[inliers]
+        centre = sel.mean(axis=0)
+        _, _, vt = np.linalg.svd(sel - centre, full_matrices=False)
+        n_vec = vt[2]
+        d0 = -float(n_vec @ centre)
+        res = np.abs(points @ n_vec + d0)
+        mad = 1.4826 * float(np.median(res[inliers]))
+        inliers = res < min(inlier_m, max(3.0 * mad, 1e-4))
+    if d0 > 0:  # orient the normal towards the camera: n·X + d = 0 with d < 0 for z > 0 points
+        n_vec, d0 = -n_vec, -d0
+    return n_vec, d0, int(inliers.sum())
+
+
+def _shrink(polygon: FloatArray, factor: float) -> FloatArray:
+    centre = polygon.mean(axis=0)
+    return centre + factor * (polygon - centre)
+
+
+def lift_features(
+    pixels: FloatArray,
+    depth_m: NDArray[np.floating] | None,
+    intrinsics: CameraIntrinsics,
+    region_polygon_px: FloatArray | None = None,
+    config: LiftConfig | None = None,
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """3D features (n, 3) in the camera frame, m, and their validity (n,).
+
+    ``pixels`` (n, 2) current feature pixels; ``depth_m`` (H, W) depth along z, m, NaN or 0 = hole
+    (None: no depth, every feature invalid); ``region_polygon_px`` (M, 2) the tracked template in
+    the frame. With a region and ``config.mode == "plane"`` the rays are intersected with the plane
+    fitted to the valid depth inside it (shrunk by 10% to keep clear of the target's border);
+    otherwise each feature takes the median valid depth in a small window around it.
+    Invalid features (pixel outside the image or not finite, no depth, no plane) are NaN.
+    """
+    cfg = config or LiftConfig()
+    px = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+    n = len(px)
+    points = np.full((n, 3), np.nan)
+    valid = np.zeros(n, dtype=bool)
+    if depth_m is None or n == 0:
+        return points, valid
+    depth = np.asarray(depth_m, dtype=np.float32)
+    h, w = depth.shape
+    inside = np.all(np.isfinite(px), axis=1)
+    inside &= (px[:, 0] >= -0.5) & (px[:, 0] <= w - 0.5) & (px[:, 1] >= -0.5) & (px[:, 1] <= h - 0.5)
+    if not inside.any():
+        return points, valid
+    good_depth = np.isfinite(depth) & (depth > cfg.min_depth_m) & (depth < cfg.max_depth_m)
+    rays = _rays(px, intrinsics)
+    if cfg.mode == "plane" and region_polygon_px is not None and np.all(np.isfinite(region_polygon_px)):
+        plane = _plane_in_region(depth, good_depth, intrinsics, np.asarray(region_polygon_px, float), cfg)
+        if plane is None:
+            return points, valid
+        n_vec, d0 = plane
+        denom = rays @ n_vec
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = -d0 / denom
+        ok = inside & np.isfinite(t) & (t > 0)
+        points[ok] = rays[ok] * t[ok, None]
+        valid[ok] = True
+        return points, valid
+    half = cfg.window_px // 2
+    for i in np.flatnonzero(inside):  # one small window per feature (n is a handful), not per pixel
+        u, v = round(px[i, 0]), round(px[i, 1])
+        win = depth[max(0, v - half) : v + half + 1, max(0, u - half) : u + half + 1]
+        ok_win = good_depth[max(0, v - half) : v + half + 1, max(0, u - half) : u + half + 1]
+        if ok_win.any():
+            z = float(np.median(win[ok_win]))
+            points[i] = rays[i] * z
+            valid[i] = True
+    return points, valid
+
+
+def _plane_in_region(
+    depth: NDArray[np.float32],
+    good: NDArray[np.bool_],
+    K: CameraIntrinsics,
+    polygon: FloatArray,
+    cfg: LiftConfig,
+) -> tuple[FloatArray, float] | None:
+    h, w = depth.shape
+    poly = _shrink(polygon, 0.9)
+    lo = np.clip(np.floor(poly.min(axis=0)), 0, [w - 1, h - 1]).astype(int)
+    hi = np.clip(np.ceil(poly.max(axis=0)), 0, [w - 1, h - 1]).astype(int)
+    if np.any(hi <= lo):
+        return None
+    mask = np.zeros((hi[1] - lo[1] + 1, hi[0] - lo[0] + 1), np.uint8)
+    pts = np.round((poly - lo) * 16.0).astype(np.int32).reshape(-1, 1, 2)
+    cv2.fillPoly(mask, [pts], 1, shift=4)
+    sel = mask.astype(bool) & good[lo[1] : hi[1] + 1, lo[0] : hi[0] + 1]
+    vs, us = np.nonzero(sel)
+    if len(us) < cfg.min_depth_points:
+        return None
+    step = max(1, len(us) // cfg.max_depth_points)
+    us, vs = us[::step] + lo[0], vs[::step] + lo[1]
+    z = depth[vs, us].astype(np.float64)
+    xyz = _rays(np.c_[us, vs].astype(np.float64), K) * z[:, None]
+    fit = fit_plane(xyz, cfg.plane_inlier_m)
+    if fit is None or fit[2] < cfg.min_depth_points:
+        return None
+    return fit[0], fit[1]

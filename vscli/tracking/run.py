@@ -1,0 +1,197 @@
+"""``vscli track`` as a library call: track a sequence and write its run folder."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from vscli.errors import ConfigError, TargetError, TrackingError
+from vscli.recordings.sequence import Sequence, Target
+from vscli.runs import atomic_write_bytes, run_folder, write_csv, write_json
+from vscli.tracking.config import TrackConfig
+from vscli.tracking.features import map_pixels
+from vscli.tracking.metrics import tracking_metrics
+from vscli.tracking.tracker import FrameTrack, Tracker
+
+__all__ = ["draw_track", "run_tracking", "track_sequence", "tracking_table"]
+
+ProgressCallback = Callable[[int, int], None]
+
+_H_NAMES = [f"h{i}{j}" for i in range(3) for j in range(3)]
+
+
+def tracking_table(
+    tracks: list[FrameTrack], extra: dict[str, NDArray[np.float64]] | None = None
+) -> pd.DataFrame:
+    """tracking.csv (CONTRACTS.md): ``stamp_ns, h00 … h22, ok, zncc, iterations, time_ms``, then per
+    feature ``u{i} v{i} x{i} y{i} z{i}``, then ``reinit``, ``valid{i}`` and any ``extra`` columns."""
+    n_feat = len(tracks[0].pixels) if tracks else 0
+    data: dict[str, Any] = {"stamp_ns": np.array([t.stamp_ns for t in tracks], dtype=np.int64)}
+    H = np.stack([t.H for t in tracks]).reshape(-1, 9) if tracks else np.zeros((0, 9))
+    for k, name in enumerate(_H_NAMES):
+        data[name] = H[:, k]
+    data["ok"] = np.array([int(t.ok) for t in tracks], dtype=np.int64)
+    data["zncc"] = np.array([t.zncc for t in tracks])
+    data["iterations"] = np.array([t.iterations for t in tracks], dtype=np.int64)
+    data["time_ms"] = np.array([t.time_ms for t in tracks])
+    for i in range(n_feat):
+        data[f"u{i}"] = np.array([t.pixels[i, 0] for t in tracks])
+        data[f"v{i}"] = np.array([t.pixels[i, 1] for t in tracks])
+        data[f"x{i}"] = np.array([t.points[i, 0] for t in tracks])
+        data[f"y{i}"] = np.array([t.points[i, 1] for t in tracks])
+        data[f"z{i}"] = np.array([t.points[i, 2] for t in tracks])
+    data["reinit"] = np.array([int(t.reinitialised) for t in tracks], dtype=np.int64)
+    for i in range(n_feat):
+        data[f"valid{i}"] = np.array([int(t.valid[i]) for t in tracks], dtype=np.int64)
+    for name, values in (extra or {}).items():
+        data[name] = values
+    return pd.DataFrame(data)
+
+
+def draw_track(rgb: NDArray[np.uint8], track: FrameTrack, target: Target) -> NDArray[np.uint8]:
+    """A copy of the frame (H, W, 3) RGB with the tracked template outline and features drawn."""
+    out: NDArray[np.uint8] = np.ascontiguousarray(rgb.copy())
+    if track.ok:
+        poly = map_pixels(track.H, np.asarray(target.template_px, float))
+        cv2.polylines(
+            out,
+            [np.round(poly * 16).astype(np.int32).reshape(-1, 1, 2)],
+            True,
+            (0, 255, 0),
+            2,
+            cv2.LINE_AA,
+            4,
+        )
+        for (u, v), good in zip(track.pixels, track.valid, strict=True):
+            colour = (255, 40, 40) if good else (255, 200, 0)
+            cv2.circle(out, (round(u * 16), round(v * 16)), 5 * 16, colour, 2, cv2.LINE_AA, 4)
+        label = f"zncc {track.zncc:.3f}" + (" (re-init)" if track.reinitialised else "")
+    else:
+        label = "LOST"
+    cv2.putText(out, label, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 3, cv2.LINE_AA)
+    cv2.putText(out, label, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 1, cv2.LINE_AA)
+    return out
+
+
+def _strip(images: list[NDArray[np.uint8]], width: int) -> NDArray[np.uint8]:
+    tiles = []
+    for img in images:
+        h, w = img.shape[:2]
+        tiles.append(cv2.resize(img, (width, max(1, round(h * width / w))), interpolation=cv2.INTER_AREA))
+    height = max(t.shape[0] for t in tiles)
+    tiles = [
+        cv2.copyMakeBorder(t, 0, height - t.shape[0], 0, 4, cv2.BORDER_CONSTANT, value=(255, 255, 255))
+        for t in tiles
+    ]
+    per_row = 6
+    rows = []
+    for k in range(0, len(tiles), per_row):
+        row = tiles[k : k + per_row]
+        row += [np.full_like(tiles[0], 255)] * (per_row - len(row)) if len(tiles) > per_row else []
+        rows.append(cv2.hconcat(row))
+    return np.asarray(cv2.vconcat(rows) if len(rows) > 1 else rows[0], np.uint8)
+
+
+def track_sequence(
+    sequence: Sequence,
+    target: Target,
+    config: TrackConfig,
+    *,
+    progress: ProgressCallback | None = None,
+    keep: set[int] | None = None,
+) -> tuple[list[FrameTrack], dict[int, NDArray[np.uint8]]]:
+    """Run the tracker over every frame; returns the tracks and drawn frames for indices in ``keep``."""
+    tracker = Tracker(target, sequence.intrinsics, config)
+    tracks: list[FrameTrack] = []
+    drawn: dict[int, NDArray[np.uint8]] = {}
+    n = len(sequence)
+    for k, frame in enumerate(sequence.frames()):
+        tr = tracker.step(frame)
+        tracks.append(tr)
+        if keep is not None and k in keep:
+            drawn[k] = draw_track(frame.rgb, tr, target)
+        if progress is not None:
+            progress(k + 1, n)
+    if tracks and not any(t.ok for t in tracks):
+        raise TrackingError(
+            f"{sequence.source or sequence.name}: the target was never found in {n} frames: "
+            f"{tracker.last_error}"
+        )
+    return tracks, drawn
+
+
+def run_tracking(
+    config: TrackConfig, out: Path, *, progress: ProgressCallback | None = None
+) -> dict[str, Any]:
+    """Track ``config.sequence`` and write the run folder ``out``: tracking.csv, metrics.json,
+    strip.png, summary.json (plus config.resolved.yaml, meta.json). Returns the summary."""
+    from vscli.recordings import load_target, open_sequence
+
+    if config.sequence is None:
+        raise ConfigError("sequence: expected the path of a sequence to track")
+    sequence = open_sequence(Path(config.sequence))
+    if config.target is not None:
+        target = load_target(Path(config.target))
+    elif sequence.target is not None:
+        target = sequence.target
+    else:
+        raise TargetError(f"{config.sequence}: the sequence has no target.yaml; pass --target target.yaml")
+    n = len(sequence)
+    if n == 0:
+        raise TrackingError(f"{config.sequence}: the sequence has no frames")
+    keep = (
+        set(np.unique(np.round(np.linspace(0, n - 1, config.strip_frames)).astype(int)).tolist())
+        if config.strip_frames
+        else set()
+    )
+    inputs = [Path(config.sequence)] + ([Path(config.target)] if config.target is not None else [])
+    with run_folder(Path(out), command="track", config=config, inputs=inputs) as run:
+        tracks, drawn = track_sequence(sequence, target, config, progress=progress, keep=keep)
+        metrics, columns = tracking_metrics(
+            tracks,
+            sequence,
+            target,
+            success_threshold_px=config.success_threshold_px,
+            tolerance_s=config.tolerance_s,
+        )
+        metrics["method"] = config.method
+        metrics["has_depth"] = bool(sequence.has_depth)
+        write_csv(run.file("tracking.csv"), tracking_table(tracks, columns))
+        write_json(run.file("metrics.json"), metrics)
+        if drawn:
+            ok, png = cv2.imencode(
+                ".png",
+                cv2.cvtColor(
+                    _strip([drawn[k] for k in sorted(drawn)], config.strip_width_px), cv2.COLOR_RGB2BGR
+                ),
+            )
+            if ok:
+                atomic_write_bytes(run.file("strip.png"), png.tobytes())
+        summary: dict[str, Any] = {
+            "command": "track",
+            "sequence": str(config.sequence),
+            "method": config.method,
+            "frames": n,
+            "tracked_fraction": metrics["tracked_fraction"],
+            "losses": metrics["losses"],
+            "reinitialisations": metrics["reinitialisations"],
+            "fps": metrics["fps"],
+            "features": len(target.features_px),
+            "has_depth": bool(sequence.has_depth),
+            "features_3d": bool(sequence.has_depth),
+            "e_al_rmse_px": metrics.get("e_al_px", {}).get("rmse"),
+            "feature_error_rmse_mm": metrics.get("feature_error_mm", {}).get("rmse"),
+            "outputs": ["tracking.csv", "metrics.json", "strip.png"]
+            if drawn
+            else ["tracking.csv", "metrics.json"],
+        }
+        if not sequence.has_depth:
+            summary["warning"] = "the sequence has no depth: x, y, z columns are empty and valid{i} = 0"
+        write_json(run.file("summary.json"), summary)
+    return summary

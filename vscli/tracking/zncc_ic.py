@@ -1,0 +1,458 @@
+"""Inverse-compositional homography alignment of a masked template, ZNCC residual (eq. 18).
+
+The warp is ViSP's 8-parameter homography ``W(p) = [[1+p0, p3, p6], [p1, 1+p4, p7], [p2, p5, 1]]``
+(``u`` = column), applied in template coordinates centred on the template and scaled to about
+unit size, so that the 8x8 normal equations stay well conditioned.
+
+Inverse compositional (Baker & Matthews 2004): the linearisation is taken on the *template* side,
+``T̃(W(x; Δp)) ≈ T̃(x) + J̃(x) Δp``, so the Jacobian is evaluated once at the reference (per pyramid
+level) and the current estimate is updated by ``W ← W ∘ W(Δp)⁻¹``.
+
+ZNCC residual: both the template and the warped image are normalised to zero mean and unit
+variance over the pixels in use, ``r = Ĩ(W(x; p)) − T̃(x)``, and ``‖r‖² = 2N(1 − ZNCC)``, so
+minimising it maximises ZNCC (18). The Jacobian of the *normalised* template is the raw one with
+the mean and the template direction projected out (the derivative of the normalisation)::
+
+    J̃ = (G − 1 μ_Gᵀ − T̃ cᵀ) / σ_T,   μ_G = ⟨G⟩_w,   c = ⟨T̃ G⟩_w,
+    J̃ᵀ W J̃ = (Gᵀ W G − S μ_G μ_Gᵀ − S c cᵀ) / σ_T²,   S = Σ w,
+
+with ``G = ∇T ∂W/∂p`` at ``p = 0``. With weights (robust IRLS or pixels out of view) the means,
+variances and the Hessian are recomputed from ``G`` in closed form (O(8² N), no pixel loops).
+The SSD variant (``residual="ssd"``) uses the raw intensities and ``J = G``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from vscli.errors import TargetError
+
+__all__ = [
+    "AlignResult",
+    "TemplateAligner",
+    "homography_from_params",
+    "polygon_mask",
+    "to_gray_float",
+]
+
+FloatArray = NDArray[np.float64]
+Residual = Literal["zncc", "ssd"]
+Robust = Literal["off", "huber", "tukey"]
+
+_MIN_PIXELS = 32
+_TRIU = np.triu_indices(8)
+_BLAS: Any = None
+
+
+def _single_thread_blas() -> Any:
+    """A context limiting BLAS to one thread: the products here are tall and thin (n x 8), and
+    OpenBLAS threads on a shared machine make them 10-30x slower."""
+    global _BLAS
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS = ThreadpoolController()
+    return _BLAS.limit(limits=1, user_api="blas")
+
+
+def _sym(upper: NDArray[np.floating]) -> FloatArray:
+    """The symmetric 8x8 matrix from its 36 upper-triangle entries (row-major)."""
+    out = np.zeros((8, 8))
+    out[_TRIU] = upper
+    return out + np.triu(out, 1).T
+
+
+def homography_from_params(p: FloatArray) -> FloatArray:
+    """ViSP's homography warp ``[[1+p0, p3, p6], [p1, 1+p4, p7], [p2, p5, 1]]`` from p (8,)."""
+    return np.array([[1.0 + p[0], p[3], p[6]], [p[1], 1.0 + p[4], p[7]], [p[2], p[5], 1.0]], dtype=np.float64)
+
+
+def to_gray_float(image: NDArray[np.generic]) -> NDArray[np.float32]:
+    """Grey levels (H, W) float32 in [0, 255] of an RGB (H, W, 3) or grey (H, W) image."""
+    if image.ndim == 3:
+        image = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)
+    return np.asarray(image, dtype=np.float32)
+
+
+def polygon_mask(
+    polygon_px: FloatArray, shape: tuple[int, int], origin: tuple[float, float] = (0, 0)
+) -> NDArray[np.bool_]:
+    """Boolean mask (rows, cols) of the pixel centres inside ``polygon_px`` (M, 2) ``[u, v]``,
+    for a grid whose pixel (0, 0) is at ``origin`` (u, v). Sub-pixel vertices (4 fractional bits)."""
+    mask = np.zeros(shape, np.uint8)
+    pts = np.round((np.asarray(polygon_px, float) - np.asarray(origin, float)) * 16.0).astype(np.int32)
+    cv2.fillPoly(mask, [pts.reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8, shift=4)
+    return mask.astype(bool)
+
+
+def _blur(image: NDArray[np.float32], sigma: float) -> NDArray[np.float32]:
+    if sigma <= 0:
+        return image
+    k = 2 * int(np.ceil(3.0 * sigma)) + 1
+    return np.asarray(cv2.GaussianBlur(image, (k, k), sigma, borderType=cv2.BORDER_REPLICATE), np.float32)
+
+
+def _pyramid(image: NDArray[np.float32], levels: int) -> list[NDArray[np.float32]]:
+    """Level l has pixel (i, j) at level-0 pixel (2^l i, 2^l j) (cv2.pyrDown centres its kernel)."""
+    out = [image]
+    for _ in range(levels - 1):
+        out.append(np.asarray(cv2.pyrDown(out[-1]), np.float32))
+    return out
+
+
+@dataclass(frozen=True)
+class AlignResult:
+    """Outcome of one alignment. ``H`` (3, 3) maps target-image pixels to frame pixels (h22 = 1);
+    ``zncc`` is the final ZNCC over the template pixels in view; ``visible_fraction`` the fraction
+    of template pixels inside the frame; ``iterations`` the total over pyramid levels."""
+
+    H: FloatArray
+    zncc: float
+    iterations: int
+    visible_fraction: float
+    converged: bool
+
+
+@dataclass
+class _Level:
+    scale: float  # 2**l: level-l pixel x is level-0 pixel scale * x
+    norm: FloatArray  # (3, 3) level-l template pixels -> normalised template coordinates
+    grid: FloatArray  # (3, 3) grid index (col, row, 1) -> level-l template pixels
+    grid_size: tuple[int, int]  # (cols, rows) of the sampling grid
+    index: NDArray[np.intp]  # (n,) flat indices of the grid cells inside the template polygon
+    T: NDArray[np.float32]  # (n,) template grey levels
+    GT: NDArray[np.float32]  # (8, n) dT/dp at p = 0, transposed (contiguous rows: fast products)
+    PT: NDArray[np.float32]  # (36, n) per-pixel upper triangle of G Gᵀ: Gᵀ W G = PT @ w
+    corners_n: FloatArray  # (M, 3) template polygon vertices, normalised homogeneous
+    GtG: FloatArray  # (8, 8) Gᵀ G, for the unweighted fully visible case
+    sum_g: FloatArray  # (8,) column sums of G
+    ones: NDArray[np.float32]  # (n,) unit weights
+
+    @property
+    def n(self) -> int:
+        return len(self.index)
+
+
+class TemplateAligner:
+    """A masked template prepared for inverse-compositional alignment (ZNCC or SSD residual).
+
+    ``target_gray``: (H, W) grey target image; ``polygon_px``: (M, 2) template polygon ``[u, v]``
+    in target pixels. The template pyramid, Jacobians and normalisation are precomputed once.
+    """
+
+    def __init__(
+        self,
+        target_gray: NDArray[np.generic],
+        polygon_px: FloatArray,
+        *,
+        residual: Residual = "zncc",
+        levels: int = 3,
+        sampling: int = 2,
+        blur_sigma_px: float = 1.0,
+        min_level_size_px: int = 24,
+        damping: float = 1e-3,
+        tolerance_px: float = 0.01,
+        max_iterations: int = 30,
+        robust: Robust = "huber",
+    ) -> None:
+        self.residual: Residual = residual
+        self.blur_sigma_px = float(blur_sigma_px)
+        self.damping = float(damping)
+        self.tolerance_px = float(tolerance_px)
+        self.max_iterations = int(max_iterations)
+        self.robust: Robust = robust
+        poly = np.asarray(polygon_px, dtype=np.float64).reshape(-1, 2)
+        self.polygon_px = poly
+        gray = _blur(to_gray_float(np.asarray(target_gray)), self.blur_sigma_px)
+        lo, hi = poly.min(axis=0), poly.max(axis=0)
+        side = float(min(hi - lo))
+        n_levels = 1
+        while n_levels < levels and side / 2**n_levels >= min_level_size_px:
+            n_levels += 1
+        pyr = _pyramid(gray, n_levels)
+        self.levels: list[_Level] = []
+        centre = 0.5 * (lo + hi)
+        half = 0.5 * float(max(hi - lo))
+        for lvl, img in enumerate(pyr):
+            scale = float(2**lvl)
+            stride = max(1, sampling // 2**lvl)
+            self.levels.append(
+                self._prepare_level(img, poly / scale, scale, stride, centre / scale, half / scale)
+            )
+        if len(self.levels[0].index) < _MIN_PIXELS:
+            raise TargetError(
+                f"template: expected a polygon covering at least {_MIN_PIXELS} sampled pixels, "
+                f"got {len(self.levels[0].index)}"
+            )
+
+    @staticmethod
+    def _prepare_level(
+        img: NDArray[np.float32], poly: FloatArray, scale: float, stride: int, centre: FloatArray, half: float
+    ) -> _Level:
+        h, w = img.shape
+        lo = np.maximum(np.floor(poly.min(axis=0)), 0.0)
+        hi = np.minimum(np.ceil(poly.max(axis=0)), [w - 1, h - 1])
+        cols = int((hi[0] - lo[0]) // stride) + 1
+        rows = int((hi[1] - lo[1]) // stride) + 1
+        grid = np.array([[stride, 0.0, lo[0]], [0.0, stride, lo[1]], [0.0, 0.0, 1.0]])
+        full = polygon_mask(poly, (int(hi[1] - lo[1]) + 1, int(hi[0] - lo[0]) + 1), (lo[0], lo[1]))
+        mask = full[::stride, ::stride][:rows, :cols]
+        index = np.flatnonzero(mask)
+        x0, y0 = int(lo[0]), int(lo[1])
+        patch = img[y0 : y0 + rows * stride : stride, x0 : x0 + cols * stride : stride]
+        gx_img = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=1, scale=0.5, borderType=cv2.BORDER_REPLICATE)
+        gy_img = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=1, scale=0.5, borderType=cv2.BORDER_REPLICATE)
+        sl = (slice(y0, y0 + rows * stride, stride), slice(x0, x0 + cols * stride, stride))
+        T = patch.ravel()[index].astype(np.float64)
+        gx = gx_img[sl].ravel()[index].astype(np.float64)
+        gy = gy_img[sl].ravel()[index].astype(np.float64)
+        # normalised template coordinates x_n = (x - centre) / half
+        norm = np.array([[1 / half, 0.0, -centre[0] / half], [0.0, 1 / half, -centre[1] / half], [0, 0, 1.0]])
+        jj, ii = np.divmod(index, cols)
+        pts = np.stack([ii * stride + lo[0], jj * stride + lo[1]], axis=1)
+        u = (pts[:, 0] - centre[0]) / half
+        v = (pts[:, 1] - centre[1]) / half
+        gxn, gyn = gx * half, gy * half  # gradient with respect to normalised coordinates
+        G = np.stack(
+            [
+                gxn * u,
+                gyn * u,
+                -(gxn * u + gyn * v) * u,
+                gxn * v,
+                gyn * v,
+                -(gxn * u + gyn * v) * v,
+                gxn,
+                gyn,
+            ],
+            axis=1,
+        )
+        corners = np.c_[poly, np.ones(len(poly))] @ norm.T
+        PT = np.ascontiguousarray((G[:, _TRIU[0]] * G[:, _TRIU[1]]).T.astype(np.float32))
+        return _Level(
+            scale,
+            norm,
+            grid,
+            (cols, rows),
+            index,
+            T.astype(np.float32),
+            np.ascontiguousarray(G.T.astype(np.float32)),
+            PT,
+            corners,
+            G.T @ G,
+            G.sum(axis=0),
+            np.ones(len(T), np.float32),
+        )
+
+    # ------------------------------------------------------------------------------------------
+    def align(self, frame_gray: NDArray[np.generic], H_init: FloatArray) -> AlignResult:
+        """Refine ``H_init`` (3, 3), target px -> frame px, on ``frame_gray`` (H, W) grey (uint8 or
+        float), coarse to fine, always finishing at full resolution."""
+        with _single_thread_blas():
+            return self._align(frame_gray, H_init)
+
+    def _align(self, frame_gray: NDArray[np.generic], H_init: FloatArray) -> AlignResult:
+        frame = to_gray_float(np.asarray(frame_gray))
+        H = np.asarray(H_init, dtype=np.float64)
+        if not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12:
+            return AlignResult(np.full((3, 3), np.nan), -1.0, 0, 0.0, False)
+        H = H / H[2, 2]
+        # Work on the frame region around the predicted template only.
+        crop, offset = self._crop(frame, H)
+        if crop is None:
+            return AlignResult(H, -1.0, 0, 0.0, False)
+        pyr = _pyramid(_blur(crop, self.blur_sigma_px), len(self.levels))
+        iterations = 0
+        converged = False
+        zncc = -1.0
+        visible = 0.0
+        for lvl in range(len(self.levels) - 1, -1, -1):
+            level = self.levels[lvl]
+            img = pyr[lvl]
+            s = level.scale
+            to_level = np.array([[1 / s, 0, -offset[0] / s], [0, 1 / s, -offset[1] / s], [0, 0, 1.0]])
+            from_target = np.diag([s, s, 1.0]) @ np.linalg.inv(level.norm)
+            A = to_level @ H @ from_target
+            A, its, converged, zncc, visible = self._align_level(level, img, A)
+            iterations += its
+            H = np.linalg.inv(to_level) @ A @ np.linalg.inv(from_target)
+            if not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12:
+                return AlignResult(np.full((3, 3), np.nan), -1.0, iterations, 0.0, False)
+            H = H / H[2, 2]
+            if visible == 0.0:
+                break
+        return AlignResult(H, float(zncc), iterations, float(visible), converged)
+
+    def _crop(
+        self, frame: NDArray[np.float32], H: FloatArray
+    ) -> tuple[NDArray[np.float32] | None, tuple[int, int]]:
+        h, w = frame.shape
+        pts = np.c_[self.polygon_px, np.ones(len(self.polygon_px))] @ H.T
+        if np.any(pts[:, 2] <= 1e-9):
+            return None, (0, 0)
+        uv = pts[:, :2] / pts[:, 2:]
+        lo, hi = uv.min(axis=0), uv.max(axis=0)
+        margin = 0.25 * float(max(hi - lo)) + 8.0 * 2 ** (len(self.levels) - 1)
+        align = 2 ** (len(self.levels) - 1)
+        x0 = int(np.clip(np.floor((lo[0] - margin) / align) * align, 0, w))
+        y0 = int(np.clip(np.floor((lo[1] - margin) / align) * align, 0, h))
+        x1 = int(np.clip(np.ceil(hi[0] + margin), 0, w))
+        y1 = int(np.clip(np.ceil(hi[1] + margin), 0, h))
+        if x1 - x0 < 4 or y1 - y0 < 4:
+            return None, (0, 0)
+        return frame[y0:y1, x0:x1], (x0, y0)
+
+    def _warp(self, level: _Level, img: NDArray[np.float32], A: FloatArray) -> NDArray[np.float32]:
+        M = A @ level.norm @ level.grid
+        out = cv2.warpPerspective(
+            img,
+            M,
+            level.grid_size,
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=float("nan"),
+        )
+        return np.asarray(out, np.float32).ravel()[level.index]
+
+    def _robust_weights(self, r: NDArray[np.float32], wv: NDArray[np.float32]) -> NDArray[np.float32]:
+        """IRLS weights (n,) of the residual r (n,) for the pixels in view (wv = 1)."""
+        a = np.abs(r)
+        # MAD scale from a sub-sample: the median needs no more than a few thousand pixels
+        sample = a[wv > 0][:: max(1, int(wv.sum()) // 2048)]
+        half = len(sample) // 2
+        scale = 1.4826 * float(np.partition(sample, half)[half]) + 1e-6
+        a = a * np.float32(1 / scale)
+        w = wv.copy()
+        if self.robust == "huber":
+            k = np.float32(1.345)
+            w *= np.minimum(np.float32(1), k / np.maximum(a, np.float32(1e-12)))
+        else:
+            k = np.float32(4.685)
+            w *= np.square(np.maximum(np.float32(1) - np.square(a / k), np.float32(0)))
+        return w
+
+    @staticmethod
+    def _normalise(
+        T: NDArray[np.float32], I0: NDArray[np.float32], w: NDArray[np.float32], S: float
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32], float, float]:
+        """Weighted zero-mean, unit-variance template and image: (T̃, Ĩ, σ_T, ZNCC)."""
+        tc = T - np.float32(float(w @ T) / S)
+        ic = I0 - np.float32(float(w @ I0) / S)
+        wt = w * tc
+        sd_t = float(np.sqrt(max(float(wt @ tc), 0.0) / S)) + 1e-9
+        sd_i = float(np.sqrt(max(float((w * ic) @ ic), 0.0) / S)) + 1e-9
+        return tc * np.float32(1 / sd_t), ic * np.float32(1 / sd_i), sd_t, float(wt @ ic) / (S * sd_t * sd_i)
+
+    def _evaluate(
+        self, level: _Level, Iw: NDArray[np.float32], valid: NDArray[np.bool_], all_valid: bool
+    ) -> tuple[FloatArray, FloatArray, float]:
+        """Hessian (8, 8), gradient b (8,) of the (robustly weighted) residual, and the plain score
+        (ZNCC over the pixels in view, or minus the mean squared SSD residual)."""
+        GT, T = level.GT, level.T
+        if all_valid:
+            I0 = Iw
+        else:
+            I0 = Iw.copy()
+            I0[~valid] = 0.0
+        wv = level.ones if all_valid else valid.astype(np.float32)
+        S = float(level.n) if all_valid else float(wv.sum())
+        plain_weights = self.robust == "off"
+        if self.residual == "ssd":
+            r = I0 - T
+            score = -float((wv * r) @ r) / S
+            w = wv if plain_weights else self._robust_weights(r, wv)
+            Hh = level.GtG if plain_weights and all_valid else _sym(level.PT @ w)
+            return Hh, (GT @ (w * r)).astype(np.float64), score
+        tn, In, sd_t, score = self._normalise(T, I0, wv, S)
+        if plain_weights:
+            w = wv
+        else:
+            w = self._robust_weights(In - tn, wv)
+            S = float(w.sum())
+            tn, In, sd_t, _ = self._normalise(T, I0, w, S)
+        wr = w * (In - tn)
+        g = GT @ wr
+        if plain_weights and all_valid:
+            GtWG, sum_g = level.GtG, level.sum_g
+            c = (GT @ tn) / S
+        else:
+            GtWG = _sym(level.PT @ w)
+            sum_g = (GT @ w).astype(np.float64)
+            c = (GT @ (w * tn)) / S
+        mu_g = sum_g / S
+        Hh = (GtWG - S * np.outer(mu_g, mu_g) - S * np.outer(c, c)) / sd_t**2
+        b = (g - c * float(tn @ wr)) / sd_t
+        return Hh, b.astype(np.float64), score
+
+    def _align_level(
+        self, level: _Level, img: NDArray[np.float32], A: FloatArray
+    ) -> tuple[FloatArray, int, bool, float, float]:
+        n = len(level.index)
+        lam = self.damping
+        best_A: FloatArray | None = None
+        best_score = -np.inf
+        best_step: tuple[FloatArray, FloatArray] | None = None
+        converged = False
+        zncc = -1.0
+        visible = 0.0
+        its = 0
+        while its < self.max_iterations:
+            its += 1
+            Iw = self._warp(level, img, A)
+            valid = np.isfinite(Iw)
+            nv = int(valid.sum())
+            visible = nv / n
+            if nv < max(_MIN_PIXELS, 8):
+                return (best_A if best_A is not None else A), its, False, -1.0, visible
+            Hh, b, plain = self._evaluate(level, Iw, valid, nv == n)
+            if (
+                best_A is not None
+                and plain < best_score - 1e-6 * abs(best_score) - 1e-7
+                and best_step is not None
+            ):
+                # the last step made things worse: return to the best estimate, damp more
+                A = best_A
+                lam *= 10.0
+                Hh, b = best_step
+                if lam > 1e6:
+                    break
+            else:
+                best_A, best_score, best_step = A, plain, (Hh, b)
+                zncc = (
+                    self._zncc(level, Iw, valid) if self.residual == "ssd" and level.scale == 1.0 else plain
+                )
+                lam = max(lam * 0.3, self.damping)
+            damped = Hh + lam * np.diag(np.diag(Hh))
+            try:
+                dp = np.asarray(np.linalg.solve(damped, b), np.float64)
+            except np.linalg.LinAlgError:
+                break
+            if not np.all(np.isfinite(dp)):
+                break
+            A_new = A @ np.linalg.inv(homography_from_params(dp))
+            before = level.corners_n @ A.T
+            after = level.corners_n @ A_new.T
+            if np.any(after[:, 2] <= 1e-12) or np.any(before[:, 2] <= 1e-12):
+                break
+            move = np.max(np.linalg.norm(after[:, :2] / after[:, 2:] - before[:, :2] / before[:, 2:], axis=1))
+            A = A_new
+            # coarse levels only need to bring the finer one into its basin
+            if move * level.scale < self.tolerance_px * level.scale**2:
+                converged = True
+                best_A = A
+                break
+        final = best_A if best_A is not None else A
+        return final, its, converged, zncc, visible
+
+    @staticmethod
+    def _zncc(level: _Level, Iw: NDArray[np.float32], valid: NDArray[np.bool_]) -> float:
+        t = level.T[valid].astype(np.float64)
+        i = Iw[valid].astype(np.float64)
+        t = t - t.mean()
+        i = i - i.mean()
+        den = float(np.sqrt((t @ t) * (i @ i)))
+        return float(t @ i) / den if den > 0 else 0.0
