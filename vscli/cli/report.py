@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from vscli.cli.common import OutOption, fail
+from vscli.cli.common import OutOption, progress_bar, user_errors
 
 
 def report(
@@ -15,4 +15,8 @@ def report(
     out: OutOption = Path("reports/report"),
 ) -> None:
     """Write report.html with figures (PNG, SVG) and tables (CSV, Markdown) from run folders."""
-    raise fail("report is not available yet")
+    from vscli.report import make_report
+
+    with user_errors(), progress_bar("report") as progress:
+        page = make_report(runs, out, progress=progress)
+    typer.echo(f"report: {page}")

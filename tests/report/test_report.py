@@ -1,0 +1,169 @@
+"""Reports from run folders: contents, numbers against independent oracles, bad input."""
+
+from __future__ import annotations
+
+import base64
+import re
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+import pytest
+from report_fixtures import (
+    write_estimate_run,
+    write_sim_run,
+    write_sweep_folder,
+    write_tracking_run,
+)
+from typer.testing import CliRunner
+
+from vscli.cli.main import app
+from vscli.errors import ReportError
+from vscli.report import load_run, make_report, precision_curve, tracking_errors
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("runs")
+    return {
+        "ekf": write_sim_run(root / "sim_ekf", use_ekf=True),
+        "no_ekf": write_sim_run(root / "sim_no_ekf", use_ekf=False),
+        "estimate": write_estimate_run(root / "estimate"),
+        "tracking": write_tracking_run(root / "track", root / "sequence"),
+        "sweep": write_sweep_folder(root / "sweep"),
+    }
+
+
+@pytest.fixture(scope="module")
+def report(runs: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("report") / "report"
+    return make_report(list(runs.values()), out)
+
+
+def _data_uris(page: str) -> list[bytes]:
+    return [base64.b64decode(m) for m in re.findall(r'src="data:image/png;base64,([^"]+)"', page)]
+
+
+def test_report_is_self_contained_with_figures_and_tables(report: Path) -> None:
+    page = report.read_text(encoding="utf-8")
+    assert not re.search(r"""(src|href)=["']?(https?:|//)""", page), "nothing is fetched from the network"
+    assert "<script" not in page and "<link" not in page
+    images = _data_uris(page)
+    assert len(images) >= 12
+    for data in images:
+        decoded = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+        assert decoded is not None and decoded.shape[0] > 50 and decoded.std() > 5, (
+            "a real, non-blank picture"
+        )
+    folder = report.parent
+    pngs = sorted(p.stem for p in (folder / "figures").glob("*.png"))
+    svgs = sorted(p.stem for p in (folder / "figures").glob("*.svg"))
+    assert set(svgs) <= set(pngs) and len(svgs) >= 10
+    for name in (
+        "simulate__sim_ekf__stability",
+        "simulate__sim_ekf__image",
+        "simulate__sim_ekf__joints",
+        "estimate__estimate__consistency",
+        "tracking__track__precision",
+        "compare__simulate",
+        "sweep__sweep__bars",
+    ):
+        assert name in svgs, name
+    assert "tracking__track__strip" in pngs
+    csvs = {p.stem for p in (folder / "tables").glob("*.csv")}
+    assert csvs == {p.stem for p in (folder / "tables").glob("*.md")}
+    assert {"overview", "compare__simulate", "estimate__estimate__errors", "sweep__sweep__grouped"} <= csvs
+    for name in ("config.resolved.yaml", "meta.json", "summary.json"):
+        assert (folder / name).is_file()
+    for title in (
+        "Comparison of 2 closed-loop runs",
+        "Velocity estimate: estimate",
+        "Tracking: track",
+        "Closed loop: sim_ekf",
+        "Sweep: sweep",
+    ):
+        assert title in page
+
+
+def test_alignment_error_matches_the_corner_displacement_oracle(runs: dict[str, Path]) -> None:
+    run = load_run(runs["tracking"])
+    errors = tracking_errors(run)
+    assert errors is not None
+    table = run.table
+    gt = np.loadtxt(runs["tracking"].parent / "sequence" / "homography.txt")[:, 1:].reshape(-1, 3, 3)
+    corners = np.array([[20.0, 20.0], [300.0, 20.0], [300.0, 220.0], [20.0, 220.0]])
+    # The estimate differs from the truth by a translation (du, dv) in pixels before the
+    # projective division, so each corner moves by (du, dv) / w_i with w_i = h20 u + h21 v + 1.
+    du = table["h02"].to_numpy() - gt[:, 0, 2]
+    dv = table["h12"].to_numpy() - gt[:, 1, 2]
+    w = gt[:, 2, 0][:, None] * corners[None, :, 0] + gt[:, 2, 1][:, None] * corners[None, :, 1] + 1.0
+    oracle = np.hypot(du, dv) * np.sqrt(np.mean(1.0 / w**2, axis=1))
+    ok = table["ok"].to_numpy() == 1
+    np.testing.assert_allclose(errors[ok], oracle[ok], rtol=1e-6)
+    assert np.isnan(errors[~ok]).all(), "lost frames have no alignment error"
+
+
+def test_precision_curve_counts_frames_and_lost_frames_as_misses() -> None:
+    errors = np.array([0.5, 1.5, 4.0, np.nan, 12.0])
+    curve = precision_curve(errors, np.array([0.0, 1.0, 2.0, 5.0, 20.0]))
+    np.testing.assert_allclose(curve, [0.0, 0.2, 0.4, 0.6, 0.8])
+
+
+def test_comparison_names_the_config_difference(report: Path) -> None:
+    table = pd.read_csv(report.parent / "tables" / "compare__simulate.csv")
+    assert len(table) == 2
+    assert table["run"].str.contains("controller.use_ekf=True").sum() == 1
+    assert table["run"].str.contains("controller.use_ekf=False").sum() == 1
+    ratio = table["max_rmse_after_t_f"].max() / table["max_rmse_after_t_f"].min()
+    assert ratio == pytest.approx(2.5, rel=0.3)
+
+
+def test_sweep_table_groups_seeds_and_lists_the_failure(runs: dict[str, Path], report: Path) -> None:
+    grouped = pd.read_csv(report.parent / "tables" / "sweep__sweep__grouped.csv")
+    summary = pd.read_csv(runs["sweep"] / "summary.csv")
+    ok = summary[summary["status"] == "ok"]
+    assert len(grouped) == 6
+    for _, row in grouped.iterrows():
+        sel = ok[
+            (ok["controller.use_ekf"] == row["controller.use_ekf"])
+            & (ok["object.velocity_mps"] == row["object.velocity_mps"])
+        ]
+        assert row["runs"] == len(sel)
+        assert row["max_rmse_after_t_f mean"] == pytest.approx(sel["max_rmse_after_t_f"].mean())
+    failed = pd.read_csv(report.parent / "tables" / "sweep__sweep__failed.csv")
+    assert list(failed["error"]) == ["SimulationError: diverged"]
+
+
+def test_estimate_error_statistics_match_the_table(runs: dict[str, Path], report: Path) -> None:
+    stats = pd.read_csv(report.parent / "tables" / "estimate__estimate__errors.csv").set_index("component")
+    table = pd.read_csv(runs["estimate"] / "estimate.csv")
+    err = table["vd_hat_wz"] - table["vd_true_wz"]
+    assert stats.loc["wz", "rmse"] == pytest.approx(float(np.sqrt(np.mean(err**2))))
+    consistency = pd.read_csv(report.parent / "tables" / "estimate__estimate__consistency.csv")
+    nis = consistency.set_index("statistic").loc["NIS"]
+    assert nis["dof"] == 12 and 0.85 < nis["fraction inside 95% bounds"] <= 1.0
+
+
+def test_folder_without_results_is_refused_in_one_line(tmp_path: Path, runs: dict[str, Path]) -> None:
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "notes.txt").write_text("no results here")
+    with pytest.raises(ReportError) as info:
+        make_report([runs["ekf"], empty], tmp_path / "out")
+    assert str(info.value) == (
+        f"run folder {empty} has no results: "
+        "expected one of tracking.csv, estimate.csv, timeseries.csv, summary.csv"
+    )
+    assert not (tmp_path / "out").exists(), "nothing is written when a run folder is bad"
+
+
+def test_cli_report_and_its_errors(tmp_path: Path, runs: dict[str, Path]) -> None:
+    runner = CliRunner()
+    result = runner.invoke(app, ["report", str(runs["estimate"]), "--out", str(tmp_path / "rep")])
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "rep" / "report.html").is_file()
+    for bad in (tmp_path / "missing", tmp_path):
+        result = runner.invoke(app, ["report", str(bad), "--out", str(tmp_path / "rep2")])
+        assert result.exit_code == 1
+        assert len(result.stderr.strip().splitlines()) == 1 and "run folder" in result.stderr

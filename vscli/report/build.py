@@ -1,0 +1,252 @@
+"""``make_report``: run folders in, one self-contained ``report.html`` plus figures and tables out."""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+import vscli
+from vscli.errors import ReportError
+from vscli.report.figures import (
+    FigureItem,
+    ImageItem,
+    Section,
+    TableItem,
+    comparison_section,
+    estimate_section,
+    simulate_section,
+    sweep_section,
+    tracking_section,
+)
+from vscli.report.runs import Run, load_run
+from vscli.runs import atomic_write_bytes, atomic_write_text, run_folder, write_csv, write_json
+
+__all__ = ["make_report", "markdown_table"]
+
+Progress = Callable[[int, int], None]
+
+_CSS = """
+body { font-family: -apple-system, "Segoe UI", Roboto, Helvetica, Arial, sans-serif; margin: 0;
+       color: #1d2329; background: #f6f7f9; }
+header { background: #1f3b57; color: #fff; padding: 18px 32px; }
+header h1 { margin: 0 0 4px 0; font-size: 24px; }
+header p { margin: 0; opacity: .85; font-size: 13px; }
+main { max-width: 1200px; margin: 0 auto; padding: 16px 32px 48px; }
+nav { background: #fff; border: 1px solid #dde1e6; border-radius: 6px; padding: 8px 20px; margin: 16px 0; }
+nav ul { margin: 6px 0; padding-left: 18px; columns: 2; }
+section { background: #fff; border: 1px solid #dde1e6; border-radius: 6px; padding: 8px 24px 16px;
+          margin: 18px 0; }
+h2 { border-bottom: 2px solid #e3e7eb; padding-bottom: 6px; font-size: 20px; }
+figure { margin: 16px 0; text-align: center; }
+figure img { max-width: 100%; height: auto; border: 1px solid #eef0f2; }
+figcaption { font-size: 13px; color: #55606b; margin-top: 4px; }
+table { border-collapse: collapse; font-size: 12.5px; margin: 8px 0 4px; }
+th, td { border: 1px solid #dde1e6; padding: 3px 8px; text-align: right; }
+th { background: #f0f3f6; }
+td:first-child, th:first-child { text-align: left; }
+.tablewrap { overflow-x: auto; }
+.caption { font-size: 13px; color: #55606b; margin: 12px 0 0; }
+.note { background: #fff8e1; border-left: 4px solid #f2b600; padding: 6px 12px; font-size: 13px; }
+code { background: #f0f3f6; padding: 0 3px; border-radius: 3px; font-size: 12px; }
+"""
+
+
+def _format_cell(value: Any) -> str:
+    if isinstance(value, float):
+        if value != value:
+            return "–"
+        return f"{value:.4g}"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    return str(value)
+
+
+def markdown_table(table: pd.DataFrame) -> str:
+    """A GitHub-flavoured Markdown table of ``table`` (numbers to 4 significant digits)."""
+    header = [str(c) for c in table.columns]
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    for row in table.itertuples(index=False, name=None):
+        cells = [_format_cell(v).replace("|", "\\|").replace("\n", " ") for v in row]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _html_table(table: pd.DataFrame) -> str:
+    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in table.columns)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(_format_cell(v))}</td>" for v in row) + "</tr>"
+        for row in table.itertuples(index=False, name=None)
+    )
+    return f'<div class="tablewrap"><table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>'
+
+
+def _inline(text: str) -> str:
+    # `code` spans in intros and notes
+    parts = html.escape(text).split("`")
+    return "".join(f"<code>{p}</code>" if i % 2 else p for i, p in enumerate(parts))
+
+
+def _png_data_uri(data: bytes) -> str:
+    return "data:image/png;base64," + base64.b64encode(data).decode("ascii")
+
+
+def _sections(runs: list[Run]) -> list[Section]:
+    sections: list[Section] = []
+    for kind in ("tracking", "estimate", "simulate"):
+        group = [r for r in runs if r.kind == kind]
+        if len(group) >= 2:
+            sections.append(comparison_section(group))
+        for run in group:
+            builder = {
+                "tracking": tracking_section,
+                "estimate": estimate_section,
+                "simulate": simulate_section,
+            }[kind]
+            sections.append(builder(run))
+    sections.extend(sweep_section(r) for r in runs if r.kind == "sweep")
+    return sections
+
+
+def _unique_labels(runs: list[Run]) -> None:
+    seen: dict[str, int] = {}
+    for run in runs:
+        seen[run.label] = seen.get(run.label, 0) + 1
+    for run in runs:
+        if seen[run.label] > 1:
+            run.label = f"{run.path.parent.name}/{run.path.name}"
+    counts: dict[str, int] = {}
+    for run in runs:
+        counts[run.label] = counts.get(run.label, 0) + 1
+        if counts[run.label] > 1:
+            run.label = f"{run.label}#{counts[run.label]}"
+
+
+def _overview(runs: list[Run]) -> pd.DataFrame:
+    rows = []
+    for run in runs:
+        status = run.summary.get("status", "")
+        rows.append(
+            {
+                "run": run.label,
+                "kind": run.kind,
+                "rows": len(run.table),
+                "status": status,
+                "command": run.meta.get("command", ""),
+                "started (UTC)": run.meta.get("started_utc", ""),
+                "folder": str(run.path),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def _render(
+    stage: Path, sections: list[Section], runs: list[Run], progress: Progress | None
+) -> tuple[str, dict[str, Any]]:
+    figures_dir, tables_dir = stage / "figures", stage / "tables"
+    figures_dir.mkdir()
+    tables_dir.mkdir()
+    body: list[str] = []
+    written: dict[str, list[str]] = {"figures": [], "tables": [], "images": []}
+    total = sum(len(s.items) for s in sections)
+    done = 0
+    for section in sections:
+        body.append(f'<section id="{html.escape(section.anchor)}"><h2>{html.escape(section.title)}</h2>')
+        if section.intro:
+            body.append(f"<p>{_inline(section.intro)}</p>")
+        for note in section.notes:
+            body.append(f'<p class="note">{_inline(note)}</p>')
+        for item in section.items:
+            if isinstance(item, FigureItem):
+                png = io.BytesIO()
+                item.figure.savefig(png, format="png", dpi=110)
+                atomic_write_bytes(figures_dir / f"{item.name}.png", png.getvalue())
+                item.figure.set_layout_engine("none")  # keep the layout just computed for the SVG
+                svg = io.BytesIO()
+                item.figure.savefig(svg, format="svg")
+                atomic_write_bytes(figures_dir / f"{item.name}.svg", svg.getvalue())
+                written["figures"].append(item.name)
+                body.append(
+                    f'<figure><img alt="{html.escape(item.caption)}" src="{_png_data_uri(png.getvalue())}">'
+                    f"<figcaption>{_inline(item.caption)}</figcaption></figure>"
+                )
+            elif isinstance(item, ImageItem):
+                data = item.path.read_bytes()
+                atomic_write_bytes(figures_dir / f"{item.name}.png", data)
+                written["images"].append(item.name)
+                body.append(
+                    f'<figure><img alt="{html.escape(item.caption)}" src="{_png_data_uri(data)}">'
+                    f"<figcaption>{_inline(item.caption)}</figcaption></figure>"
+                )
+            elif isinstance(item, TableItem):
+                write_csv(tables_dir / f"{item.name}.csv", item.table)
+                atomic_write_text(tables_dir / f"{item.name}.md", markdown_table(item.table))
+                written["tables"].append(item.name)
+                body.append(f'<p class="caption">{_inline(item.caption)}</p>{_html_table(item.table)}')
+            done += 1
+            if progress is not None:
+                progress(done, total)
+        body.append("</section>")
+    toc = "".join(f'<li><a href="#{html.escape(s.anchor)}">{html.escape(s.title)}</a></li>' for s in sections)
+    stamp = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    overview = _overview(runs)
+    write_csv(tables_dir / "overview.csv", overview)
+    atomic_write_text(tables_dir / "overview.md", markdown_table(overview))
+    page = (
+        '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
+        '<meta name="viewport" content="width=device-width, initial-scale=1">'
+        f"<title>vscli report</title><style>{_CSS}</style></head><body>"
+        f"<header><h1>vscli report</h1><p>{len(runs)} run folder(s) · made {stamp} · vscli "
+        f"{html.escape(vscli.__version__)}</p></header><main>"
+        f'<nav><strong>Contents</strong><ul><li><a href="#overview">Runs</a></li>{toc}</ul></nav>'
+        f'<section id="overview"><h2>Runs</h2>{_html_table(overview)}</section>'
+        + "".join(body)
+        + "</main></body></html>\n"
+    )
+    return page, written
+
+
+def make_report(run_dirs: Sequence[Path], out: Path, *, progress: Progress | None = None) -> Path:
+    """Write a report of ``run_dirs`` into the folder ``out``; returns ``out/report.html``.
+
+    Each run folder is a tracking, estimate, simulate or batch (``summary.csv``) folder; two or
+    more of one kind add a comparison. ``out`` gets ``report.html`` (figures embedded as PNG data
+    URIs, no network needed), ``figures/*.png|svg``, ``tables/*.csv|md`` and the run-folder files.
+    Written atomically: on any error ``out`` is left as it was. Raises :class:`ReportError`.
+    """
+    if not run_dirs:
+        raise ReportError("report: expected at least one run folder")
+    runs = [load_run(Path(p)) for p in run_dirs]
+    _unique_labels(runs)
+    out = Path(out)
+    resolved_out = out.resolve()
+    for run in runs:
+        if run.path.resolve() == resolved_out:
+            raise ReportError(f"--out {out}: is one of the run folders; choose another --out")
+    config = {"runs": [str(r.path) for r in runs]}
+    sections = _sections(runs)
+    with run_folder(
+        out, command="report", config=config, inputs=[r.path / "meta.json" for r in runs]
+    ) as stage:
+        page, written = _render(stage.path, sections, runs, progress)
+        atomic_write_text(stage.file("report.html"), page)
+        write_json(
+            stage.file("summary.json"),
+            {
+                "status": "ok",
+                "runs": [{"path": str(r.path), "kind": r.kind, "label": r.label} for r in runs],
+                "sections": [s.title for s in sections],
+                **{k: len(v) for k, v in written.items()},
+            },
+        )
+    for section in sections:
+        for item in section.items:
+            if isinstance(item, FigureItem):
+                item.figure.clear()
+    return out / "report.html"
