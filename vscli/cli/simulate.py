@@ -4,9 +4,30 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from vscli.cli.common import ConfigArg, OutOption, SetOption, fail
+import typer
+
+from vscli.cli.common import ConfigArg, OutOption, SetOption, progress_bar, user_errors
 
 
 def simulate(config: ConfigArg = None, out: OutOption = Path("reports/simulate"), set_: SetOption = None) -> None:
-    """Run the closed-loop visual tracking task; writes timeseries.csv and summary.json."""
-    raise fail("simulate is not available yet")
+    """Run the closed-loop visual tracking task; writes timeseries.csv and summary.json.
+
+    Without CONFIG: the built-in task (iiwa 7, static target, ideal features, proposed controller
+    with the EKF, t_f = 6 s); see `vscli config dump simulate`.
+    """
+    from vscli.config import load_config
+    from vscli.simulation import SimulationConfig, run_simulation
+
+    with user_errors():
+        cfg = load_config(SimulationConfig, config, set_ or [])
+        with progress_bar("simulating") as progress:
+            summary = run_simulation(cfg, out, progress=progress)
+    line = (
+        f"{summary['status']}: {summary['simulated_s']:.2f} s simulated, final RMSE "
+        f"{summary.get('rmse', float('nan')) * 1e3:.3f} mm, max RMSE after the approach "
+        f"{summary.get('rmse_max_after_approach', float('nan')) * 1e3:.3f} mm, "
+        f"{summary.get('real_time_factor', float('nan')):.1f}x real time -> {out}"
+    )
+    if summary["reason"]:
+        line += f" ({summary['reason']})"
+    typer.echo(line)

@@ -236,6 +236,12 @@ def simulate_loop(
             s_meas = np.where(np.isfinite(s_meas), s_meas, s_true)  # no estimate yet: hold the truth
         lim = plant.limits()
         controller.limits = VelocityLimits(lim.v_max, lim.w_max)
+        if k == 0 and reference is not None:
+            # the reference starts at the first measured features: s*(0) = s(0) (13)
+            reference = ReferenceTrajectory.from_features(s_meas, scenario.s_goal, cfg.controller.t_f)
+            controller = ProposedController(
+                reference, T, controller.limits, params, use_ekf=cfg.controller.use_ekf
+            )
         step: ControlStep = controller.step(k, s_meas, vd_hat)
         command = step.command
         if not np.all(np.isfinite(command)):
@@ -308,7 +314,7 @@ def simulate_loop(
     if rows > 1:
         e2 = data[:, col["rmse"]] ** 2 * n
         data[:-1, col["dV"]] = e2[1:] - e2[:-1]
-    table = pd.DataFrame(data, columns=columns)
+    table = pd.DataFrame(data, columns=columns)[_ordered(columns)]
     return SimulationResult(table, status, reason, wall, rows * T, n)
 
 
@@ -349,6 +355,31 @@ def _columns(n: int, n_joints: int) -> list[str]:
     out += [f"q{j + 1}" for j in range(n_joints)]
     out += [f"qd{j + 1}" for j in range(n_joints)]
     return out
+
+
+_CONTRACT_SCALARS = (
+    "t",
+    "rmse",
+    "lambda_T",
+    "lambda_T_star",
+    "lambda_T_max",
+    "alpha",
+    "landing",
+    "dV",
+    "saturated",
+)
+
+
+def _ordered(columns: list[str]) -> list[str]:
+    """CONTRACTS.md's columns first, in its order, then the extras."""
+    prefixes = ("vc_", "vcam_", "vd_true_", "vd_hat_")
+    head = list(_CONTRACT_SCALARS) + [c for p in prefixes for c in columns if c.startswith(p)]
+    head += [c for c in columns if c[0] == "s" and c[1].isdigit()]
+    head += [c for c in columns if c.startswith("sref")]
+    head += [c for c in columns if c[0] == "q" and c[1].isdigit()]
+    head += [c for c in columns if c.startswith("qd")]
+    taken = set(head)
+    return head + [c for c in columns if c not in taken]
 
 
 def _relative(world_from_a: FloatArray, world_from_b: FloatArray) -> FloatArray:

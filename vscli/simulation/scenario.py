@@ -95,7 +95,7 @@ def _check_view(points: FloatArray, intrinsics: CameraIntrinsics, what: str, key
             u, v = intrinsics.fx * x / z + intrinsics.cx, intrinsics.fy * y / z + intrinsics.cy
             where = f"at pixel ({u:.0f}, {v:.0f})"
         raise SimulationError(
-            f"{key}: the target is out of view {what} ({i + 1}th point {where}, image "
+            f"{key}: the target is out of view {what} (feature point {i + 1} {where}, image "
             f"{intrinsics.width}x{intrinsics.height}); expected the whole template in view"
         )
 
