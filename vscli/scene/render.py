@@ -3,7 +3,7 @@
 The target image is mapped onto the frame by the homography ``H = K [r1 r2 t] A`` (``A`` takes target
 pixels to object-plane metres, ``[r1 r2 t]`` from ``camera_from_object``), normalised to ``h22 = 1``
 (docs/conventions.md). It is drawn with ``cv2.warpPerspective`` (bilinear) from a level of a
-half-octave area-filtered pyramid of the texture chosen by the local minification, so a far target
+half-octave Gaussian pyramid of the texture chosen by the local minification, so a far target
 is not aliased. Depth is exact plane geometry: for a plane ``n·X = d`` (camera frame) the inverse
 depth ``1/z = (K^-T n / d) · [u, v, 1]`` is affine in the pixel, quantised to ``1/depth_scale``.
 
@@ -82,7 +82,7 @@ def noise_texture(width: int, height: int, rng: np.random.Generator) -> NDArray[
 
 
 def _pyramid(image: NDArray[np.uint8]) -> list[tuple[NDArray[np.uint8], FloatArray]]:
-    """Half-octave area-filtered levels, each with the 3x3 map from its pixels to level-0 pixels."""
+    """Half-octave Gaussian-filtered levels, each with the 3x3 map from its pixels to level-0 pixels."""
     h, w = image.shape[:2]
     out = [(image, np.eye(3))]
     level = 1
@@ -91,8 +91,13 @@ def _pyramid(image: NDArray[np.uint8]) -> list[tuple[NDArray[np.uint8], FloatArr
         wl, hl = round(w * r), round(h * r)
         if min(wl, hl) < 8:
             return out
-        img = np.asarray(cv2.resize(image, (wl, hl), interpolation=cv2.INTER_AREA), np.uint8)
         sx, sy = w / wl, h / hl
+        # Gaussian anti-alias filter (σ = half the step, as the 5-tap pyramid kernel at 2x), then
+        # bilinear decimation: a box filter (INTER_AREA) aliases visibly more at fractional steps
+        blurred = cv2.GaussianBlur(
+            image, (0, 0), sigmaX=0.5 * sx, sigmaY=0.5 * sy, borderType=cv2.BORDER_REFLECT
+        )
+        img = np.asarray(cv2.resize(blurred, (wl, hl), interpolation=cv2.INTER_LINEAR), np.uint8)
         # cv2.resize maps destination pixel x to source (x + 0.5) * s - 0.5 (pixel centres)
         to0 = np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5], [0.0, 0.0, 1.0]])
         out.append((img, to0))
@@ -303,7 +308,7 @@ class Renderer:
         scale = np.sqrt(abs(np.linalg.det(jac))) / abs(w)
         if not np.isfinite(scale) or scale <= 0:
             return 0
-        level = round(_LEVELS_PER_OCTAVE * np.log2(1.0 / scale))
+        level = int(np.floor(_LEVELS_PER_OCTAVE * np.log2(1.0 / scale)))
         return int(min(max(level, 0), len(self._tex_levels) - 1))
 
     def _illumination(self, t: float) -> tuple[float, float]:
