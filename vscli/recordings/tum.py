@@ -43,8 +43,13 @@ PRESETS: dict[str, CameraIntrinsics] = {
 }
 
 
-def _read_table(path: Path, columns: int) -> tuple[NDArray[np.int64], list[list[str]]]:
-    """Stamps (ns) and the remaining fields of a whitespace table with ``#`` comments."""
+def _read_table(
+    path: Path, columns: int, *, duplicates: bool = False
+) -> tuple[NDArray[np.int64], list[list[str]]]:
+    """Stamps (ns) and the remaining fields of a whitespace table with ``#`` comments.
+
+    Stamps must increase; with ``duplicates`` a row repeating the previous stamp is dropped
+    (the first one is kept: real motion-capture files, e.g. TUM fr2/desk, repeat a few)."""
     stamps: list[int] = []
     rows: list[list[str]] = []
     try:
@@ -69,6 +74,9 @@ def _read_table(path: Path, columns: int) -> tuple[NDArray[np.int64], list[list[
             ) from err
         rows.append(parts[1:])
     arr = np.asarray(stamps, dtype=np.int64)
+    if duplicates and len(arr) > 1:
+        keep = np.concatenate([[True], np.diff(arr) != 0])
+        arr, rows = arr[keep], [r for r, k in zip(rows, keep, strict=True) if k]
     check_increasing(arr, str(path))
     return arr, rows
 
@@ -83,11 +91,13 @@ def _floats(path: Path, rows: list[list[str]], columns: int) -> FloatArray:
 
 
 def read_pose_file(path: Path) -> PoseTrack:
-    """A TUM trajectory ``t tx ty tz qx qy qz qw`` (seconds, metres, quaternion xyzw) as a PoseTrack."""
+    """A TUM trajectory ``t tx ty tz qx qy qz qw`` (seconds, metres, quaternion xyzw) as a PoseTrack.
+
+    A row repeating the previous stamp is dropped; a stamp going back is an error."""
     path = Path(path)
     if not path.is_file():
         raise RecordingError(f"{path}: pose file not found")
-    stamps, rows = _read_table(path, 7)
+    stamps, rows = _read_table(path, 7, duplicates=True)
     values = _floats(path, rows, 7)
     quats = values[:, 3:]
     norms = np.linalg.norm(quats, axis=1)
@@ -98,7 +108,7 @@ def read_pose_file(path: Path) -> PoseTrack:
 
 def read_twist_file(path: Path) -> TwistTrack:
     """A twist table ``t vx vy vz wx wy wz`` (seconds, m/s, rad/s, camera frame) as a TwistTrack."""
-    stamps, rows = _read_table(Path(path), 6)
+    stamps, rows = _read_table(Path(path), 6, duplicates=True)
     return TwistTrack(stamps_ns=stamps, twists=_floats(Path(path), rows, 6))
 
 
