@@ -12,7 +12,7 @@ import pytest
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
-from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from scipy.spatial.transform import Rotation
 
 from vscli.recordings import RecordingConfig, open_sequence, read_poses
@@ -151,12 +151,13 @@ def recording(
             )
         else:
             a = {"rgb8": rgb, "bgr8": rgb[..., ::-1], "mono8": cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)}[rgb_enc]
+            a = np.ascontiguousarray(a)
             out.append(
                 (
                     rgb_topic,
                     "sensor_msgs/msg/Image",
                     t + 5,
-                    lambda b, t=t, a=np.ascontiguousarray(a), e=rgb_enc: b.image(t, a, e),
+                    lambda b, t=t, a=a, e=rgb_enc: b.image(t, a, e),
                 )
             )
         # depth stamped 3 ms after the colour image: associated within the 20 ms window
