@@ -29,10 +29,11 @@ COMPONENTS = ("vx", "vy", "vz", "wx", "wy", "wz")
 
 
 def cross_correlation_lag(estimate: ArrayLike, truth: ArrayLike, period_s: float, max_lag_s: float) -> float:
-    """Lag (s) of ``estimate`` behind ``truth`` maximising their cross-covariance.
+    """Lag (s) of ``estimate`` behind ``truth`` maximising their cross-correlation.
 
     ``estimate`` and ``truth`` are (N,) or (N, m) uniformly sampled every ``period_s`` (rows with a
-    NaN are dropped from each product); with m columns the cross-covariances are summed. The peak
+    NaN are left out); with m columns the covariances are summed over the columns before
+    normalising. The peak
     is refined by a parabola through its neighbours. Positive: the estimate lags. NaN when the
     truth does not vary or there are too few samples.
     """
@@ -45,21 +46,22 @@ def cross_correlation_lag(estimate: ArrayLike, truth: ArrayLike, period_s: float
     max_lag = min(round(max_lag_s / period_s), n // 3)
     if ok.sum() < 10 or max_lag < 1:
         return math.nan
-    a = np.where(ok[:, None], a - a[ok].mean(axis=0), 0.0)
-    b = np.where(ok[:, None], b - b[ok].mean(axis=0), 0.0)
-    if float(np.sum(b * b)) <= 1e-24 or float(np.sum(a * a)) <= 1e-24:
+    if float(np.var(b[ok], axis=0).sum()) <= 1e-24 or float(np.var(a[ok], axis=0).sum()) <= 1e-24:
         return math.nan
     lags = np.arange(-max_lag, max_lag + 1)
-    score = np.empty(len(lags))
+    score = np.full(len(lags), -np.inf)
     for i, lag in enumerate(lags):
-        # estimate at t + lag against truth at t, normalised by the overlapping samples
-        if lag >= 0:
-            prod = a[lag:] * b[: n - lag]
-            w = ok[lag:] & ok[: n - lag]
-        else:
-            prod = a[: n + lag] * b[-lag:]
-            w = ok[: n + lag] & ok[-lag:]
-        score[i] = float(prod.sum()) / max(int(w.sum()), 1)
+        # estimate at t + lag against truth at t: correlation over the overlapping valid rows, the
+        # means and scales taken over that overlap (no bias from the partial periods at the ends)
+        ea, tb = (a[lag:], b[: n - lag]) if lag >= 0 else (a[: n + lag], b[-lag:])
+        w = (ok[lag:] & ok[: n - lag]) if lag >= 0 else (ok[: n + lag] & ok[-lag:])
+        if w.sum() < 10:
+            continue
+        x = ea[w] - ea[w].mean(axis=0)
+        y = tb[w] - tb[w].mean(axis=0)
+        denom = math.sqrt(float(np.sum(x * x)) * float(np.sum(y * y)))
+        if denom > 0.0:
+            score[i] = float(np.sum(x * y)) / denom
     best = int(np.argmax(score))
     shift = 0.0
     if 0 < best < len(lags) - 1:
@@ -91,7 +93,7 @@ def settling_index(
     sq_a = np.concatenate([[0.0], np.cumsum(np.where(known, ea, 0.0) ** 2)])
     count = np.concatenate([[0], np.cumsum(known)])
     ends = np.searchsorted(t, t + window_s - 1e-9, side="right")  # window rows [k, end)
-    full = t[np.minimum(ends, len(t)) - 1] >= t + window_s - 1e-9 - 0.5 * _median_step(t)
+    full = t + window_s <= t[-1] + 0.5 * _median_step(t)  # the window fits in the data
     for k in np.flatnonzero(known & full):
         end = ends[k]
         m = count[end] - count[k]

@@ -14,7 +14,6 @@ body twist of ``object_from_camera`` between the two stamps minus ``v_c``.
 from __future__ import annotations
 
 import math
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -81,7 +80,8 @@ def _parse_bool(values: pd.Series, path: Path) -> NDArray[np.bool_]:
 def read_tracking_table(path: Path) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.bool_]]:
     """Read ``tracking.csv``: stamps (N,) ns, features (N, n, 3) m (NaN where invalid), ok (N,).
 
-    Needs ``stamp_ns``, ``ok`` and ``x{i}, y{i}, z{i}`` for i = 0..n-1 (CONTRACTS.md).
+    Needs ``stamp_ns``, ``ok`` and ``x{i}, y{i}, z{i}`` for i = 0..n-1 (CONTRACTS.md); an optional
+    ``valid{i}`` column marks features to leave out.
     """
     path = Path(path)
     try:
@@ -114,10 +114,22 @@ def read_tracking_table(path: Path) -> tuple[NDArray[np.int64], FloatArray, NDAr
         [pd.to_numeric(table[f"{a}{i}"], errors="coerce").to_numpy(float) for i in range(n) for a in "xyz"],
         axis=1,
     ).reshape(len(table), n, 3)
+    for i in range(n):
+        # the tracker's per-feature validity flag (optional column): invalid depth, off the plane
+        if f"valid{i}" in cols:
+            xyz[~_parse_bool(table[f"valid{i}"], path), i] = np.nan
     return stamps_ns, xyz, ok
 
 
 # -- ground truth and commanded twist -----------------------------------------------------------
+
+
+def _period_starts(stamps_ns: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Where the zero-order-hold sample of each period (t_{k-1}, t_k] is looked up: t_{k-1}, plus
+    a little (1 ms, at most a quarter period) so that a sample stamped a hair after the frame it
+    belongs to (clock rounding in recordings) is still the one held."""
+    starts = stamps_ns[:-1]
+    return starts + np.minimum(1_000_000, np.diff(stamps_ns) // 4)
 
 
 def _twist_rows(sequence: Sequence, stamps_ns: NDArray[np.int64]) -> FloatArray:
@@ -125,7 +137,7 @@ def _twist_rows(sequence: Sequence, stamps_ns: NDArray[np.int64]) -> FloatArray:
     the recording has none (open loop) or before its first sample."""
     v_c = np.zeros((len(stamps_ns), 6))
     if sequence.camera_twist is not None and len(sequence.camera_twist):
-        held, covered = sequence.camera_twist.at(stamps_ns[:-1])
+        held, covered = sequence.camera_twist.at(_period_starts(stamps_ns))
         v_c[1:][covered] = held[covered]
     return v_c
 
@@ -137,7 +149,7 @@ def ground_truth_rows(sequence: Sequence, stamps_ns: NDArray[np.int64], v_c: Flo
     n = len(stamps_ns)
     out = np.full((n, 6), np.nan)
     if sequence.vd_true is not None and len(sequence.vd_true):
-        held, covered = sequence.vd_true.at(stamps_ns[:-1])
+        held, covered = sequence.vd_true.at(_period_starts(stamps_ns))
         out[1:][covered] = held[covered]
         return out
     if sequence.camera_poses is None or len(sequence.camera_poses) < 2:
@@ -203,20 +215,34 @@ def _ideal_features(sequence: Sequence, config: EstimateConfig, origin: str) -> 
     return np.asarray(s + std * rng.standard_normal(s.shape))
 
 
-def _tracked(sequence_path: Path, config: EstimateConfig, out_dir: Path) -> Path:
-    """Run the tracker's library call on ``sequence_path`` into ``out_dir``; its tracking.csv."""
-    try:
-        from vscli.tracking import run_tracking  # type: ignore[attr-defined, unused-ignore]
-        from vscli.tracking.config import TrackConfig
-    except ImportError as err:  # pragma: no cover - the tracker ships with vscli
-        raise EstimationError(
-            f"{sequence_path}: features: tracked features need the tracker (vscli.tracking)"
-        ) from err
+def _track_config(config: EstimateConfig, sequence_path: Path | None) -> Any:
     from vscli.config import load_config
+    from vscli.tracking.config import TrackConfig
 
-    track_cfg = load_config(TrackConfig, data={**config.tracking, "sequence": str(sequence_path)})
-    run_tracking(track_cfg, out_dir)
+    data = dict(config.tracking)
+    if sequence_path is not None:
+        data["sequence"] = str(sequence_path)
+    return load_config(TrackConfig, data=data)
+
+
+def _tracked(sequence_path: Path, config: EstimateConfig, out_dir: Path) -> Path:
+    """Run the tracker's library call on ``sequence_path`` into the run folder ``out_dir``;
+    returns its tracking.csv."""
+    from vscli.tracking.run import run_tracking
+
+    run_tracking(_track_config(config, sequence_path), out_dir)
     return out_dir / "tracking.csv"
+
+
+def _tracked_in_memory(sequence: Sequence, config: EstimateConfig, table_path: Path) -> Path:
+    """Track an in-memory (synthesised) sequence; writes its tracking.csv at ``table_path``."""
+    from vscli.tracking.run import track_sequence, tracking_table
+
+    if sequence.target is None:
+        raise EstimationError(f"{sequence.name}: target: tracked features need the sequence's target")
+    tracks, _ = track_sequence(sequence, sequence.target, _track_config(config, None))
+    write_csv(table_path, tracking_table(tracks))
+    return table_path
 
 
 def _sequence_named_by(run_dir: Path, config: EstimateConfig) -> Path:
@@ -264,13 +290,8 @@ def resolve_input(config: EstimateConfig, work_dir: Path) -> EstimationInput:
         origin = f"scene {scene_cfg.name!r}"
         if config.features == "ideal":
             return _sequence_input(sequence, _ideal_features(sequence, config, origin), None, origin, [])
-        from vscli.recordings import write_sequence
-
-        with tempfile.TemporaryDirectory(prefix="vscli-estimate-") as tmp:
-            seq_dir = Path(tmp) / "sequence"
-            write_sequence(sequence, seq_dir, "tum")
-            table = _tracked(seq_dir, config, work_dir / "tracking")
-            stamps, xyz, ok = read_tracking_table(table)
+        table = _tracked_in_memory(sequence, config, work_dir / "tracking.csv")
+        stamps, xyz, ok = read_tracking_table(table)
         return _table_input(stamps, xyz, ok, sequence, origin, [])
 
     source = Path(source)
@@ -413,7 +434,8 @@ def run_estimation(
         metrics["model"] = config.model
         metrics["features"] = int(data.features.shape[1])
         metrics["input"] = data.description
-        metrics["resets"] = {"count": len(events), "events": events}
+        restarts = [e for e in events if e["reason"] != "initialised"]
+        metrics["resets"] = {"count": len(restarts), "events": events}
         metrics["alignment"] = (
             "row k: estimate after the update with frame k; truth: v_d of the period (t_{k-1}, t_k]"
         )

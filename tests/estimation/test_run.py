@@ -1,0 +1,152 @@
+"""``run_estimation`` end to end: synthesised scenes, TUM sequences, tracking run folders."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from vscli.config import load_config
+from vscli.errors import ConfigError, EstimationError
+from vscli.estimation.config import EstimateConfig
+from vscli.estimation.metrics import COMPONENTS
+from vscli.estimation.run import ground_truth_rows, read_tracking_table, run_estimation
+from vscli.recordings import open_sequence, write_sequence
+from vscli.scene.config import SceneConfig
+from vscli.scene.synth import synthesise
+
+# A small, fast scene: 320x240 camera, hand-held-like scripted camera motion, object fixed.
+SMALL_CAMERA = {"fx": 307.5, "fy": 307.5, "cx": 160.0, "cy": 120.0, "width": 320, "height": 240}
+
+
+def _scene(duration_s: float = 3.0, **extra: Any) -> dict[str, Any]:
+    return {"duration_s": duration_s, "camera": SMALL_CAMERA, **extra}
+
+
+@pytest.fixture(scope="module")
+def tum_sequence(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 2 s synthesised sequence written by the TUM writer (with vd_groundtruth.txt)."""
+    folder = tmp_path_factory.mktemp("seq") / "synth"
+    write_sequence(synthesise(load_config(SceneConfig, data=_scene(2.0))), folder, "tum")
+    return folder
+
+
+def _truth_and_estimate(run: Path) -> tuple[np.ndarray, np.ndarray]:
+    table = pd.read_csv(run / "estimate.csv")
+    return (
+        table[[f"vd_true_{c}" for c in COMPONENTS]].to_numpy(float),
+        table[[f"vd_hat_{c}" for c in COMPONENTS]].to_numpy(float),
+    )
+
+
+def test_ideal_features_of_an_inline_scene_converge_to_the_camera_twist(tmp_path: Path) -> None:
+    """Paper experiment 1 with ideal features: open loop, object fixed, camera moving."""
+    cfg = EstimateConfig(scene=_scene(8.0), features="ideal")
+    summary = run_estimation(cfg, tmp_path / "run")
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert summary["ground_truth"] and summary["resets"] == 0
+    assert metrics["settling"]["settled"] and metrics["settling"]["time_s"] < 1.0
+    truth, _ = _truth_and_estimate(tmp_path / "run")
+    spread = float(np.sqrt(np.nanmean(np.sum(truth[:, :3] ** 2, axis=1))))
+    # a filtered, lagging version of the truth: errors well below the signal, positive lag
+    assert summary["rmse_linear_settled_mps"] < 0.5 * spread, (summary, spread)
+    assert 0.0 < summary["lag_linear_ms"] < 400.0
+    assert metrics["input"]["open_loop"] is True and metrics["features"] == 6
+    for name in ("config.resolved.yaml", "meta.json", "summary.json", "estimate.csv", "metrics.json"):
+        assert (tmp_path / "run" / name).is_file()
+
+
+def test_tracked_features_of_an_inline_scene_give_a_filtered_lagging_estimate(tmp_path: Path) -> None:
+    cfg = EstimateConfig(scene=_scene(3.0), features="tracked")
+    summary = run_estimation(cfg, tmp_path / "run")
+    assert (tmp_path / "run" / "tracking.csv").is_file()
+    truth, hat = _truth_and_estimate(tmp_path / "run")
+    late = slice(30, None)  # after 1 s
+    for axis in range(3):
+        if np.nanstd(truth[late, axis]) > 0.01:
+            corr = np.corrcoef(truth[late, axis], hat[late, axis])[0, 1]
+            assert corr > 0.6, (axis, corr)
+    assert summary["rmse_linear_settled_mps"] < 0.03 and summary["resets"] == 0
+    assert summary["lag_linear_ms"] > 0.0
+
+
+def test_tracking_run_folder_input_reads_the_sequence_it_names(tmp_path: Path, tum_sequence: Path) -> None:
+    from vscli.tracking.config import TrackConfig
+    from vscli.tracking.run import run_tracking
+
+    track_dir = tmp_path / "track"
+    run_tracking(TrackConfig(sequence=tum_sequence), track_dir)
+    summary = run_estimation(EstimateConfig(input=track_dir), tmp_path / "est")
+    assert summary["frames"] == len(open_sequence(tum_sequence)) and summary["ground_truth"]
+    table = pd.read_csv(tmp_path / "est" / "estimate.csv")
+    expected = ["stamp_ns", *(f"vd_hat_{c}" for c in COMPONENTS), *(f"vd_true_{c}" for c in COMPONENTS)]
+    expected += [f"var_{c}" for c in COMPONENTS] + ["innovation_norm", "nis", "nees", "reset", "n_measured"]
+    assert list(table.columns) == expected
+    assert table["stamp_ns"].dtype == np.int64 and table["reset"].iloc[0]
+    meta = json.loads((tmp_path / "est" / "meta.json").read_text())
+    assert str(tum_sequence) in meta["sources"]
+
+
+def test_sequence_input_with_ideal_features_and_euler_model(tmp_path: Path, tum_sequence: Path) -> None:
+    cfg = load_config(
+        EstimateConfig, data={"input": str(tum_sequence)}, overrides=["features=ideal", "model=euler"]
+    )
+    summary = run_estimation(cfg, tmp_path / "run")
+    assert summary["model"] == "euler" and summary["frames"] == 60
+    assert np.isfinite(summary["rmse_linear_mps"])
+
+
+def test_ground_truth_from_poses_equals_the_synthesised_vd() -> None:
+    seq = synthesise(
+        load_config(SceneConfig, data=_scene(1.0, object_motion={"kind": "handheld", "ramp_s": 0.0}))
+    )
+    stamps = seq.stamps_ns
+    v_c = np.zeros((len(stamps), 6))
+    from_vd = ground_truth_rows(seq, stamps, v_c)
+    from_poses = ground_truth_rows(dataclasses.replace(seq, vd_true=None), stamps, v_c)
+    assert from_vd is not None and from_poses is not None
+    assert np.all(np.isnan(from_vd[0])) and np.all(np.isnan(from_poses[0]))
+    np.testing.assert_allclose(from_poses[1:], from_vd[1:], atol=1e-9)
+    none = ground_truth_rows(dataclasses.replace(seq, vd_true=None, camera_poses=None), stamps, v_c)
+    assert none is None
+
+
+def test_tracking_table_rows_and_validity(tmp_path: Path) -> None:
+    rows = {
+        "stamp_ns": [0, 33_333_333, 66_666_667],
+        "ok": [1, 0, 1],
+        "x0": [0.0, np.nan, 0.01],
+        "y0": [0.0, np.nan, 0.0],
+        "z0": [0.5, np.nan, 0.5],
+        "x1": [0.1, 0.1, 0.1],
+        "y1": [0.0, 0.0, 0.0],
+        "z1": [0.5, 0.5, 0.5],
+        "valid1": [1, 1, 0],
+    }
+    path = tmp_path / "tracking.csv"
+    pd.DataFrame(rows).to_csv(path, index=False)
+    stamps, xyz, ok = read_tracking_table(path)
+    assert stamps.tolist() == rows["stamp_ns"] and ok.tolist() == [True, False, True]
+    assert xyz.shape == (3, 2, 3) and np.isnan(xyz[2, 1]).all() and np.isfinite(xyz[2, 0]).all()
+    pd.DataFrame({k: v for k, v in rows.items() if k != "z1"}).to_csv(path, index=False)
+    with pytest.raises(EstimationError, match="missing z1"):
+        read_tracking_table(path)
+    pd.DataFrame({"stamp_ns": [1, 2], "ok": [1, 1]}).to_csv(path, index=False)
+    with pytest.raises(EstimationError, match="missing x0"):
+        read_tracking_table(path)
+
+
+def test_config_rejects_covariances_that_are_not_positive_definite() -> None:
+    with pytest.raises(ConfigError, match=r"gamma: expected .*positive"):
+        load_config(EstimateConfig, overrides=["gamma=[1e-7, 1e-7, 1e-7, 1e-7, 1e-7, -1e-7]"])
+    with pytest.raises(ConfigError, match=r"chi: expected .*positive-definite"):
+        load_config(EstimateConfig, overrides=["chi=[[1, 2, 0], [2, 1, 0], [0, 0, 1]]"])
+    with pytest.raises(ConfigError, match="sigma"):
+        load_config(EstimateConfig, overrides=["sigma=0"])
+    cfg = load_config(EstimateConfig, overrides=["chi=[1e-7, 1e-7, 4e-7]"])
+    np.testing.assert_allclose(np.diag(cfg.chi_block()), [1e-7, 1e-7, 4e-7])
