@@ -9,7 +9,9 @@ import typer
 from vscli.cli.common import ConfigArg, OutOption, SetOption, progress_bar, user_errors
 
 
-def simulate(config: ConfigArg = None, out: OutOption = Path("reports/simulate"), set_: SetOption = None) -> None:
+def simulate(
+    config: ConfigArg = None, out: OutOption = Path("reports/simulate"), set_: SetOption = None
+) -> None:
     """Run the closed-loop visual tracking task; writes timeseries.csv and summary.json.
 
     Without CONFIG: the built-in task (iiwa 7, static target, ideal features, proposed controller

@@ -1,0 +1,34 @@
+"""A short run with the real tracker in the loop on rendered RGB-D frames."""
+
+from __future__ import annotations
+
+import numpy as np
+from simhelpers import features
+
+from vscli.config import load_config
+from vscli.simulation import SimulationConfig, simulate_loop, summarise
+
+
+def test_tracker_in_the_loop_follows_the_reference_on_rendered_frames() -> None:
+    cfg = load_config(
+        SimulationConfig,
+        None,
+        [
+            "features.source=tracker",
+            "features.defects.noise_sigma=2",
+            "duration_s=1.5",
+            "controller.t_f=1.2",
+            "task.goal.position_m=[0.04,-0.03,0.48]",
+            "task.goal.rotation_deg=[5,-4,15]",
+        ],
+    )
+    result = simulate_loop(cfg)
+    summary = summarise(cfg, result)
+    tab = result.table
+    assert summary["status"] == "completed"
+    assert (tab["n_measured"] == 6).all()
+    # the tracked 3D features agree with the true ones to a millimetre ...
+    assert np.abs(features(tab, "s") - features(tab, "strue")).max() < 2e-3
+    # ... and the loop follows the reference on them
+    assert summary["rmse_true_max_after_approach"] < 2e-3
+    assert all(summary["checks"].values())
