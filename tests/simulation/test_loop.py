@@ -54,7 +54,8 @@ def test_classic_error_follows_the_closed_loop_model_28() -> None:
         e_next = (s[k + 1] - s_ref[k + 1]).reshape(-1)
         w = vc[k, 3:]
         # P(ω) = ∫_0^T expm(-S̄(ω) σ) dσ, by quadrature
-        p3 = quad_vec(lambda sig: expm(-hat(np.r_[0, 0, 0, w])[:3, :3] * sig), 0.0, T)[0]
+        skew_w = hat(np.r_[0, 0, 0, w])[:3, :3]
+        p3 = quad_vec(lambda sig, sw=skew_w: expm(-sw * sig), 0.0, T)[0]
         big_p = np.kron(np.eye(len(s[k])), p3)
         lmat = interaction_matrix(s[k])
         proj = lmat @ np.linalg.pinv(lmat)
@@ -123,7 +124,7 @@ def test_saturated_steps_are_flagged_when_the_limits_bind() -> None:
 def test_iiwa_joint_limits_are_enforced_and_counted() -> None:
     # joint 7 starts 1 deg below its +175 deg limit; turning the camera about its axis drives it there
     q0 = [0.0, 0.55, 0.0, -1.45, 0.0, 1.15, float(np.radians(174.0))]
-    cfg, result, summary = _run(
+    _, result, summary = _run(
         [f"robot.q0={q0}", "controller.kind=classic", "task.start.rotation_deg=[0,0,40]", "duration_s=1"]
     )
     q7 = result.table["q7"].to_numpy()
