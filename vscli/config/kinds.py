@@ -18,6 +18,7 @@ KINDS: dict[str, str] = {
     "estimate": "vscli.estimation.config:EstimateConfig",
     "simulate": "vscli.simulation.config:SimulationConfig",
     "sweep": "vscli.batch.config:SweepConfig",
+    "recording": "vscli.recordings.config:RecordingConfig",
 }
 
 

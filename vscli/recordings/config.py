@@ -12,11 +12,9 @@ __all__ = ["RecordingConfig"]
 
 
 class RecordingConfig(ConfigModel):
-    """How to find the streams of a bag or MCAP file, and how to associate them in time.
+    """Where a bag keeps each stream (first listed topic present wins) and the association window."""
 
-    Topic lists are tried in order; the first topic present in the recording is used. The
-    defaults fit the TUM RGB-D bags, the RealSense ROS 2 driver and what ``write_sequence`` writes.
-    """
+    # The defaults fit the TUM RGB-D bags, the RealSense ROS 2 driver and what write_sequence writes.
 
     rgb_topics: tuple[str, ...] = Field(
         default=(
