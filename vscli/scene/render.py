@@ -149,6 +149,7 @@ class Renderer:
         self._template_samples = self._sample_template(self._template)
         rng = np.random.default_rng([self.seed, 7])
         bw_m, bh_m = background_size_m
+        self._background_smooth = isinstance(background, str) and background == "noise"
         if isinstance(background, str) and background == "noise":
             px_per_m = 200.0  # smooth noise: half the density seen at 1.5 m is plenty
             background = noise_texture(round(bw_m * px_per_m), round(bh_m * px_per_m), rng)
@@ -169,8 +170,12 @@ class Renderer:
         self._ys = np.arange(h, dtype=np.float32)[:, None]
         d = self.defects
         if d.noise_sigma > 0:
-            bank = rng.standard_normal((h + 2 * _PAD, w + 2 * _PAD, 3)) * d.noise_sigma
-            self._noise = np.clip(np.round(bank), -32767, 32767).astype(np.int16)
+            bank = np.clip(
+                np.round(rng.standard_normal((h + 2 * _PAD, w + 2 * _PAD, 3)) * d.noise_sigma), -255, 255
+            )
+            # split in positive and negative parts: two saturating uint8 ops instead of an int16 add
+            self._noise_up = np.maximum(bank, 0).astype(np.uint8)
+            self._noise_down = np.maximum(-bank, 0).astype(np.uint8)
         if d.depth_noise_k > 0:
             self._depth_noise = rng.standard_normal((h + 2 * _PAD, w + 2 * _PAD)).astype(np.float32)
 
@@ -231,9 +236,29 @@ class Renderer:
         if self._background is not None:
             cam_from_bg = invert_pose(w_c) @ self.world_from_background
             h_bg = plane_homography(self.K, cam_from_bg, self._bg_from_px)
-            rgb: NDArray[np.uint8] = cv2.warpPerspective(  # type: ignore[assignment]
-                self._background, h_bg, self.size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT
-            )
+            if self._background_smooth:
+                # smooth noise magnified ~2x: warp at half resolution and upsample (same pixel-centre
+                # convention as cv2.resize: half-res pixel x sees full-res x/2 - 1/4)
+                half = np.array([[0.5, 0.0, -0.25], [0.0, 0.5, -0.25], [0.0, 0.0, 1.0]]) @ h_bg
+                small = cv2.warpPerspective(
+                    self._background,
+                    half,
+                    ((w_px + 1) // 2, (h_px + 1) // 2),
+                    flags=cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_REFLECT,
+                )
+                rgb = np.asarray(cv2.resize(small, self.size, interpolation=cv2.INTER_LINEAR), np.uint8)
+            else:
+                rgb = np.asarray(
+                    cv2.warpPerspective(
+                        self._background,
+                        h_bg,
+                        self.size,
+                        flags=cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_REFLECT,
+                    ),
+                    np.uint8,
+                )
             inv_depth = self._inverse_depth(cam_from_bg)
         else:
             rgb = np.zeros((h_px, w_px, 3), np.uint8)
@@ -287,9 +312,9 @@ class Renderer:
             rgb = np.asarray(cv2.LUT(rgb, lut), np.uint8)
         if d.noise_sigma > 0:
             oy, ox = rng.integers(0, 2 * _PAD + 1, size=2)
-            rgb = np.asarray(
-                cv2.add(rgb, self._noise[oy : oy + h_px, ox : ox + w_px], dtype=cv2.CV_8U), np.uint8
-            )
+            win = (slice(oy, oy + h_px), slice(ox, ox + w_px))
+            cv2.add(rgb, self._noise_up[win], dst=rgb)
+            cv2.subtract(rgb, self._noise_down[win], dst=rgb)
 
         depth = self._depth(inv_depth, rng)
         visible = self._visible_fraction(homography, occluder_px)
@@ -378,16 +403,22 @@ class Renderer:
         h_px, w_px = inv_depth.shape
         with np.errstate(divide="ignore", invalid="ignore"):
             depth = np.float32(1.0) / inv_depth
-        depth[inv_depth <= 0] = np.nan
+        if inv_depth.min() <= 0:  # rays that miss every plane in front of the camera
+            depth[inv_depth <= 0] = np.nan
         if d.depth_noise_k > 0:
             oy, ox = rng.integers(0, 2 * _PAD + 1, size=2)
-            noise = self._depth_noise[oy : oy + h_px, ox : ox + w_px]
-            depth += np.float32(d.depth_noise_k) * depth * depth * noise
+            noise = depth * depth
+            noise *= self._depth_noise[oy : oy + h_px, ox : ox + w_px]
+            noise *= np.float32(d.depth_noise_k)
+            depth += noise
         # quantise as the 16-bit PNG stores it, then scale back in float32 exactly as the readers
         # do (units * float32(1 / depth_scale)), so a written and re-read frame is bit-identical
-        units = np.round(depth * np.float32(self.intrinsics.depth_scale))
-        units[(units <= 0) | (units > 65535)] = np.nan
-        depth = units * np.float32(1.0 / self.intrinsics.depth_scale)
+        units = depth * np.float32(self.intrinsics.depth_scale)
+        np.round(units, out=units)
+        if np.nanmin(units) <= 0 or np.nanmax(units) > 65535:  # not storable in 16 bits
+            units[(units <= 0) | (units > 65535)] = np.nan
+        units *= np.float32(1.0 / self.intrinsics.depth_scale)
+        depth = units
         if d.depth_holes_fraction > 0:
             depth[self._holes(rng)] = np.nan
         return depth.astype(np.float32, copy=False)
