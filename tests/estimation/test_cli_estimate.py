@@ -1,0 +1,128 @@
+"""``vscli estimate`` through typer's CliRunner: a real run and one-line errors with exit code 1."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from vscli.cli.main import app
+from vscli.config import load_config
+from vscli.recordings import write_sequence
+from vscli.scene.config import SceneConfig
+from vscli.scene.synth import synthesise
+
+REPO = Path(__file__).resolve().parents[2]
+SMALL_CAMERA = ["scene.camera.width=320", "scene.camera.height=240", "scene.camera.fx=307.5"]
+SMALL_CAMERA += ["scene.camera.fy=307.5", "scene.camera.cx=160", "scene.camera.cy=120"]
+
+runner = CliRunner()
+
+
+def _error_line(result: object) -> str:
+    stderr = getattr(result, "stderr", "") or getattr(result, "output", "")
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, stderr
+    return lines[0]
+
+
+def test_paper_exp1_config_runs_end_to_end(
+    tmp_path: Path, shared_data: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The shipped config of the paper's experiment 1 (shortened, ideal features to stay fast)."""
+    monkeypatch.chdir(REPO)  # the config names the trajectory relative to the repository root
+    out = tmp_path / "exp1"
+    args = ["estimate", str(REPO / "configs" / "paper_exp1.yaml"), "--out", str(out)]
+    args += [
+        "--set",
+        "scene.duration_s=4",
+        "--set",
+        "features=ideal",
+        *[arg for s in SMALL_CAMERA for arg in ("--set", s)],
+    ]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert "RMSE linear" in result.output and "lag linear" in result.output
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == 120 and summary["model"] == "exact" and summary["ground_truth"]
+    resolved = (out / "config.resolved.yaml").read_text()
+    assert "replay" in resolved and "freiburg1_xyz" in resolved
+
+
+def test_model_option_selects_euler(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    config = tmp_path / "est.yaml"
+    config.write_text("features: ideal\nscene:\n  duration_s: 1.0\n", encoding="utf-8")
+    result = runner.invoke(app, ["estimate", str(config), "--model", "euler", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert json.loads((out / "summary.json").read_text())["model"] == "euler"
+    bad = runner.invoke(app, ["estimate", str(config), "--model", "rk4", "--out", str(tmp_path / "x")])
+    assert bad.exit_code == 1 and "--model rk4: expected exact or euler" in _error_line(bad)
+
+
+def test_covariance_not_positive_definite_is_one_line(tmp_path: Path) -> None:
+    config = tmp_path / "est.yaml"
+    config.write_text(
+        "features: ideal\nscene: {duration_s: 1.0}\ngamma: [1, 1, 1, 1, 1, -1]\n", encoding="utf-8"
+    )
+    result = runner.invoke(app, ["estimate", str(config), "--out", str(tmp_path / "run")])
+    assert result.exit_code == 1
+    line = _error_line(result)
+    assert line.startswith("error:") and "est.yaml: gamma: expected" in line and "positive" in line
+    assert not (tmp_path / "run").exists()
+    result = runner.invoke(
+        app,
+        ["estimate", str(config), "--set", "gamma=1e-7", "--set", "chi=[[1, 0, 0], [0, -1, 0], [0, 0, 1]]"],
+    )
+    assert result.exit_code == 1 and "chi: expected" in _error_line(result)
+
+
+def test_tracking_table_with_missing_columns_is_one_line(tmp_path: Path) -> None:
+    run = tmp_path / "track"
+    run.mkdir()
+    pd.DataFrame({"stamp_ns": [0, 1], "ok": [1, 1], "x0": [0.0, 0.0], "y0": [0.0, 0.0]}).to_csv(
+        run / "tracking.csv", index=False
+    )
+    out = tmp_path / "est"
+    result = runner.invoke(app, ["estimate", str(run), "--out", str(out)])
+    assert result.exit_code == 1
+    line = _error_line(result)
+    assert "tracking.csv: columns:" in line and "missing z0" in line
+    assert not out.exists()
+
+
+def test_sequence_without_twist_or_pose_source_is_one_line(tmp_path: Path) -> None:
+    scene = load_config(
+        SceneConfig,
+        data={
+            "duration_s": 0.2,
+            "camera": {"width": 160, "height": 120, "fx": 150, "fy": 150, "cx": 80, "cy": 60},
+        },
+    )
+    bare = dataclasses.replace(
+        synthesise(scene), camera_poses=None, object_poses=None, vd_true=None, camera_twist=None
+    )
+    folder = tmp_path / "bare"
+    write_sequence(bare, folder, "tum")
+    result = runner.invoke(app, ["estimate", str(folder), "--out", str(tmp_path / "est")])
+    assert result.exit_code == 1
+    line = _error_line(result)
+    assert str(folder) in line and "camera twist" in line and "groundtruth" in line
+
+
+def test_missing_input_and_run_folder_without_sequence(tmp_path: Path) -> None:
+    result = runner.invoke(app, ["estimate", str(tmp_path / "nope"), "--out", str(tmp_path / "est")])
+    assert result.exit_code == 1 and "no such file or folder" in _error_line(result)
+    run = tmp_path / "track"
+    run.mkdir()
+    pd.DataFrame(
+        {"stamp_ns": [0, 1], "ok": [1, 1], "x0": [0.0] * 2, "y0": [0.0] * 2, "z0": [0.5] * 2}
+    ).to_csv(run / "tracking.csv", index=False)
+    result = runner.invoke(app, ["estimate", str(run), "--out", str(tmp_path / "est")])
+    assert result.exit_code == 1 and "sequence: expected the path of the tracked sequence" in _error_line(
+        result
+    )
