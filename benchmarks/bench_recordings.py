@@ -96,27 +96,77 @@ def main() -> None:
     seq = make_sequence(args.frames)
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        t0 = time.perf_counter()
-        write_sequence(seq, root / "tum", "tum")
-        t_tum = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        write_sequence(seq, root / "mcap", "mcap")
-        t_mcap = time.perf_counter() - t0
-        print(
-            f"wrote {args.frames} frames: tum {args.frames / t_tum:.0f} frames/s, mcap {args.frames / t_mcap:.0f} frames/s"
-        )
+        for name, fmt, kw in (
+            ("tum", "tum", {}),
+            ("tum-z1", "tum", {"png_compression": 1}),
+            ("mcap", "mcap", {}),
+        ):
+            t0 = time.perf_counter()
+            write_sequence(seq, root / name, fmt, **kw)  # type: ignore[arg-type]
+            size = sum(f.stat().st_size for f in (root / name).rglob("*") if f.is_file()) / args.frames / 1e6
+            print(
+                f"wrote {name:7s} {args.frames / (time.perf_counter() - t0):6.0f} frames/s, "
+                f"{size:.2f} MB/frame"
+            )
+        third_party = root / "zstd.mcap"
+        rewrite_zstd(root / "mcap" / "sequence.mcap", third_party)
         rows = [
-            ("TUM folder (PNG)", lambda: read_all(root / "tum"), lambda: baseline_tum(root / "tum")),
+            ("TUM, stored PNG (default)", lambda: read_all(root / "tum"), lambda: baseline_tum(root / "tum")),
             (
-                "MCAP (rgb8 + 32FC1)",
+                "TUM, PNG zlib level 1",
+                lambda: read_all(root / "tum-z1"),
+                lambda: baseline_tum(root / "tum-z1"),
+            ),
+            (
+                "MCAP by vscli (LZ4)",
                 lambda: read_all(root / "mcap"),
                 lambda: baseline_mcap(root / "mcap" / "sequence.mcap"),
             ),
+            ("MCAP, zstd, no vscli tag", lambda: read_all(third_party), lambda: baseline_mcap(third_party)),
         ]
-        print(f"{'reader':24s} {'vscli frames/s':>15s} {'baseline frames/s':>18s} {'ratio':>7s}")
+        print(
+            f"{'reader (640x480 RGB-D)':28s} {'vscli frames/s':>15s} {'baseline frames/s':>18s} {'ratio':>7s}"
+        )
         for name, ours, base in rows:
             r_ours, r_base = rate(ours, args.repeat), rate(base, args.repeat)
-            print(f"{name:24s} {r_ours:15.0f} {r_base:18.0f} {r_ours / r_base:7.2f}")
+            print(f"{name:28s} {r_ours:15.0f} {r_base:18.0f} {r_ours / r_base:7.2f}")
+
+
+def rewrite_zstd(src: Path, dst: Path) -> None:
+    """Copy an MCAP file with mcap_ros2's default writer settings (zstd, no vscli metadata): what
+    another tool would produce; opening it needs one pass for the header stamps."""
+    from mcap.reader import make_reader
+    from mcap_ros2.writer import Writer
+
+    with open(src, "rb") as fin, open(dst, "wb") as fout:
+        reader = make_reader(fin)
+        writer = Writer(fout)
+        schemas: dict[int, object] = {}
+        for schema, channel, message in reader.iter_messages():
+            assert schema is not None
+            if schema.id not in schemas:
+                schemas[schema.id] = writer._writer.register_schema(schema.name, schema.encoding, schema.data)
+            writer._writer.add_message(
+                channel_id=_channel(writer, channel, schemas[schema.id]),
+                log_time=message.log_time,
+                data=message.data,
+                publish_time=message.publish_time,
+            )
+        writer.finish()
+
+
+_CHANNELS: dict[tuple[int, str], int] = {}
+
+
+def _channel(writer: object, channel: object, schema_id: object) -> int:
+    key = (id(writer), channel.topic)  # type: ignore[attr-defined]
+    if key not in _CHANNELS:
+        _CHANNELS[key] = writer._writer.register_channel(  # type: ignore[attr-defined]
+            topic=channel.topic,
+            message_encoding=channel.message_encoding,
+            schema_id=schema_id,  # type: ignore[attr-defined]
+        )
+    return _CHANNELS[key]
 
 
 if __name__ == "__main__":

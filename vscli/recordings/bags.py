@@ -729,10 +729,10 @@ def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Se
             f"{path}: {rgb_topic}: image is {w}x{h}, "
             f"expected {intrinsics.width}x{intrinsics.height} (camera_info)"
         )
-    camera_poses, object_poses = _ground_truth(source, config)
+    camera_poses, object_poses, labels = _ground_truth(source, config)
     for name, track in (("camera_poses", camera_poses), ("object_poses", object_poses)):
         if track is not None:
-            metadata["streams"][name] = _stream(name, "poses", track.stamps_ns)
+            metadata["streams"][name] = _stream(labels[name], "poses", track.stamps_ns)
     camera_twist = vd_true = None
     if config.camera_twist_topic in source.topics:
         camera_twist = _read_twist_topic(source, config.camera_twist_topic)
@@ -783,7 +783,11 @@ def _read_homographies(
     return out
 
 
-def _ground_truth(source: _Source, config: RecordingConfig) -> tuple[PoseTrack | None, PoseTrack | None]:
+def _ground_truth(
+    source: _Source, config: RecordingConfig
+) -> tuple[PoseTrack | None, PoseTrack | None, dict[str, str]]:
+    """Camera and object ground truth, and where each came from (a topic or a TF chain)."""
+    labels: dict[str, str] = {}
     tree: _TfTree | None = None
 
     def tf() -> _TfTree:
@@ -800,20 +804,24 @@ def _ground_truth(source: _Source, config: RecordingConfig) -> tuple[PoseTrack |
                 f"it has {_topic_list(source)}"
             )
         camera = _read_pose_topic(source, config.camera_pose_topic)
+        labels["camera_poses"] = config.camera_pose_topic
     elif any(t in source.topics for t in config.tf_topics):
         world = _frame(config.world_frame)
         for name in config.camera_frames:
             if tf().path(world, _frame(name)) is not None:
                 camera = tf().lookup(world, _frame(name), str(source.path))
+                labels["camera_poses"] = f"TF {world} -> {_frame(name)}"
                 break
     obj: PoseTrack | None = None
     if config.object_pose_topic in source.topics:
         obj = _read_pose_topic(source, config.object_pose_topic)
+        labels["object_poses"] = config.object_pose_topic
     elif any(t in source.topics for t in config.tf_topics):
         world, name = _frame(config.world_frame), _frame(config.object_frame)
         if tf().path(world, name) is not None:
             obj = tf().lookup(world, name, str(source.path))
-    return camera, obj
+            labels["object_poses"] = f"TF {world} -> {name}"
+    return camera, obj, labels
 
 
 def read_poses(path: Path, source: str | tuple[str, str], config: RecordingConfig | None = None) -> PoseTrack:
