@@ -60,3 +60,15 @@ def zncc(a: NDArray, b: NDArray) -> float:
     x = a.astype(float).ravel() - a.mean()
     y = b.astype(float).ravel() - b.mean()
     return float(x @ y / np.sqrt((x @ x) * (y @ y)))
+
+
+def dot_centroids(grey: np.ndarray, predicted: np.ndarray, radius: int) -> np.ndarray:
+    """Intensity-weighted centroids (n, 2) of the background-subtracted dots around ``predicted``."""
+    g = grey.astype(float) - DOT_BACKGROUND
+    out = []
+    for x, y in predicted:
+        x0, y0 = round(x), round(y)
+        win = g[y0 - radius : y0 + radius + 1, x0 - radius : x0 + radius + 1]
+        yy, xx = np.mgrid[y0 - radius : y0 + radius + 1, x0 - radius : x0 + radius + 1]
+        out.append([(win * xx).sum() / win.sum(), (win * yy).sum() / win.sum()])
+    return np.array(out)

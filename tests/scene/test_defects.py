@@ -11,7 +11,7 @@ from vscli.scene.config import DefectsConfig, IlluminationConfig, OccluderConfig
 from vscli.scene.render import RenderedFrame, Renderer
 from vscli.scene.target import build_target
 
-from .conftest import camera_looking_at_target, zncc
+from .conftest import camera_looking_at_target, dot_centroids, zncc
 
 INTR = CameraIntrinsics.d435i()
 POSE = camera_looking_at_target(0.45, (8.0, -12.0, 5.0))
@@ -164,3 +164,16 @@ def test_motion_blur_smears_the_target_along_its_motion_only(photo_target: Targe
     np.testing.assert_array_equal(
         _render(photo_target, defects).rgb, _render(photo_target, DefectsConfig.off()).rgb
     )
+
+
+def test_motion_blur_keeps_the_dots_on_their_homography_image(dot_target: Target) -> None:
+    defects = DefectsConfig.off().model_copy(update={"motion_blur_exposure_s": 0.02})
+    renderer = Renderer(INTR, dot_target, defects, None)
+    pose = camera_looking_at_target(0.35)
+    frame = renderer.render(pose, np.eye(4), 0.0, TWIST)
+    sharp = Renderer(INTR, dot_target, None, None).render(pose, np.eye(4))
+    hom = np.c_[dot_target.features_px, np.ones(30)] @ frame.homography.T
+    predicted = hom[:, :2] / hom[:, 2:]
+    found = dot_centroids(frame.rgb[:, :, 1], predicted, 16)
+    assert frame.rgb[:, :, 1].max() < sharp.rgb[:, :, 1].max() - 10  # the dots are smeared
+    assert np.linalg.norm(found - predicted, axis=1).max() < 0.1

@@ -9,7 +9,7 @@ from vscli.geometry import invert_pose
 from vscli.recordings.sequence import CameraIntrinsics, Target
 from vscli.scene.render import Renderer
 
-from .conftest import DOT_BACKGROUND, DOT_SIGMA, camera_looking_at_target
+from .conftest import DOT_SIGMA, camera_looking_at_target, dot_centroids
 
 POSES = [
     (0.30, (0.0, 0.0, 0.0)),  # magnified 1.2x, full-resolution texture
@@ -17,18 +17,6 @@ POSES = [
     (0.50, (25.0, -15.0, 30.0)),  # strongly oblique and rolled, minified (pyramid level)
     (0.80, (10.0, 30.0, 0.0)),  # far: a coarse pyramid level
 ]
-
-
-def _dot_centroids(grey: np.ndarray, predicted: np.ndarray, radius: int) -> np.ndarray:
-    """Intensity-weighted centroids (n, 2) of the background-subtracted dots around ``predicted``."""
-    g = grey.astype(float) - DOT_BACKGROUND
-    out = []
-    for x, y in predicted:
-        x0, y0 = round(x), round(y)
-        win = g[y0 - radius : y0 + radius + 1, x0 - radius : x0 + radius + 1]
-        yy, xx = np.mgrid[y0 - radius : y0 + radius + 1, x0 - radius : x0 + radius + 1]
-        out.append([(win * xx).sum() / win.sum(), (win * yy).sum() / win.sum()])
-    return np.array(out)
 
 
 @pytest.mark.parametrize(("distance", "euler"), POSES)
@@ -46,7 +34,7 @@ def test_homography_maps_target_dots_onto_the_rendered_frame(
         dot_target.features_px[1] - dot_target.features_px[0]
     )
     radius = int(np.ceil(5 * DOT_SIGMA * max(scale, 0.45))) + 1
-    found = _dot_centroids(frame.rgb[:, :, 1], predicted, radius)
+    found = dot_centroids(frame.rgb[:, :, 1], predicted, radius)
     err = np.linalg.norm(found - predicted, axis=1)
     assert err.max() < 0.05, f"dot off its homography image by {err.max():.3f} px"
 
@@ -119,3 +107,33 @@ def test_features_back_projected_with_the_depth_are_the_ideal_3d_points(dot_targ
     # and the exact sub-pixel back-projection with the plane depth is the ideal point itself
     exact = s[:, 2:3] * (np.c_[px, np.ones(30)] @ np.linalg.inv(intr.K).T)
     np.testing.assert_allclose(exact, s, atol=1e-12)
+
+
+def test_visible_fraction_counts_the_template_inside_the_frame(dot_target: Target) -> None:
+    intr = CameraIntrinsics.d435i()
+    renderer = Renderer(intr, dot_target, None, None)
+    w_c = camera_looking_at_target(0.5)
+    w_c[0, 3] = 0.25  # slide the camera right: the target's left part leaves the image
+    frame = renderer.render(w_c, np.eye(4))
+    corners = np.array([[0, 0, 1], [399, 319, 1]], float) @ frame.homography.T
+    (x0, y0), (x1, y1) = corners[:, :2] / corners[:, 2:]
+    assert x0 < 0 < x1 < 640 and 0 < y0 < y1 < 480
+    expected = (x1 - (-0.5)) / (x1 - x0)
+    assert frame.template_visible_fraction == pytest.approx(expected, abs=0.01)
+    assert not np.isnan(frame.depth_m[int(y0) + 2 : int(y1) - 2, : int(x1) - 2]).any()
+
+
+def test_target_partly_behind_the_camera_is_drawn_only_in_front(dot_target: Target) -> None:
+    intr = CameraIntrinsics.d435i()
+    renderer = Renderer(intr, dot_target, None, None)
+    # 5 cm from the target centre, turned 80°: part of the plane is behind the camera
+    w_c = camera_looking_at_target(0.05, (0.0, 80.0, 0.0))
+    corners = renderer.target_points_camera(w_c, np.eye(4), [[0, 0], [399, 0], [399, 319], [0, 319]])
+    assert (corners[:, 2] < 0).any() and (corners[:, 2] > 0).any()
+    frame = renderer.render(w_c, np.eye(4))
+    z = _plane_depth(intr, invert_pose(w_c))
+    drawn = ~np.isnan(frame.depth_m)
+    assert drawn.sum() > 1000 and np.all(z[drawn] > 0)
+    np.testing.assert_array_less(np.abs(frame.depth_m[drawn] - z[drawn]), 0.5 / intr.depth_scale + 1e-6)
+    assert np.all(frame.rgb[~drawn] == 0)
+    assert 0.0 < frame.template_visible_fraction < 1.0

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
 from typer.testing import CliRunner
 
@@ -12,7 +13,7 @@ from vscli.cli.main import app
 from vscli.config import dump_defaults
 from vscli.recordings import open_sequence, write_sequence
 from vscli.scene.config import SceneConfig
-from vscli.scene.synth import synthesise
+from vscli.scene.synth import synthesise, synthesise_to
 
 runner = CliRunner()
 SHORT = SceneConfig(duration_s=0.2)  # 6 frames
@@ -145,3 +146,17 @@ def test_dumped_scene_config_loads_back_to_the_defaults() -> None:
     text = dump_defaults(SceneConfig, "scene")
     assert SceneConfig.model_validate(yaml.safe_load(text)) == SceneConfig()
     assert text.count("# ") > 60  # every key carries its description
+
+
+def test_a_failure_while_rendering_leaves_nothing_in_out(tmp_path: Path) -> None:
+    class RenderInterruptedError(Exception):
+        pass
+
+    def interrupt(done: int, total: int) -> None:
+        if done == 3:
+            raise RenderInterruptedError
+
+    out = tmp_path / "out"
+    with pytest.raises(RenderInterruptedError):
+        synthesise_to(SHORT, out, "tum", progress=interrupt)
+    assert list(tmp_path.iterdir()) == []
