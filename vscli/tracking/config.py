@@ -101,13 +101,20 @@ class TrackConfig(ConfigModel):
     )
     max_iterations: int = Field(default=30, ge=1, description="iteration cap per pyramid level")
     robust: Literal["off", "huber", "tukey"] = Field(
-        default="huber", description="robust weighting of the normalised residual (partial occlusion)"
+        default="tukey", description="robust weighting of the normalised residual (partial occlusion)"
+    )
+    robust_below_zncc: float = Field(
+        default=0.9,
+        ge=-1.0,
+        le=1.0,
+        description="robust weights are switched on for a frame only when its ZNCC at the start of a"
+        " pyramid level is below this (clean frames keep the plain, most accurate fit)",
     )
     motion_model: Literal["static", "constant-velocity"] = Field(
         default="constant-velocity", description="prediction of the next homography from the last ones"
     )
     zncc_min: float = Field(
-        default=0.6, ge=-1.0, le=1.0, description="loss when the final ZNCC of the template falls below this"
+        default=0.5, ge=-1.0, le=1.0, description="loss when the final ZNCC of the template falls below this"
     )
     min_visible_fraction: float = Field(
         default=0.4,

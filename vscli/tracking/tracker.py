@@ -123,6 +123,7 @@ class Tracker:
                 tolerance_px=cfg.tolerance_px,
                 max_iterations=cfg.max_iterations,
                 robust=cfg.robust,
+                robust_below_zncc=cfg.robust_below_zncc,
             )
         elif cfg.method == "ecc":
             self.aligner = EccAligner(

@@ -16,8 +16,13 @@ the mean and the template direction projected out (the derivative of the normali
     J̃ = (G − 1 μ_Gᵀ − T̃ cᵀ) / σ_T,   μ_G = ⟨G⟩_w,   c = ⟨T̃ G⟩_w,
     J̃ᵀ W J̃ = (Gᵀ W G − S μ_G μ_Gᵀ − S c cᵀ) / σ_T²,   S = Σ w,
 
-with ``G = ∇T ∂W/∂p`` at ``p = 0``. With weights (robust IRLS or pixels out of view) the means,
-variances and the Hessian are recomputed from ``G`` in closed form (O(8² N), no pixel loops).
+with ``G = ∇T ∂W/∂p`` at ``p = 0``. Since ``J̃ ⊥ T̃``, the step that maximises the linearised
+ZNCC ``(T̃ + J̃Δp)·Ĩ / ‖T̃ + J̃Δp‖`` is ``Δp = (J̃ᵀWJ̃)⁻¹ J̃ᵀWr / ρ``: the Gauss-Newton step of the
+normalised residual, enlarged by ``1/ρ`` far from the optimum (the "enhanced" step of ECC).
+With weights (robust IRLS, pixels out of view) the means, variances and the Hessian are recomputed
+from ``G`` in closed form (O(8² N) with precomputed per-pixel products ``G Gᵀ``, no pixel loops).
+Robust (Tukey or Huber) weights are switched on only when the plain ZNCC of a frame is poor
+(occlusion): on clean frames they would down-weight the informative edge pixels.
 The SSD variant (``residual="ssd"``) uses the raw intensities and ``J = G``.
 """
 
@@ -46,6 +51,7 @@ Robust = Literal["off", "huber", "tukey"]
 
 _MIN_PIXELS = 32
 _TRIU = np.triu_indices(8)
+_MIN_RHO = 0.1  # caps the ZNCC step enlargement 1/ρ at 10
 _BLAS: Any = None
 
 
@@ -158,7 +164,8 @@ class TemplateAligner:
         damping: float = 1e-3,
         tolerance_px: float = 0.01,
         max_iterations: int = 30,
-        robust: Robust = "huber",
+        robust: Robust = "tukey",
+        robust_below_zncc: float = 0.9,
     ) -> None:
         self.residual: Residual = residual
         self.blur_sigma_px = float(blur_sigma_px)
@@ -166,6 +173,8 @@ class TemplateAligner:
         self.tolerance_px = float(tolerance_px)
         self.max_iterations = int(max_iterations)
         self.robust: Robust = robust
+        self.robust_below_zncc = float(robust_below_zncc)
+        self._robust_now: bool | None = None
         poly = np.asarray(polygon_px, dtype=np.float64).reshape(-1, 2)
         self.polygon_px = poly
         gray = _blur(to_gray_float(np.asarray(target_gray)), self.blur_sigma_px)
@@ -268,6 +277,7 @@ class TemplateAligner:
         pyr = _pyramid(_blur(crop, self.blur_sigma_px), len(self.levels))
         iterations = 0
         converged = False
+        self._robust_now = None
         zncc = -1.0
         visible = 0.0
         for lvl in range(len(self.levels) - 1, -1, -1):
@@ -348,10 +358,16 @@ class TemplateAligner:
         return tc * np.float32(1 / sd_t), ic * np.float32(1 / sd_i), sd_t, float(wt @ ic) / (S * sd_t * sd_i)
 
     def _evaluate(
-        self, level: _Level, Iw: NDArray[np.float32], valid: NDArray[np.bool_], all_valid: bool
-    ) -> tuple[FloatArray, FloatArray, float]:
-        """Hessian (8, 8), gradient b (8,) of the (robustly weighted) residual, and the plain score
-        (ZNCC over the pixels in view, or minus the mean squared SSD residual)."""
+        self,
+        level: _Level,
+        Iw: NDArray[np.float32],
+        valid: NDArray[np.bool_],
+        all_valid: bool,
+        robust: bool,
+    ) -> tuple[FloatArray, FloatArray, float, float]:
+        """Hessian (8, 8), gradient b (8,) of the (robustly weighted, when ``robust``) residual, the
+        plain score (ZNCC over the pixels in view, or minus the mean squared SSD residual) and the
+        score the step acceptance compares (the robustly weighted ZNCC when robust)."""
         GT, T = level.GT, level.T
         if all_valid:
             I0 = Iw
@@ -360,20 +376,21 @@ class TemplateAligner:
             I0[~valid] = 0.0
         wv = level.ones if all_valid else valid.astype(np.float32)
         S = float(level.n) if all_valid else float(wv.sum())
-        plain_weights = self.robust == "off"
+        plain_weights = not robust
         if self.residual == "ssd":
             r = I0 - T
             score = -float((wv * r) @ r) / S
             w = wv if plain_weights else self._robust_weights(r, wv)
             Hh = level.GtG if plain_weights and all_valid else _sym(level.PT @ w)
-            return Hh, (GT @ (w * r)).astype(np.float64), score
+            return Hh, (GT @ (w * r)).astype(np.float64), score, score
         tn, In, sd_t, score = self._normalise(T, I0, wv, S)
+        accept = score
         if plain_weights:
             w = wv
         else:
             w = self._robust_weights(In - tn, wv)
             S = float(w.sum())
-            tn, In, sd_t, _ = self._normalise(T, I0, w, S)
+            tn, In, sd_t, accept = self._normalise(T, I0, w, S)
         wr = w * (In - tn)
         g = GT @ wr
         if plain_weights and all_valid:
@@ -386,7 +403,10 @@ class TemplateAligner:
         mu_g = sum_g / S
         Hh = (GtWG - S * np.outer(mu_g, mu_g) - S * np.outer(c, c)) / sd_t**2
         b = (g - c * float(tn @ wr)) / sd_t
-        return Hh, b.astype(np.float64), score
+        # The linearised ZNCC (T̃ + J̃Δp)·Ĩ / ‖T̃ + J̃Δp‖ is maximised by Δp = H⁻¹ J̃ᵀĨ / ρ (J̃ ⊥ T̃),
+        # the Gauss-Newton step scaled by 1/ρ (as in ECC): far larger steps far from the optimum.
+        b *= 1.0 / max(accept, _MIN_RHO)
+        return Hh, b.astype(np.float64), score, accept
 
     def _align_level(
         self, level: _Level, img: NDArray[np.float32], A: FloatArray
@@ -408,10 +428,16 @@ class TemplateAligner:
             visible = nv / n
             if nv < max(_MIN_PIXELS, 8):
                 return (best_A if best_A is not None else A), its, False, -1.0, visible
-            Hh, b, plain = self._evaluate(level, Iw, valid, nv == n)
+            if self._robust_now is None:
+                # robust weights only when the plain fit is poor (occlusion, specular spots): on
+                # clean data they down-weight the informative edge pixels and cost accuracy
+                self._robust_now = self.robust != "off" and (
+                    self.residual == "ssd" or self._plain_score(level, Iw, valid) < self.robust_below_zncc
+                )
+            Hh, b, plain, score = self._evaluate(level, Iw, valid, nv == n, self._robust_now)
             if (
                 best_A is not None
-                and plain < best_score - 1e-6 * abs(best_score) - 1e-7
+                and score < best_score - 1e-6 * abs(best_score) - 1e-7
                 and best_step is not None
             ):
                 # the last step made things worse: return to the best estimate, damp more
@@ -421,7 +447,7 @@ class TemplateAligner:
                 if lam > 1e6:
                     break
             else:
-                best_A, best_score, best_step = A, plain, (Hh, b)
+                best_A, best_score, best_step = A, score, (Hh, b)
                 zncc = (
                     self._zncc(level, Iw, valid) if self.residual == "ssd" and level.scale == 1.0 else plain
                 )
@@ -447,6 +473,9 @@ class TemplateAligner:
                 break
         final = best_A if best_A is not None else A
         return final, its, converged, zncc, visible
+
+    def _plain_score(self, level: _Level, Iw: NDArray[np.float32], valid: NDArray[np.bool_]) -> float:
+        return self._zncc(level, Iw, valid)
 
     @staticmethod
     def _zncc(level: _Level, Iw: NDArray[np.float32], valid: NDArray[np.bool_]) -> float:
