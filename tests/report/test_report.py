@@ -167,3 +167,11 @@ def test_cli_report_and_its_errors(tmp_path: Path, runs: dict[str, Path]) -> Non
         result = runner.invoke(app, ["report", str(bad), "--out", str(tmp_path / "rep2")])
         assert result.exit_code == 1
         assert len(result.stderr.strip().splitlines()) == 1 and "run folder" in result.stderr
+
+
+@pytest.mark.browser
+def test_report_opens_in_headless_chromium_with_every_figure(report: Path, tmp_path: Path) -> None:
+    from report_browser import assert_visible, open_report
+
+    view = open_report(report, tmp_path / "browser")
+    assert_visible(view, min_images=12)

@@ -40,9 +40,9 @@ KINDS: dict[str, RunKind] = {
     "simulate": RunKind(
         "simulate", "vscli.simulation.config:SimulationConfig", "vscli.simulation:run_simulation"
     ),
-    "track": RunKind("track", "vscli.tracking.config:TrackConfig", "vscli.tracking:run_tracking"),
+    "track": RunKind("track", "vscli.tracking.config:TrackConfig", "vscli.tracking.run:run_tracking"),
     "estimate": RunKind(
-        "estimate", "vscli.estimation.config:EstimateConfig", "vscli.estimation:run_estimation"
+        "estimate", "vscli.estimation.config:EstimateConfig", "vscli.estimation.run:run_estimation"
     ),
 }
 

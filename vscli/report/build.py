@@ -54,6 +54,8 @@ td:first-child, th:first-child { text-align: left; }
 .tablewrap { overflow-x: auto; }
 .caption { font-size: 13px; color: #55606b; margin: 12px 0 0; }
 .note { background: #fff8e1; border-left: 4px solid #f2b600; padding: 6px 12px; font-size: 13px; }
+details { margin: 12px 0; font-size: 13px; color: #55606b; }
+summary { cursor: pointer; }
 code { background: #f0f3f6; padding: 0 3px; border-radius: 3px; font-size: 12px; }
 """
 
@@ -188,7 +190,13 @@ def _render(
                 write_csv(tables_dir / f"{item.name}.csv", item.table)
                 atomic_write_text(tables_dir / f"{item.name}.md", markdown_table(item.table))
                 written["tables"].append(item.name)
-                body.append(f'<p class="caption">{_inline(item.caption)}</p>{_html_table(item.table)}')
+                if item.collapsed:
+                    body.append(
+                        f"<details><summary>{_inline(item.caption)} ({len(item.table)} rows)</summary>"
+                        f"{_html_table(item.table)}</details>"
+                    )
+                else:
+                    body.append(f'<p class="caption">{_inline(item.caption)}</p>{_html_table(item.table)}')
             done += 1
             if progress is not None:
                 progress(done, total)

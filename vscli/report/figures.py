@@ -59,6 +59,7 @@ class TableItem:
     name: str
     table: pd.DataFrame
     caption: str
+    collapsed: bool = False
 
 
 @dataclass
@@ -139,12 +140,33 @@ def _round_table(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def _scalars_table(data: dict[str, Any], *, skip: Sequence[str] = ()) -> pd.DataFrame:
+    """Scalar entries of nested ``data`` as (quantity, value) rows; statistics blocks left out."""
+    blocks = {name for name, _ in _walk_blocks(data)}
     rows = [
         {"quantity": key, "value": value}
         for key, value in flatten(data).items()
-        if not any(key.startswith(s) for s in skip) and isinstance(value, (int, float, str, bool))
+        if not any(key.startswith(s) for s in skip)
+        and isinstance(value, (int, float, str, bool))
+        and not any(key.startswith(f"{b}.") for b in blocks)
     ]
     return pd.DataFrame(rows, columns=["quantity", "value"])
+
+
+def _blocks_table(data: dict[str, Any]) -> pd.DataFrame | None:
+    """Statistics blocks (rmse, mean, median, std, min, max, count) of ``data``, one row each."""
+    rows = [{"quantity": name, **block} for name, block in _walk_blocks(data)]
+    return pd.DataFrame(rows) if rows else None
+
+
+def _metrics_items(prefix: str, data: dict[str, Any], what: str) -> list[TableItem]:
+    items = []
+    blocks = _blocks_table(data)
+    if blocks is not None:
+        items.append(TableItem(f"{prefix}__stats", blocks, f"Statistics blocks of {what}."))
+    scalars = _scalars_table(data)
+    if len(scalars):
+        items.append(TableItem(f"{prefix}__values", scalars, f"Other values of {what}.", collapsed=True))
+    return items
 
 
 def _chi2_bounds(dof: FloatArray, probability: float = 0.95) -> tuple[FloatArray, FloatArray]:
@@ -272,8 +294,12 @@ def tracking_section(run: Run) -> Section:
     ax_err, ax_z = _axes(fig)
     if errors is not None:
         ax_err.plot(t, errors, color="C0", lw=1.2, label="e_AL")
-        ax_err.axhline(threshold, color="C3", ls="--", lw=1, label=f"success threshold {threshold:g} px")
-        if np.nanmax(errors, initial=0.0) > 50 * max(threshold, 1.0):
+        peak = float(np.nanmax(errors, initial=0.0))
+        if peak > 0.2 * threshold:
+            ax_err.axhline(threshold, color="C3", ls="--", lw=1, label=f"success threshold {threshold:g} px")
+        else:
+            ax_err.set_ylim(0, 1.3 * peak if peak > 0 else 1.0)
+        if peak > 50 * max(threshold, 1.0):
             ax_err.set_yscale("log")
     else:
         section.notes.append("No ground-truth homography for this sequence: e_AL is not available.")
@@ -354,10 +380,7 @@ def tracking_section(run: Run) -> Section:
         _finish(ax, "3D error (mm)")
         ax.set_title("3D feature error per frame")
         section.items.append(FigureItem(f"tracking__{slug}__error3d_time", fig, "3D error of each feature."))
-    if run.metrics:
-        section.items.append(
-            TableItem(f"tracking__{slug}__metrics", _scalars_table(run.metrics), "metrics.json of the run.")
-        )
+    section.items.extend(_metrics_items(f"tracking__{slug}__metrics", run.metrics, "metrics.json"))
     return section
 
 
@@ -389,6 +412,11 @@ def _twist_panels(
             if band and var is not None:
                 sd = 2.0 * np.sqrt(np.clip(var, 0, None))
                 ax.fill_between(t, est - sd, est + sd, color="C0", alpha=0.2, lw=0, label="±2σ")
+        shown = np.concatenate([v[np.isfinite(v)] for v in (truth, est) if v is not None] or [np.zeros(1)])
+        if shown.size:
+            lo, hi = float(shown.min()), float(shown.max())
+            pad = 0.15 * max(hi - lo, 1e-6)
+            ax.set_ylim(lo - pad, hi + pad)  # the initial ±2σ band would dwarf the signal
         if truth is not None and est is not None:
             stats_rows.append({"component": comp, "unit": unit, **stats_block(est - truth)})
         ax.set_title(f"v_d {comp}", fontsize="medium")
@@ -443,10 +471,7 @@ def estimate_section(run: Run) -> Section:
     else:
         section.notes.append("No ground-truth v_d in this run: error statistics are not available.")
     section.items.extend(_consistency(run, t, slug))
-    if run.metrics:
-        section.items.append(
-            TableItem(f"estimate__{slug}__metrics", _scalars_table(run.metrics), "metrics.json of the run.")
-        )
+    section.items.extend(_metrics_items(f"estimate__{slug}__metrics", run.metrics, "metrics.json"))
     return section
 
 
@@ -549,7 +574,10 @@ def simulate_section(run: Run) -> Section:
     ax_rmse, ax_gain, ax_margin, ax_dv = _axes(fig)
     rmse = _col(table, "rmse")
     if rmse is not None:
-        ax_rmse.plot(t, rmse * 1e3, color="C0", lw=1.3, label="RMSE")
+        ax_rmse.plot(t, rmse * 1e3, color="C0", lw=1.3, label="RMSE (measured)")
+    rmse_true = _col(table, "rmse_true")
+    if rmse_true is not None:
+        ax_rmse.plot(t, rmse_true * 1e3, color="C1", lw=1.0, ls="--", label="RMSE (true features)")
     if isinstance(t_f, (int, float)) and proposed:
         ax_rmse.axvline(float(t_f), color="C7", ls=":", lw=1, label="t_f")
     _finish(ax_rmse, "feature RMSE (mm)")
@@ -578,6 +606,9 @@ def simulate_section(run: Run) -> Section:
     dv = _col(table, "dV")
     if dv is not None:
         ax_dv.plot(t, dv, color="C0", lw=0.9, label="ΔV")
+        bound = _col(table, "dV_bound")
+        if bound is not None:
+            ax_dv.plot(t, bound, color="C2", lw=0.9, ls="--", label="bound (34)-(35)")
         pos = dv > 0
         if pos.any():
             ax_dv.plot(t[pos], dv[pos], "o", color="C3", ms=3, label="ΔV > 0")
@@ -653,10 +684,7 @@ def simulate_section(run: Run) -> Section:
                     "v_d error statistics in the loop.",
                 )
             )
-    if run.summary:
-        section.items.append(
-            TableItem(f"simulate__{slug}__summary", _scalars_table(run.summary), "summary.json.")
-        )
+    section.items.extend(_metrics_items(f"simulate__{slug}__summary", run.summary, "summary.json"))
     return section
 
 
@@ -771,8 +799,10 @@ def comparison_section(runs: Sequence[Run]) -> Section:
         ax_vd.set_title("Object linear velocity: truth and EKF")
         section.items.append(FigureItem("compare__simulate", fig, "Closed-loop runs overlaid."))
         key_cols = [c for c in table.columns if c != "run"]
-        if rmse_cols := [c for c in key_cols if "rmse" in c]:
-            ref = table[rmse_cols[0]].astype(float)
+        preferred = ("rmse_max_after_approach", "max_rmse_after_t_f", "rmse_max")
+        rmse_cols = [c for c in preferred if c in key_cols] + [c for c in key_cols if "rmse" in c]
+        if rmse_cols:
+            ref = pd.to_numeric(table[rmse_cols[0]], errors="coerce")
             if len(ref) >= 2 and np.isfinite(ref).all() and ref.min() > 0:
                 section.notes.append(
                     f"Largest / smallest `{rmse_cols[0]}` across runs: {ref.max() / ref.min():.2f}×."
