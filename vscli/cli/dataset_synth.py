@@ -21,8 +21,8 @@ def synth(
 ) -> None:
     """Render a synthetic RGB-D sequence with ground truth (camera and object poses, homographies, v_d).
 
-    Without CONFIG: the built-in scene (10 s at 30 fps, hand-held camera, mild defects); see
-    `vscli config dump scene`.
+    Without CONFIG: the built-in scene (10 s at 30 fps, hand-held camera, mild defects; see `vscli
+    config dump scene`).
     """
     from vscli.config import load_config
     from vscli.errors import ConfigError

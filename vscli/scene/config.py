@@ -105,16 +105,16 @@ class CameraMotionConfig(ConfigModel):
         description="start position offset [x, y, z] in the target frame (m), added to the standoff",
     )
     amplitude_m: Vec3 = Field(
-        default=(0.04, 0.03, 0.05),
+        default=(0.06, 0.04, 0.08),
         description="scripted: peak translation amplitude per axis [x, y, z] in metres",
     )
     rotation_amplitude_deg: Vec3 = Field(
-        default=(1.5, 1.5, 3.0),
+        default=(3.0, 3.0, 5.0),
         description="scripted: peak rotation jitter about the camera axes [x, y, z] on top of looking "
         "at the target",
     )
     frequency_hz: float = Field(
-        default=0.35,
+        default=0.5,
         gt=0,
         description="scripted: highest frequency of the sinusoids (the others are seeded below it)",
     )

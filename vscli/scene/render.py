@@ -415,7 +415,9 @@ class Renderer:
         # do (units * float32(1 / depth_scale)), so a written and re-read frame is bit-identical
         units = depth * np.float32(self.intrinsics.depth_scale)
         np.round(units, out=units)
-        if np.nanmin(units) <= 0 or np.nanmax(units) > 65535:  # not storable in 16 bits
+        if (
+            np.fmin.reduce(units, axis=None) <= 0 or np.fmax.reduce(units, axis=None) > 65535
+        ):  # not in 16 bits
             units[(units <= 0) | (units > 65535)] = np.nan
         units *= np.float32(1.0 / self.intrinsics.depth_scale)
         depth = units
