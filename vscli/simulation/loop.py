@@ -30,6 +30,7 @@ from vscli.estimation.ekf import VelocityEKF
 from vscli.geometry import invert_pose, se3_log
 from vscli.reference import ReferenceTrajectory
 from vscli.robot.kinematics import CameraLimits
+from vscli.scene.motion import ObjectMotion
 from vscli.simulation.config import SimulationConfig
 from vscli.simulation.plant import ArmPlant, FreeCameraPlant, Plant
 from vscli.simulation.scenario import Scenario, build_scenario, check_feasible, in_view
@@ -212,7 +213,9 @@ def simulate_loop(
     tol = cfg.hidden_oscillation_tol_m
     sqrt_n = math.sqrt(n)
     rows = 0
-    started = time.perf_counter()
+    clock = time.perf_counter
+    spent = dict.fromkeys(("features", "ekf", "limits", "control", "robot"), 0.0)
+    started = clock()
     for k in range(n_periods):
         t = k * T
         world_from_camera = plant.camera_pose()
@@ -224,8 +227,13 @@ def simulate_loop(
             status = "stopped"
             reason = f"target out of view at t = {t:.3f} s ({int((~visible).sum())} of {n} features)"
             break
+        t0 = clock()
         y, note = features.measure(k, t, world_from_camera, world_from_object, vc_prev)
+        t1 = clock()
         est = ekf.step(None if note == "lost" else y, vc_prev, T)
+        t2 = clock()
+        spent["features"] += t1 - t0
+        spent["ekf"] += t2 - t1
         lost_run = lost_run + 1 if note == "lost" else 0
         if lost_run >= cfg.features.max_lost_frames:
             status, reason = "stopped", f"tracker lost the target for {lost_run} frames at t = {t:.3f} s"
@@ -234,7 +242,10 @@ def simulate_loop(
         s_meas = y if np.all(np.isfinite(y)) else np.where(np.isfinite(y), y, est.s_hat)
         if not np.all(np.isfinite(s_meas)):
             s_meas = np.where(np.isfinite(s_meas), s_meas, s_true)  # no estimate yet: hold the truth
+        t0 = clock()
         lim = plant.limits()
+        t1 = clock()
+        spent["limits"] += t1 - t0
         controller.limits = VelocityLimits(lim.v_max, lim.w_max)
         if k == 0 and reference is not None:
             # the reference starts at the first measured features: s*(0) = s(0) (13)
@@ -242,19 +253,24 @@ def simulate_loop(
             controller = ProposedController(
                 reference, T, controller.limits, params, use_ekf=cfg.controller.use_ekf
             )
+        t0 = clock()
         step: ControlStep = controller.step(k, s_meas, vd_hat)
+        t1 = clock()
+        spent["control"] += t1 - t0
         command = step.command
         if not np.all(np.isfinite(command)):
             status, reason = "stopped", f"non-finite command at t = {t:.3f} s"
             break
+        t0 = clock()
         motion = plant.apply(command, T, m)
+        spent["robot"] += clock() - t0
 
         # the true continuous error inside the period, at the low-level rate
         times = t + sub_t
         if static_object:
             objs = world_from_object[None]
         else:
-            objs = np.stack([world_from_object, *(scenario.motion.pose(float(tt)) for tt in times[1:])])
+            objs = _object_poses(scenario.motion, world_from_object, times)
         rels = _relative_batch(motion.poses, objs)
         s_sub = np.einsum("mij,nj->mni", rels[:, :3, :3], pts) + rels[:, None, :3, 3]
         if reference is None:
@@ -315,7 +331,9 @@ def simulate_loop(
         e2 = data[:, col["rmse"]] ** 2 * n
         data[:-1, col["dV"]] = e2[1:] - e2[:-1]
     table = pd.DataFrame(data, columns=columns)[_ordered(columns)]
-    return SimulationResult(table, status, reason, wall, rows * T, n)
+    timing = {name: round(1e3 * value / max(rows, 1), 4) for name, value in spent.items()}
+    timing["other"] = round(1e3 * wall / max(rows, 1) - sum(timing.values()), 4)
+    return SimulationResult(table, status, reason, wall, rows * T, n, {"time_ms_per_period": timing})
 
 
 _SCALARS = (
@@ -380,6 +398,22 @@ def _ordered(columns: list[str]) -> list[str]:
     head += [c for c in columns if c.startswith("qd")]
     taken = set(head)
     return head + [c for c in columns if c not in taken]
+
+
+def _object_poses(motion: ObjectMotion, first: FloatArray, times: FloatArray, every: int = 4) -> FloatArray:
+    """``world_from_object`` (m, 4, 4) at ``times`` (m,) s: exact every ``every`` steps and at the
+    end, linear in between (the object is a hand or a conveyor: over 4 ms its pose departs from a
+    straight blend by ~1e-6 m, far below the hidden-oscillation tolerance), so the scene's motion
+    is evaluated ~9 times per period instead of 34."""
+    m = len(times)
+    knots = np.unique(np.r_[np.arange(0, m, every), m - 1])
+    poses = np.stack([first, *(motion.pose(float(times[i])) for i in knots[1:])])
+    out = np.empty((m, 4, 4))
+    idx = np.arange(m)
+    seg = np.clip(np.searchsorted(knots, idx, side="right") - 1, 0, len(knots) - 2)
+    w = ((idx - knots[seg]) / (knots[seg + 1] - knots[seg]))[:, None, None]
+    out[:] = (1.0 - w) * poses[seg] + w * poses[seg + 1]
+    return out
 
 
 def _relative(world_from_a: FloatArray, world_from_b: FloatArray) -> FloatArray:

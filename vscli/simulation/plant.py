@@ -60,14 +60,17 @@ def exp_twist_batch(twist: ArrayLike, taus: ArrayLike) -> FloatArray:
     wx = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
     wx2 = wx @ wx
     th = theta_rate * tau
-    small = th < 1e-4
-    # coefficients of exp and of the left Jacobian, as functions of τ (series for small angles)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a = np.where(small, tau * (1 - th**2 / 6), np.sin(th) / np.where(small, 1, theta_rate))
-        b = np.where(small, tau**2 * (0.5 - th**2 / 24), (1 - np.cos(th)) / np.where(small, 1, theta_rate**2))
-        c = np.where(
-            small, tau**3 * (1 / 6 - th**2 / 120), (th - np.sin(th)) / np.where(small, 1, theta_rate**3)
-        )
+    if theta_rate * float(tau.max(initial=0.0)) < 1e-4:
+        # series of the coefficients below (all angles tiny)
+        a = tau * (1 - th**2 / 6)
+        b = tau**2 * (0.5 - th**2 / 24)
+        c = tau**3 * (1 / 6 - th**2 / 120)
+    else:
+        # coefficients of exp and of its left Jacobian as functions of τ; τ = 0 gives 0 exactly
+        sin, cos = np.sin(th), np.cos(th)
+        a = sin / theta_rate
+        b = (1 - cos) / theta_rate**2
+        c = (th - sin) / theta_rate**3
     out = np.zeros((len(tau), 4, 4))
     out[:, :3, :3] = np.eye(3) + a[:, None, None] * wx + b[:, None, None] * wx2
     # translation: V(τ) v τ with V τ = τ I + b S + c S²
@@ -141,16 +144,20 @@ class ArmPlant:
         tw = np.asarray(twist, dtype=float).reshape(6)
         dt = T / substeps
         blend = 1.0 if self.lag_s <= 0.0 else 1.0 - np.exp(-dt / self.lag_s)
-        lower, upper, speed = self.robot.limits.lower, self.robot.limits.upper, self.robot.limits.velocity
+        lower, upper = self.robot.limits.lower, self.robot.limits.upper
+        inv_speed = 1.0 / self.robot.limits.velocity
         poses = np.zeros((substeps + 1, 4, 4))
         q, qd = self.q.copy(), self.qd.copy()
         contact = clipped = False
         robot = self.robot
+        # the damping follows the smallest singular value, evaluated once per vision period (an SVD
+        # per low-level step would double the loop's cost; J changes little within 33 ms)
+        mu2 = robot.damping_factor(robot.camera_jacobian(q))
         for j in range(substeps):
             pose, jac = robot.pose_and_jacobian(q)
             poses[j] = pose
-            cmd = robot.dls(jac, tw)
-            ratio = float(np.max(np.abs(cmd) / speed))
+            cmd = robot.dls(jac, tw, mu2)
+            ratio = float(np.max(np.abs(cmd) * inv_speed))
             if ratio > 1.0:
                 cmd = cmd / ratio
                 clipped = True

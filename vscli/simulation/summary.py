@@ -63,6 +63,7 @@ def summarise(cfg: SimulationConfig, result: SimulationResult) -> dict[str, Any]
         margin_min=float(np.min(x_max - x)),
         dV_positive_steps=int(np.sum(dv[np.isfinite(dv)] > dv_tol)),
         hidden_oscillations=int(tab["hidden_osc"].sum()),
+        hidden_oscillations_approach=int(tab["hidden_osc"].to_numpy()[~after].sum()),
         hidden_rise_max=float(tab["hidden_rise"].max()),
         saturated_steps=int(sat.sum()),
         joint_limit_contacts=int(tab["joint_contact"].sum()),
@@ -77,6 +78,7 @@ def summarise(cfg: SimulationConfig, result: SimulationResult) -> dict[str, Any]
             ),
         },
         wall_s=round(result.wall_s, 4),
+        time_ms_per_period=result.extra.get("time_ms_per_period", {}),
         real_time_factor=result.simulated_s / result.wall_s if result.wall_s > 0 else math.inf,
     )
     return out

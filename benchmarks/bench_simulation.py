@@ -1,0 +1,108 @@
+"""Speed of the closed loop: real-time factor of 30 s runs, on one core.
+
+Run: ``python benchmarks/bench_simulation.py [--duration 30]``. Cases: ideal features on the free
+camera and on the iiwa 7 (1 kHz joint loop), and the tracker in the loop (rendered RGB-D frames,
+ZNCC tracker) on both. The peer, measured in the same run, is the floor: a bare loop of the same
+length that only moves the camera (the free camera's exp(v T) or the iiwa's 1 kHz joint loop with
+the same twist), so ``ratio = run wall time / floor wall time`` says how much the vision,
+estimation and control stages cost on top of moving the robot. Targets: >= 10x real time with the
+tracker, >= 100x with ideal features.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+from vscli.config import load_config  # noqa: E402
+from vscli.geometry import se3_exp  # noqa: E402
+from vscli.robot.kinematics import CameraLimits  # noqa: E402
+from vscli.simulation import SimulationConfig, build_scenario, simulate_loop, summarise  # noqa: E402
+from vscli.simulation.plant import ArmPlant  # noqa: E402
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+def _one_core() -> str:
+    cv2.setNumThreads(1)
+    if hasattr(os, "sched_setaffinity"):
+        cpu = min(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpu})
+        return f"pinned to CPU {cpu}"
+    return "not pinned"
+
+
+def _floor(cfg: SimulationConfig) -> float:
+    """Wall time (s) of a bare loop that only moves the camera for the same number of periods."""
+    T, m, n = cfg.period_s, cfg.substeps, cfg.n_periods
+    twist = np.array([0.01, -0.005, 0.02, 0.02, -0.01, 0.03])
+    start = time.perf_counter()
+    if cfg.robot.kind == "free_camera":
+        pose = np.eye(4)
+        for _ in range(n):
+            pose = pose @ se3_exp(twist, T)
+    else:
+        scenario = build_scenario(cfg)
+        assert scenario.robot is not None
+        plant = ArmPlant(
+            scenario.robot, cfg.robot.q0, lag_s=cfg.robot.velocity_lag_s, caps=CameraLimits(1, 1)
+        )
+        for _ in range(n):
+            plant.apply(twist, T, m)
+    return time.perf_counter() - start
+
+
+def _case(name: str, path: Path | None, overrides: list[str]) -> dict[str, object]:
+    cfg = load_config(SimulationConfig, path, overrides)
+    floor = _floor(cfg)
+    result = simulate_loop(cfg)
+    summary = summarise(cfg, result)
+    return {
+        "case": name,
+        "status": summary["status"],
+        "simulated_s": result.simulated_s,
+        "wall_s": result.wall_s,
+        "rtf": result.simulated_s / result.wall_s,
+        "floor_rtf": result.simulated_s / floor,
+        "ratio": result.wall_s / floor,
+        "ms": summary["time_ms_per_period"],
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=30.0, help="simulated seconds per case")
+    args = parser.parse_args()
+    pinned = _one_core()
+    cpu = next(
+        (ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name")), "?"
+    )
+    print(f"machine: {platform.node()} nproc={os.cpu_count()} cpu={cpu} ({pinned})")
+    print(f"date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; other jobs may share the cores")
+    d = [f"duration_s={args.duration}"]
+    cases = [
+        ("ideal, free camera", None, ["robot.kind=free_camera", *d]),
+        ("ideal, iiwa7 1 kHz", None, d),
+        ("ideal, paper_exp2 (iiwa7, handheld)", CONFIGS / "paper_exp2.yaml", ["features.source=ideal", *d]),
+        ("tracker, free camera", None, ["robot.kind=free_camera", "features.source=tracker", *d]),
+        ("tracker, paper_exp2 (iiwa7, handheld)", CONFIGS / "paper_exp2.yaml", d),
+    ]
+    print(f"{'case':40s} {'RTF':>7s} {'floor RTF':>10s} {'run/floor':>9s}  ms per period by stage")
+    for name, path, overrides in cases:
+        row = _case(name, path, overrides)
+        stages = " ".join(f"{k}={v:.2f}" for k, v in row["ms"].items())  # type: ignore[union-attr]
+        print(f"{name:40s} {row['rtf']:7.1f} {row['floor_rtf']:10.1f} {row['ratio']:9.1f}  {stages}")
+
+
+if __name__ == "__main__":
+    main()
