@@ -84,9 +84,8 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=30.0, help="simulated seconds per case")
     args = parser.parse_args()
     pinned = _one_core()
-    cpu = next(
-        (ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name")), "?"
-    )
+    info = Path("/proc/cpuinfo").read_text().splitlines() if Path("/proc/cpuinfo").exists() else []
+    cpu = next((ln.split(":", 1)[1].strip() for ln in info if ln.startswith("model name")), "?")
     print(f"machine: {platform.node()} nproc={os.cpu_count()} cpu={cpu} ({pinned})")
     print(f"date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; other jobs may share the cores")
     d = [f"duration_s={args.duration}"]
