@@ -23,6 +23,7 @@ from typing import Any, Literal
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
+from numpy.lib.stride_tricks import as_strided
 from numpy.typing import ArrayLike, NDArray
 
 from vscli.estimation.config import EstimateConfig
@@ -62,36 +63,37 @@ def _batch_skew(s: FloatArray) -> FloatArray:
 
 
 def _skew3(a: FloatArray) -> FloatArray:
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    x, y, z = a.tolist()
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
 _EYE3 = np.eye(3)
 _G = np.array([_skew3(np.eye(3)[j]) for j in range(3)])  # G[j] = S(e_j) = ∂S(ω)/∂ω_j
+# _SYM @ ω = [G_j S(ω) + S(ω) G_j]_j flattened (27,), i.e. w_a δ_jb + δ_ja w_b - 2 w_j δ_ab
+_SYM = (
+    np.einsum("ac,jb->jabc", _EYE3, _EYE3)
+    + np.einsum("ja,bc->jabc", _EYE3, _EYE3)
+    - 2.0 * np.einsum("jc,ab->jabc", _EYE3, _EYE3)
+).reshape(27, 3)
 _I1 = np.array([1, 2, 0])
 _I2 = np.array([2, 0, 1])
 
 
-class _JacobianLayout:
-    """Flat indices of the diagonal 3x3 blocks ∂f_i/∂s_i in the (6+3n)² Jacobian, built once."""
+class _Jacobian:
+    """A (6+3n)² Jacobian buffer with writable views of the blocks of (22) that change per step.
+
+    Everything else (identity rows for v_d, zeros between features) is written once; each step
+    overwrites only the blocks, so no (6+3n)² array is allocated per step.
+    """
 
     def __init__(self, n: int) -> None:
-        base = 6 + 3 * np.arange(n)
-        a, b = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
-        self.rows = (base[:, None, None] + a[None]).ravel()
-        self.cols = (base[:, None, None] + b[None]).ravel()
-        self.n = n
-        self.dim = 6 + 3 * n
-        self.eye = np.eye(self.dim)
-
-
-_LAYOUTS: dict[int, _JacobianLayout] = {}
-
-
-def _layout(n: int) -> _JacobianLayout:
-    layout = _LAYOUTS.get(n)
-    if layout is None:
-        layout = _LAYOUTS[n] = _JacobianLayout(n)
-    return layout
+        dim = 6 + 3 * n
+        self.F = np.eye(dim)
+        item = self.F.itemsize
+        # ∂f_i/∂η (n, 3, 3), ∂f_i/∂ζ (n, 3, 3) and the diagonal blocks ∂f_i/∂s_i (n, 3, 3)
+        self.d_eta = as_strided(self.F[6:, 0:3], (n, 3, 3), (3 * dim * item, dim * item, item))
+        self.d_zeta = as_strided(self.F[6:, 3:6], (n, 3, 3), (3 * dim * item, dim * item, item))
+        self.d_s = as_strided(self.F[6:, 6:], (n, 3, 3), (3 * (dim + 1) * item, dim * item, item))
 
 
 # Taylor coefficients in x² of sinc(x), f(x) = (1 - cos x)/x², g(x) = (x - sin x)/x³, f'(x)/x and
@@ -133,14 +135,15 @@ def _zoh_blocks(w: FloatArray, T: float) -> tuple[FloatArray, FloatArray, FloatA
     e = _EYE3 - (T * sinc) * sw + a * sw2
     # ∂p3/∂ω_j = -a G_j - (∂a/∂ω_j) S + (∂b/∂ω_j) S² + b (G_j S + S G_j), ∂a/∂ω_j = T⁴ (f'/x) ω_j.
     radial = (-(T**4) * df) * sw + (T**5 * dg) * sw2
-    dp = -a * _G + w[:, None, None] * radial + b * (_G @ sw + sw @ _G)
+    # G_j S + S G_j = w e_j^T + e_j w^T - 2 ω_j I, linear in ω: one product with a constant
+    dp = -a * _G + w[:, None, None] * radial + b * (_SYM @ w).reshape(3, 3, 3)
     return p, e, dp
 
 
 def _propagate(
-    x: FloatArray, v_c: FloatArray, T: float, model: ProcessModel, with_jacobian: bool
+    x: FloatArray, v_c: FloatArray, T: float, model: ProcessModel, jac: _Jacobian | None
 ) -> tuple[FloatArray, FloatArray | None]:
-    """f(x) of (19)-(20) and, optionally, its Jacobian (22) at x."""
+    """f(x) of (19)-(20) and, when ``jac`` is given, its Jacobian (22) at x written into ``jac.F``."""
     vd = x[:6]
     s = x[6:].reshape(-1, 3)
     n = s.shape[0]
@@ -152,12 +155,12 @@ def _propagate(
     x_next[:6] = vd
     if model == "euler":
         x_next[6:] = (s + T * lv).ravel()
-        if not with_jacobian:
+        if jac is None:
             return x_next, None
         d_eta = -T * _EYE3
         d_s = _EYE3 - T * _skew3(w)
         d_zeta = T * _batch_skew(s)  # L(s)[0; e_j] = S(s_i) e_j
-    elif not with_jacobian:
+    elif jac is None:
         x_next[6:] = (s + lv @ p3(w, T).T).ravel()
         return x_next, None
     else:
@@ -169,12 +172,10 @@ def _propagate(
         term1 = (lv @ dp.reshape(9, 3).T).reshape(n, 3, 3).transpose(0, 2, 1)
         d_zeta = term1 + np.matmul(p, _batch_skew(s))  # (n, 3, 3): [i, :, j] = ∂f_i/∂ζ_j
 
-    layout = _layout(n)
-    F = layout.eye.copy()
-    F[6:, 0:3] = np.tile(d_eta, (n, 1))
-    F[6:, 3:6] = d_zeta.reshape(3 * n, 3)
-    F[layout.rows, layout.cols] = np.tile(d_s.ravel(), n)
-    return x_next, F
+    jac.d_eta[:] = d_eta
+    jac.d_zeta[:] = d_zeta
+    jac.d_s[:] = d_s
+    return x_next, jac.F
 
 
 def process_model(x: ArrayLike, v_c: ArrayLike, T: float, model: ProcessModel = "exact") -> FloatArray:
@@ -185,16 +186,21 @@ def process_model(x: ArrayLike, v_c: ArrayLike, T: float, model: ProcessModel = 
     instead of ``P(ω)`` (forward Euler).
     """
     _split_state(x)
-    x_next, _ = _propagate(np.asarray(x, dtype=float), _twist(v_c), float(T), model, False)
+    x_next, _ = _propagate(np.asarray(x, dtype=float), _twist(v_c), float(T), model, None)
     return x_next
 
 
 def process_jacobian(x: ArrayLike, v_c: ArrayLike, T: float, model: ProcessModel = "exact") -> FloatArray:
     """Jacobian (22) of :func:`process_model` at ``x``, shape (6+3n, 6+3n)."""
-    _split_state(x)
-    _, F = _propagate(np.asarray(x, dtype=float), _twist(v_c), float(T), model, True)
+    _, s = _split_state(x)
+    _, F = _propagate(np.asarray(x, dtype=float), _twist(v_c), float(T), model, _Jacobian(len(s)))
     assert F is not None
     return F
+
+
+def _all_features(x: FloatArray) -> FloatArray:
+    """h(x) of (21) when every feature is measured: the feature part of the state."""
+    return x[6:]
 
 
 def _twist(v: ArrayLike) -> FloatArray:
@@ -234,12 +240,12 @@ class _SampledDataEKF(ExtendedKalmanFilter):
         super().__init__(dim_x=dim_x, dim_z=dim_z)
         self.x = np.zeros(dim_x)
         self.model: ProcessModel = model
+        self._jacobian = _Jacobian((dim_x - 6) // 3)
 
     def predict_x(self, u: Any = 0) -> None:
         # u = (v_c, T). F is the Jacobian at the state *before* this prediction, as it must be.
         v_c, T = u
-        self.x, F = _propagate(self.x, v_c, T, self.model, True)
-        self.F = F
+        self.x, self.F = _propagate(self.x, v_c, T, self.model, self._jacobian)
 
 
 class VelocityEKF:
@@ -278,6 +284,8 @@ class VelocityEKF:
         self._h_full = np.zeros((3 * n_features, self.dim))
         self._h_full[:, 6:] = np.eye(3 * n_features)
         self._outliers = 0
+        self._q_period = math.nan
+        self._none_valid = np.zeros(n_features, bool)
         self._last_seen = np.full((n_features, 3), np.nan)
         self.kf = _SampledDataEKF(self.dim, 3 * n_features, self.model)
         self.initialised = False
@@ -340,10 +348,12 @@ class VelocityEKF:
         meas = None if y is None else np.asarray(y, dtype=float)
         if meas is not None and meas.shape != (self.n, 3):
             raise ValueError(f"y: expected shape ({self.n}, 3), got {meas.shape}")
-        valid = np.zeros(self.n, bool)
         if meas is not None:
-            valid = np.all(np.isfinite(meas), axis=1) & (meas[:, 2] > 0.0)
-        n_meas = int(valid.sum())
+            valid = np.isfinite(meas).all(axis=1) & (meas[:, 2] > 0.0)
+            n_meas = int(valid.sum())
+        else:
+            valid = self._none_valid
+            n_meas = 0
 
         if not self.initialised:
             if meas is None or n_meas < self.config.min_features:
@@ -358,7 +368,9 @@ class VelocityEKF:
             raise ValueError(f"T: expected a finite period > 0 s, got {T}")
         if self._t_ref is None:
             self._t_ref = T
-        self.kf.Q = self._q_ref * (T / self._t_ref)
+        if self._q_period != T:
+            self.kf.Q = self._q_ref * (T / self._t_ref)
+            self._q_period = T
         self.kf.predict(u=(vc, T))
         if not self._finite():
             return self._restart(meas, valid, n_meas, "non-finite state after the prediction")
@@ -372,12 +384,13 @@ class VelocityEKF:
         assert meas is not None
         if n_meas == self.n:
             H, R, z = self._h_full, self._r_full, meas.ravel()
+            self.kf.update(z, HJacobian=lambda _x: H, Hx=_all_features, R=R)
         else:
             rows = np.flatnonzero(valid.repeat(3))
             H = self._h_full[rows]
             R = np.kron(np.eye(n_meas), self._chi)
             z = meas[valid].ravel()
-        self.kf.update(z, HJacobian=lambda _x: H, Hx=lambda x: H @ x, R=R)
+            self.kf.update(z, HJacobian=lambda _x: H, Hx=lambda x: x[6 + rows], R=R)
         innov = np.asarray(self.kf.y, dtype=float)
         nis = float(innov @ self.kf.SI @ innov)
         innovation_norm = float(np.sqrt(innov @ innov))
@@ -400,7 +413,8 @@ class VelocityEKF:
 
     # -- helpers -----------------------------------------------------------------------------
     def _finite(self) -> bool:
-        return bool(np.all(np.isfinite(self.kf.x)) and np.all(np.isfinite(self.kf.P)))
+        # a sum is NaN or infinite as soon as one entry is (or when the filter blew up anyway)
+        return math.isfinite(float(self.kf.x.sum())) and math.isfinite(float(self.kf.P.sum()))
 
     def _restart(
         self,
