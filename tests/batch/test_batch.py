@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-import batch_tiny_kind
+import batch_tiny_kind  # noqa: F401  (registers the "tiny" kind)
 import pandas as pd
 import pytest
 import yaml
@@ -22,7 +22,6 @@ from vscli.errors import BatchError
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
-TINY_KIND = batch_tiny_kind.__name__
 
 
 def _sweep(**kwargs: object) -> SweepConfig:
@@ -84,29 +83,52 @@ def test_bad_sweeps_are_refused_before_anything_runs(
     assert not (tmp_path / "out").exists()
 
 
-def test_twelve_runs_in_two_processes_with_one_failure_recorded(tmp_path: Path) -> None:
-    grid = {"oscillator.omega": [1.0, 2.0, 3.0], "oscillator.zeta": [0.1, 0.3, 6.0]}  # zeta 6 raises
+FREE = {"duration_s": 1.5, "robot": {"kind": "free_camera"}, "controller": {"t_f": 2.0}}
+# controller.t_f = 1 s is valid config but the default approach then needs more speed than the
+# camera limits allow: the simulate runner raises SimulationError at run time.
+SIM_TWELVE = {
+    "grid": {"controller.use_ekf": [True, False], "controller.t_f": [2.0, 3.0, 1.0]},
+    "seeds": [1, 2],
+}
+TIMING = ("wall_s", "real_time_factor", "time_ms_per_period")
+
+
+def _simulate(**kwargs: object) -> SweepConfig:
+    data: dict[str, object] = {"kind": "simulate", "base": FREE}
+    data.update(kwargs)
+    return SweepConfig.model_validate(data)
+
+
+def _without_timing(table: pd.DataFrame) -> pd.DataFrame:
+    return table[[c for c in table.columns if not any(w in c for w in TIMING)]]
+
+
+@pytest.mark.slow
+def test_twelve_simulations_in_two_processes_with_failures_recorded(tmp_path: Path) -> None:
     out = tmp_path / "sweep"
-    table = run_sweep(_sweep(grid=grid, seeds=[1, 2]), out, jobs=2)
-    assert len(table) == 18
+    table = run_sweep(_simulate(**SIM_TWELVE), out, jobs=2)
+    assert len(table) == 12
     failed = table[table["status"] == "failed"]
-    assert len(failed) == 6 and set(failed["oscillator.zeta"]) == {6.0}
-    assert failed["error"].str.contains("ValueError: zeta 6.0").all()
+    assert len(failed) == 4 and set(failed["controller.t_f"]) == {1.0}
+    assert failed["error"].str.startswith("SimulationError: controller.t_f:").all()
     for run_id in failed["run_id"]:
-        assert "over-damped" in (out / run_id / "error.txt").read_text()
+        assert "SimulationError" in (out / run_id / "error.txt").read_text()
+        assert not (out / run_id / "summary.json").exists()
     ok = table[table["status"] == "ok"]
+    assert (ok["summary.status"] == "completed").all()
     for _, row in ok.iterrows():
         summary = json.loads((out / row["run_id"] / "summary.json").read_text())
-        assert row["final_abs_x"] == pytest.approx(summary["final_abs_x"])
-        assert row["peak.abs_x"] == pytest.approx(summary["peak"]["abs_x"])
+        assert row["rmse"] == pytest.approx(summary["rmse"])
+        assert row["checks.lambda_T_below_max"] == summary["checks"]["lambda_T_below_max"]
     on_disk = pd.read_csv(out / "summary.csv")
     assert list(on_disk["run_id"]) == list(table["run_id"])
-    assert {"run_id", "status", "error", "oscillator.omega", "oscillator.zeta", "seed"} <= set(
+    assert {"run_id", "status", "error", "controller.use_ekf", "controller.t_f", "seed"} <= set(
         on_disk.columns
     )
-    # Seeds change the initial state: two seeds of one point differ.
-    first = ok[(ok["oscillator.omega"] == 1.0) & (ok["oscillator.zeta"] == 0.1)]
-    assert first["final_abs_x"].nunique() == 2
+    # A rerun redoes only the failed runs (they have no summary.json); they fail again.
+    again = run_sweep(_simulate(**SIM_TWELVE), out, jobs=1)
+    assert sorted(again.attrs["executed"]) == sorted(failed["run_id"])
+    pd.testing.assert_frame_equal(_without_timing(again), _without_timing(table))
 
 
 def test_rerun_skips_completed_runs_and_redoes_changed_ones(tmp_path: Path) -> None:
@@ -127,58 +149,85 @@ def _completed_runs(out: Path) -> set[str]:
     return {p.name for p in out.iterdir() if (p / "summary.json").is_file()}
 
 
+@pytest.mark.slow
 def test_killed_sweep_resumes_with_only_the_missing_runs(tmp_path: Path) -> None:
     out = tmp_path / "sweep"
     sweep_file = tmp_path / "sweep.yaml"
-    sweep_file.write_text(yaml.safe_dump({"kind": "tiny", "base": {"work_s": 0.4}, **TWELVE}))
-    script = (
-        f"import sys; sys.path.insert(0, {str(HERE)!r}); import {TINY_KIND}; "
-        "from vscli.batch import load_sweep, run_sweep; "
-        f"run_sweep(load_sweep({str(sweep_file)!r}), {str(out)!r}, jobs=2)"
-    )
-    proc = subprocess.Popen([sys.executable, "-c", script], start_new_session=True)
+    base = {"duration_s": 8.0, "controller": {"t_f": 3.0}}  # the iiwa 7: ~0.5 s a run
+    grid = {"controller.use_ekf": [True, False], "object.motion": ["static", "conveyor", "handheld"]}
+    sweep_file.write_text(yaml.safe_dump({"kind": "simulate", "base": base, "grid": grid, "seeds": [1, 2]}))
+    command = [sys.executable, "-m", "vscli", "batch", str(sweep_file), "--out", str(out), "--jobs", "2"]
+    proc = subprocess.Popen(command, start_new_session=True, stdout=subprocess.DEVNULL)
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 180
         while time.monotonic() < deadline and proc.poll() is None:
             if out.is_dir() and len(_completed_runs(out)) >= 3:
                 break
-            time.sleep(0.05)
+            time.sleep(0.02)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its worker processes
         proc.wait()
     assert proc.returncode == -signal.SIGKILL, "the sweep was still running when killed"
-    time.sleep(0.5)  # let killed workers' files settle
+    time.sleep(0.5)  # let the killed workers' files settle
     done_before = _completed_runs(out)
     assert 3 <= len(done_before) < 12
     stamps = {r: (out / r / "meta.json").read_text() for r in done_before}
-    table = run_sweep(load_sweep(sweep_file), out, jobs=2)
-    assert set(table.attrs["skipped"]) == done_before
-    assert len(table.attrs["executed"]) == 12 - len(done_before)
+    result = CliRunner().invoke(app, ["batch", str(sweep_file), "--out", str(out), "--jobs", "2"])
+    assert result.exit_code == 0, result.output
+    missing = 12 - len(done_before)
+    assert f"12 runs: {missing} ran, {len(done_before)} already done, 0 failed" in result.stdout
+    table = pd.read_csv(out / "summary.csv")
     assert (table["status"] == "ok").all() and len(table) == 12
-    assert all((out / r / "meta.json").read_text() == s for r, s in stamps.items())
+    assert all((out / r / "meta.json").read_text() == s for r, s in stamps.items()), "done runs untouched"
     assert not list(out.glob(".*.partial-*")), "staging folders of killed runs are cleaned"
 
 
-def test_dask_cluster_gives_the_same_summary_as_local_processes(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+@pytest.mark.slow
+def test_dask_cluster_gives_the_same_summary_as_local_processes(tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
-    # Worker processes import the tiny kind by module name.
-    monkeypatch.setenv(
-        "PYTHONPATH", os.pathsep.join([str(HERE), str(REPO), os.environ.get("PYTHONPATH", "")])
-    )
-    sweep = _sweep(grid={"oscillator.omega": [1.0, 2.0], "oscillator.zeta": [0.1, 6.0]}, seeds=[1, 2])
+    sweep = _simulate(grid={"controller.use_ekf": [True, False], "controller.t_f": [2.0, 1.0]}, seeds=[1])
     run_sweep(sweep, tmp_path / "local", jobs=1)
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
     ) as cluster:
         remote = run_sweep(sweep, tmp_path / "dask", executor="dask", scheduler=cluster.scheduler_address)
-    pd.testing.assert_frame_equal(
-        pd.read_csv(tmp_path / "local" / "summary.csv"), pd.read_csv(tmp_path / "dask" / "summary.csv")
+    local_csv = pd.read_csv(tmp_path / "local" / "summary.csv")
+    dask_csv = pd.read_csv(tmp_path / "dask" / "summary.csv")
+    pd.testing.assert_frame_equal(_without_timing(local_csv), _without_timing(dask_csv))
+    assert (remote["status"] == "failed").sum() == 2
+    assert (tmp_path / "dask" / remote["run_id"][0] / "timeseries.csv").is_file()
+
+
+def test_tiny_kind_on_dask_workers(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A registered kind runs on Dask workers that can import it (here through PYTHONPATH)."""
+    pytest.importorskip("distributed")
+    monkeypatch.setenv(
+        "PYTHONPATH", os.pathsep.join([str(HERE), str(REPO), os.environ.get("PYTHONPATH", "")])
     )
-    assert (remote["status"] == "failed").sum() == 4
-    assert (tmp_path / "dask" / remote["run_id"][0] / "config.resolved.yaml").is_file()
+    sweep = _sweep(grid={"oscillator.zeta": [0.1, 6.0]}, seeds=[1])
+    table = run_sweep(sweep, tmp_path / "dask", executor="dask", jobs=1)  # a local cluster of 1 worker
+    assert list(table["status"]) == ["ok", "failed"]
+
+
+@pytest.mark.slow
+def test_shipped_sweep_config_runs_and_reports(tmp_path: Path) -> None:
+    sweep_file = REPO / "configs" / "sweep_ekf.yaml"
+    runs = plan_sweep(load_sweep(sweep_file))
+    assert len(runs) == 12
+    assert {r.overrides["controller.use_ekf"] for r in runs} == {True, False}
+    assert len({tuple(r.overrides["object.velocity_mps"]) for r in runs}) == 3
+    assert len({r.overrides["seed"] for r in runs}) >= 2
+    out = tmp_path / "sweep"
+    short = ["--set", "base.duration_s=1.0", "--set", "base.robot.kind=free_camera"]
+    result = CliRunner().invoke(app, ["batch", str(sweep_file), "--out", str(out), "-j", "2", *short])
+    assert result.exit_code == 0, result.output
+    assert "12 runs: 12 ran, 0 already done, 0 failed" in result.stdout
+    result = CliRunner().invoke(app, ["report", str(out), "--out", str(out / "report")])
+    assert result.exit_code == 0, result.output
+    grouped = pd.read_csv(out / "report" / "tables" / "sweep__sweep__grouped.csv")
+    assert len(grouped) == 6 and (grouped["runs"] == 2).all()
+    assert (out / "report" / "figures" / "sweep__sweep__bars.svg").is_file()
 
 
 def test_cli_runs_a_sweep_and_reports_failures(tmp_path: Path) -> None:
@@ -196,6 +245,11 @@ def test_cli_runs_a_sweep_and_reports_failures(tmp_path: Path) -> None:
         ({"kind": "tiny", "grid": {"oscillator.nope": [1]}}, "'nope' is not a key of oscillator"),
         ({"kind": "tiny", "grid": {}}, "grid: expected at least one key"),
         ({"kind": "tiny", "grid": {"seed": [1]}, "colour": 3}, "colour: unknown key"),
+        (
+            {"kind": "simulate", "grid": {"controller.use_ekff": [True]}},
+            "'use_ekff' is not a key of controller",
+        ),
+        ({"kind": "simulate", "grid": {"controller.use_ekf": []}}, "expected a non-empty list"),
     ],
 )
 def test_cli_bad_sweep_is_one_line_and_exit_1(
