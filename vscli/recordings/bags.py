@@ -196,6 +196,17 @@ class _McapSource:
         wanted = [t for t in topics if t in self._channels]
         if not wanted:
             return
+        if self._chunks:
+            # through the message indexes: only the chunks that hold these topics are read
+            # (mcap's own filter cannot skip a chunk: writers index every known channel in it)
+            entries: list[tuple[int, Any, str]] = []
+            for topic in wanted:
+                logs, keys = self.index(topic, header=False)
+                entries.extend((int(t), k, topic) for t, k in zip(logs.tolist(), keys, strict=True))
+            entries.sort(key=lambda e: (e[0], e[1]))
+            for log_ns, key, topic in entries:
+                yield topic, log_ns, self.read(topic, key)
+            return
         with _errors(self.path, "cannot read messages"):
             for _, channel, message in self.reader.iter_messages(topics=wanted, log_time_order=True):
                 yield channel.topic, int(message.log_time), message.data
@@ -1088,14 +1099,18 @@ def write_bag(
                 events.extend((int(seq.stamps_ns[i]), 5, i) for i in range(len(seq)))
             else:
                 events.extend((int(t), kind, i) for i, t in enumerate(track.stamps_ns))
-        events.sort()
+        events.extend((int(t), 6, i) for i, t in enumerate(seq.stamps_ns))
+        # the small messages first, then the images: the ground truth then sits in the first
+        # chunks of MCAP and ROS 1 files, so reading it does not decompress the image chunks
+        events.sort(key=lambda e: (e[1] == 0, e))
         n, done = len(seq), 0
         for stamp, kind, i in events:
+            if kind == 6:
+                info = _camera_info(writer, stamp, cam_frame, seq.intrinsics)
+                writer.write(h_info, stamp, info, CAMERA_INFO)
+                continue
             if kind == 0:
                 frame = seq.frame(i)
-                writer.write(
-                    h_info, stamp, _camera_info(writer, stamp, cam_frame, seq.intrinsics), CAMERA_INFO
-                )
                 writer.write(
                     h_rgb,
                     stamp,
