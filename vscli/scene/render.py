@@ -399,27 +399,24 @@ class Renderer:
         rgb[y0:y1, x0:x1] = cv2.filter2D(rgb[y0:y1, x0:x1], -1, kernel, borderType=cv2.BORDER_REFLECT)
 
     def _depth(self, inv_depth: NDArray[np.float32], rng: np.random.Generator) -> NDArray[np.float32]:
+        """Depth (H, W) float32 m from the inverse depth, with noise, 16-bit quantisation and holes."""
         d = self.defects
         h_px, w_px = inv_depth.shape
-        with np.errstate(divide="ignore", invalid="ignore"):
-            depth = np.float32(1.0) / inv_depth
-        if inv_depth.min() <= 0:  # rays that miss every plane in front of the camera
-            depth[inv_depth <= 0] = np.nan
+        scale = float(self.intrinsics.depth_scale)
+        # depth in 16-bit units, scale / (1/z); OpenCV gives 0 for 1/z = 0 (caught below)
+        units = np.asarray(cv2.divide(scale, inv_depth), np.float32)
         if d.depth_noise_k > 0:
+            # σ(z) = k z² in metres is (k / scale) units² in units
             oy, ox = rng.integers(0, 2 * _PAD + 1, size=2)
-            noise = depth * depth
-            noise *= self._depth_noise[oy : oy + h_px, ox : ox + w_px]
-            noise *= np.float32(d.depth_noise_k)
-            depth += noise
+            noise = cv2.multiply(units, units, scale=d.depth_noise_k / scale)
+            noise = cv2.multiply(noise, self._depth_noise[oy : oy + h_px, ox : ox + w_px])
+            units = np.asarray(cv2.add(units, noise), np.float32)
         # quantise as the 16-bit PNG stores it, then scale back in float32 exactly as the readers
         # do (units * float32(1 / depth_scale)), so a written and re-read frame is bit-identical
-        units = depth * np.float32(self.intrinsics.depth_scale)
         np.round(units, out=units)
-        if (
-            np.fmin.reduce(units, axis=None) <= 0 or np.fmax.reduce(units, axis=None) > 65535
-        ):  # not in 16 bits
+        if units.min() <= 0 or units.max() > 65535:  # behind the camera or not storable in 16 bits
             units[(units <= 0) | (units > 65535)] = np.nan
-        units *= np.float32(1.0 / self.intrinsics.depth_scale)
+        units *= np.float32(1.0 / scale)
         depth = units
         if d.depth_holes_fraction > 0:
             depth[self._holes(rng)] = np.nan
