@@ -7,7 +7,7 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from vscli.config.base import ConfigModel
 
@@ -54,6 +54,21 @@ def covariance_block(value: Covariance, size: int, name: str) -> FloatArray:
     except np.linalg.LinAlgError:
         raise ValueError(f"{expected} (not positive definite)") from None
     return mat
+
+
+def _check_nested(model: type[ConfigModel], value: dict[str, Any], what: str) -> None:
+    """Validate an inline section of another config kind; one line naming its inner key."""
+    try:
+        model.model_validate(value)
+    except ValidationError as err:
+        first = err.errors(include_url=False)[0]
+        key = ".".join(str(p) for p in first["loc"]) or "(top level)"
+        msg = (
+            "unknown key"
+            if first["type"] == "extra_forbidden"
+            else first["msg"].removeprefix("Value error, ")
+        )
+        raise ValueError(f"a valid {what} config ({key}: {msg})") from None
 
 
 class ResetConfig(ConfigModel):
@@ -175,6 +190,23 @@ class EstimateConfig(ConfigModel):
     @classmethod
     def _check_feature_cov(cls, value: Covariance) -> Covariance:
         covariance_block(value, 3, "feature covariance")
+        return value
+
+    @field_validator("scene")
+    @classmethod
+    def _check_scene(cls, value: dict[str, Any] | None) -> dict[str, Any] | None:
+        if value is not None:
+            from vscli.scene.config import SceneConfig
+
+            _check_nested(SceneConfig, value, "scene")
+        return value
+
+    @field_validator("tracking")
+    @classmethod
+    def _check_tracking(cls, value: dict[str, Any]) -> dict[str, Any]:
+        from vscli.tracking.config import TrackConfig
+
+        _check_nested(TrackConfig, value, "tracker")
         return value
 
     @field_validator("initial_velocity")
