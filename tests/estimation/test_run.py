@@ -152,3 +152,30 @@ def test_config_rejects_covariances_that_are_not_positive_definite() -> None:
         load_config(EstimateConfig, overrides=["sigma=0"])
     cfg = load_config(EstimateConfig, overrides=["chi=[1e-7, 1e-7, 4e-7]"])
     np.testing.assert_allclose(np.diag(cfg.chi_block()), [1e-7, 1e-7, 4e-7])
+
+
+def test_commanded_camera_twist_enters_the_filter(tmp_path: Path) -> None:
+    """With the camera's own twist recorded as v_c, a fixed object has v_d = 0 and a moving one
+    its own relative twist: the filter must not re-estimate what v_c already explains."""
+    static = _scene(4.0, camera_motion={"commanded": True})
+    summary = run_estimation(EstimateConfig(scene=static, features="ideal"), tmp_path / "static")
+    truth, hat = _truth_and_estimate(tmp_path / "static")
+    assert np.nanmax(np.abs(truth)) < 1e-9  # v_d = 0 exactly
+    assert summary["rmse_linear_settled_mps"] < 0.01 and summary["rmse_angular_settled_radps"] < 0.03
+    metrics = json.loads((tmp_path / "static" / "metrics.json").read_text())
+    assert metrics["input"]["open_loop"] is False
+
+    moving = _scene(6.0, camera_motion={"commanded": True}, object_motion={"kind": "conveyor"})
+    summary = run_estimation(EstimateConfig(scene=moving, features="ideal"), tmp_path / "moving")
+    truth, hat = _truth_and_estimate(tmp_path / "moving")
+    late = slice(60, None)
+    assert np.nanstd(truth[late, :3]) > 0.005  # the conveyor moves the target
+    error = np.sqrt(np.mean(np.sum((hat[late, :3] - truth[late, :3]) ** 2, axis=1)))
+    assert error < 0.5 * np.sqrt(np.mean(np.sum(truth[late, :3] ** 2, axis=1))), error
+
+
+def test_sequence_input_is_tracked_first(tmp_path: Path, tum_sequence: Path) -> None:
+    summary = run_estimation(EstimateConfig(input=tum_sequence), tmp_path / "run")
+    assert (tmp_path / "run" / "tracking" / "tracking.csv").is_file()
+    assert (tmp_path / "run" / "tracking" / "meta.json").is_file()
+    assert summary["frames"] == 60 and summary["features"] == 6 and summary["ground_truth"]
