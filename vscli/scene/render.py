@@ -149,8 +149,12 @@ class Renderer:
         self._template_samples = self._sample_template(self._template)
         rng = np.random.default_rng([self.seed, 7])
         bw_m, bh_m = background_size_m
-        self._background_smooth = isinstance(background, str) and background == "noise"
-        if isinstance(background, str) and background == "noise":
+        if isinstance(background, str) and background != "noise":
+            raise ValueError(
+                f"background: expected an (h, w, 3) uint8 image, 'noise' or None, got {background!r}"
+            )
+        self._background_smooth = isinstance(background, str)
+        if isinstance(background, str):
             px_per_m = 200.0  # smooth noise: half the density seen at 1.5 m is plenty
             background = noise_texture(round(bw_m * px_per_m), round(bh_m * px_per_m), rng)
         self._background = None if background is None else np.ascontiguousarray(background)
@@ -321,7 +325,8 @@ class Renderer:
         return RenderedFrame(rgb=rgb, depth_m=depth, homography=homography, template_visible_fraction=visible)
 
     def _level(self, homography: FloatArray) -> int:
-        """Pyramid level whose texel size is closest to one frame pixel at the template centre."""
+        """The finest pyramid level whose texels span at least 1/sqrt(2) frame pixel at the template
+        centre (so the bilinear warp never minifies by more than that: little aliasing, sharp)."""
         h = homography
         u, v = self._template_centre
         w = h[2, 0] * u + h[2, 1] * v + h[2, 2]
