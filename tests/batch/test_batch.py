@@ -146,7 +146,8 @@ def test_rerun_skips_completed_runs_and_redoes_changed_ones(tmp_path: Path) -> N
 
 
 def _completed_runs(out: Path) -> set[str]:
-    return {p.name for p in out.iterdir() if (p / "summary.json").is_file()}
+    # Run folders that landed (not the hidden staging folders of runs still being written).
+    return {p.name for p in out.iterdir() if not p.name.startswith(".") and (p / "summary.json").is_file()}
 
 
 @pytest.mark.slow
