@@ -132,3 +132,20 @@ def test_iiwa_joint_limits_are_enforced_and_counted() -> None:
     assert q7.max() <= np.radians(175.0) + 1e-12
     qd = result.table[[f"qd{j}" for j in range(1, 8)]].to_numpy()
     assert np.all(np.abs(qd) <= np.radians([98, 98, 100, 130, 140, 180, 180]) + 1e-12)
+
+
+def test_joint_velocity_lag_shows_up_as_a_small_spurious_object_velocity() -> None:
+    # MODEL.md section 6: the arm is not a perfect velocity generator, so during the approach the
+    # EKF sees a small v_d although the object is static
+    def linear_vd(lag: float) -> tuple[float, float]:
+        _, result, _ = _run([f"robot.velocity_lag_s={lag}", "controller.t_f=3", "duration_s=1.5"])
+        tab = result.table
+        true = np.abs(twists(tab, "vd_true")[:, :3]).max()
+        est = np.abs(twists(tab, "vd_hat")[:, :3]).max()
+        return true, est
+
+    perfect_true, perfect_est = linear_vd(0.0)
+    lag_true, lag_est = linear_vd(0.02)
+    assert perfect_true < 1e-4 and perfect_est < 1e-4
+    assert 1e-3 < lag_true < 1e-2  # mm/s while the camera moves at ~0.1 m/s
+    np.testing.assert_allclose(lag_est, lag_true, rtol=0.3)
