@@ -19,13 +19,21 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vscli.recordings import CameraIntrinsics, Frame, Sequence, open_sequence, write_sequence
+from vscli.recordings import (
+    CameraIntrinsics,
+    Frame,
+    PoseTrack,
+    Sequence,
+    TwistTrack,
+    open_sequence,
+    write_sequence,
+)
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 
 
 def make_sequence(n: int) -> Sequence:
-    """``n`` 640x480 frames cut from a real photograph, with a smooth depth ramp and 10% holes."""
+    """``n`` 640x480 frames cut from a real photograph, a smooth depth ramp with 10% holes."""
     src = DATA / "hpatches" / "v_graffiti" / "1.png"
     image = cv2.cvtColor(cv2.imread(str(src)), cv2.COLOR_BGR2RGB) if src.exists() else None
     rng = np.random.default_rng(0)
@@ -42,7 +50,19 @@ def make_sequence(n: int) -> Sequence:
         depth[rng.random(depth.shape) < 0.1] = np.nan
         return Frame(int(stamps[i]), rgb, depth.astype(np.float32))
 
-    return Sequence(name="bench", intrinsics=CameraIntrinsics.d435i(), stamps_ns=stamps, load_frame=load)
+    # ground truth as a synthesised sequence has it: camera and object poses, v_d, homographies
+    quats = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+    poses = PoseTrack(stamps.copy(), rng.normal(size=(n, 3)), quats)
+    return Sequence(
+        name="bench",
+        intrinsics=CameraIntrinsics.d435i(),
+        stamps_ns=stamps,
+        load_frame=load,
+        camera_poses=poses,
+        object_poses=poses,
+        vd_true=TwistTrack(stamps.copy(), rng.normal(size=(n, 6))),
+        homographies=np.repeat(np.eye(3)[None], n, axis=0),
+    )
 
 
 def rate(fn: Callable[[], int], repeat: int) -> float:

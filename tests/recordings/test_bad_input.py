@@ -194,3 +194,22 @@ def test_corrupt_png_in_tum(tmp_path: Path, small_sequence: Sequence) -> None:
         seq.frame(len(seq) - 1)
     assert "cannot read as an image (missing or corrupt)" in one_line(err)
     shutil.rmtree(tmp_path / "seq")
+
+
+def test_folder_with_two_recordings_is_ambiguous(tmp_path: Path, small_sequence: Sequence) -> None:
+    write_sequence(small_sequence, tmp_path / "a", "mcap")
+    write_sequence(small_sequence, tmp_path / "b", "rosbag1")
+    both = tmp_path / "both"
+    both.mkdir()
+    shutil.copy(tmp_path / "a" / "sequence.mcap", both / "one.mcap")
+    shutil.copy(tmp_path / "b" / "sequence.bag", both / "two.bag")
+    with pytest.raises(RecordingError) as err:
+        open_sequence(both)
+    assert "expected exactly one recording in the folder, found 2: one.mcap, two.bag" in one_line(err)
+
+
+def test_unknown_file_kind(tmp_path: Path) -> None:
+    (tmp_path / "x.avi").write_bytes(b"\0")
+    with pytest.raises(RecordingError) as err:
+        open_sequence(tmp_path / "x.avi")
+    assert "unknown recording file (expected .bag, .mcap or a ROS 2 metadata.yaml)" in one_line(err)
