@@ -160,3 +160,12 @@ def test_a_failure_while_rendering_leaves_nothing_in_out(tmp_path: Path) -> None
     with pytest.raises(RenderInterruptedError):
         synthesise_to(SHORT, out, "tum", progress=interrupt)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_start_time_offsets_the_stamps_only() -> None:
+    late = synthesise(SHORT.model_copy(update={"start_time_s": 1_700_000_000.5}))
+    early = synthesise(SHORT)
+    np.testing.assert_array_equal(late.stamps_ns - early.stamps_ns, 1_700_000_000_500_000_000)
+    np.testing.assert_array_equal(late.frame(2).rgb, early.frame(2).rgb)
+    assert late.vd_true is not None and early.vd_true is not None
+    np.testing.assert_array_equal(late.vd_true.twists, early.vd_true.twists)

@@ -259,6 +259,12 @@ class SceneConfig(ConfigModel):
     )
     fps: float = Field(default=30.0, gt=0, description="frame rate (Hz); the sampling period T = 1/fps")
     duration_s: float = Field(default=10.0, gt=0, description="sequence duration (s)")
+    start_time_s: float = Field(
+        default=0.0,
+        ge=0,
+        description="time stamp of the first frame (s), e.g. an epoch time for ROS tools that read 0 as "
+        "'latest'; motions and defects run on the time since this first frame",
+    )
     camera: CameraConfig = Field(default=CameraConfig(), description="camera intrinsics")
     target: TargetConfig = Field(default=TargetConfig(), description="the planar target")
     background: BackgroundConfig = Field(default=BackgroundConfig(), description="the background wall")

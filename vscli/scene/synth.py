@@ -105,7 +105,7 @@ def synthesise(config: SceneConfig, *, progress: ProgressCallback | None = None)
     n = config.n_frames
     period = 1.0 / config.fps
     times = np.arange(n + 1) * period  # one extra sample closes the last period
-    stamps_ns = np.round(times[:n] * 1e9).astype(np.int64)
+    stamps_ns = round(config.start_time_s * 1e9) + np.round(times[:n] * 1e9).astype(np.int64)
     world_from_camera = poses_at(scene.camera_motion, times)
     world_from_object = poses_at(scene.object_motion, times)
     if progress is not None:
