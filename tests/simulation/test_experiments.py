@@ -5,10 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from simhelpers import features
 
 from vscli.config import load_config
 from vscli.simulation import SimulationConfig, simulate_loop, summarise
+
+from .simhelpers import features
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 

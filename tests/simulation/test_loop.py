@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 from scipy.integrate import quad_vec
 from scipy.linalg import expm
-from simhelpers import features, hat, rigid_step, twists
 
 from vscli.config import load_config
 from vscli.model import interaction_matrix
 from vscli.simulation import SimulationConfig, simulate_loop, summarise
+
+from .simhelpers import features, hat, rigid_step, twists
 
 FREE = ["robot.kind=free_camera", "features.source=ideal", "object.motion=static"]
 

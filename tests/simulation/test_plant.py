@@ -5,13 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy.linalg import expm
-from simhelpers import hat
 
 from vscli.robot import RobotModel
 from vscli.robot.kinematics import CameraLimits
 from vscli.simulation.config import SimulationConfig
 from vscli.simulation.loop import _log_small
 from vscli.simulation.plant import ArmPlant, FreeCameraPlant, exp_twist_batch
+
+from .simhelpers import hat
 
 
 @pytest.mark.parametrize("w_scale", [0.0, 1e-7, 1e-3, 0.5, 3.0])

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
-from simhelpers import features
 
 from vscli.config import load_config
 from vscli.simulation import SimulationConfig, simulate_loop, summarise
+
+from .simhelpers import features
 
 
 def test_tracker_in_the_loop_follows_the_reference_on_rendered_frames() -> None:
