@@ -434,8 +434,8 @@ class Renderer:
         cells = (max(2, round(w_px / d.depth_hole_size_px)), max(2, round(h_px / d.depth_hole_size_px)))
         field = rng.random((cells[1], cells[0]), dtype=np.float32)
         # bicubic to 4x the grid first (round blobs, cheap at that size), then bilinear to full size
-        field = cv2.resize(field, (4 * cells[0], 4 * cells[1]), interpolation=cv2.INTER_CUBIC)
-        field = np.asarray(cv2.resize(field, self.size, interpolation=cv2.INTER_LINEAR), np.float32)
+        fine = cv2.resize(field, (4 * cells[0], 4 * cells[1]), interpolation=cv2.INTER_CUBIC)
+        field = np.asarray(cv2.resize(fine, self.size, interpolation=cv2.INTER_LINEAR), np.float32)
         sample = field[::4, ::4].ravel()
         k = min(len(sample) - 1, int(d.depth_holes_fraction * len(sample)))
         threshold = np.partition(sample, k)[k]
