@@ -402,8 +402,8 @@ def _ordered(columns: list[str]) -> list[str]:
 
 def _object_poses(motion: ObjectMotion, first: FloatArray, times: FloatArray, every: int = 4) -> FloatArray:
     """``world_from_object`` (m, 4, 4) at ``times`` (m,) s: exact every ``every`` steps and at the
-    end, linear in between (the object is a hand or a conveyor: over 4 ms its pose departs from a
-    straight blend by ~1e-6 m, far below the hidden-oscillation tolerance), so the scene's motion
+    end, linear in between (the object is a hand or a conveyor: over 4 ms the target points depart
+    from the blend by < 3e-7 m, far below the hidden-oscillation tolerance), so the scene's motion
     is evaluated ~9 times per period instead of 34."""
     m = len(times)
     knots = np.unique(np.r_[np.arange(0, m, every), m - 1])
