@@ -78,9 +78,9 @@ class _Source(Protocol):
 
     def messages(self, topics: Iterable[str]) -> Iterator[tuple[str, int, bytes]]: ...
 
-    def index(self, topic: str, header: bool) -> tuple[NDArray[np.int64], list[Any]]:
-        """Stamps (header or log time, ns) of every message on ``topic`` in log-time order, and
-        one opaque key per message for :meth:`read`."""
+    def index(self, topics: list[str], header: bool) -> dict[str, tuple[NDArray[np.int64], list[Any]]]:
+        """Per topic: stamps (header or log time, ns) of every message in log-time order, and one
+        opaque key per message for :meth:`read`. One pass over the file for all ``topics``."""
         ...
 
     def read(self, topic: str, key: Any) -> bytes: ...
@@ -137,8 +137,8 @@ class _RosbagsSource:
             for conn, log_ns, raw in self.reader.messages(connections=conns):
                 yield conn.topic, int(log_ns), bytes(raw) if not isinstance(raw, bytes) else raw
 
-    def index(self, topic: str, header: bool) -> tuple[NDArray[np.int64], list[Any]]:
-        return _index_by_scan(self, topic, header)
+    def index(self, topics: list[str], header: bool) -> dict[str, tuple[NDArray[np.int64], list[Any]]]:
+        return _index_by_scan(self, topics, header)
 
     def read(self, topic: str, key: Any) -> bytes:
         log_ns, ordinal = key
@@ -201,7 +201,7 @@ class _McapSource:
             # (mcap's own filter cannot skip a chunk: writers index every known channel in it)
             entries: list[tuple[int, Any, str]] = []
             for topic in wanted:
-                logs, keys = self.index(topic, header=False)
+                logs, keys = self._log_index(topic)
                 entries.extend((int(t), k, topic) for t, k in zip(logs.tolist(), keys, strict=True))
             entries.sort(key=lambda e: (e[0], e[1]))
             for log_ns, key, topic in entries:
@@ -211,11 +211,23 @@ class _McapSource:
             for _, channel, message in self.reader.iter_messages(topics=wanted, log_time_order=True):
                 yield channel.topic, int(message.log_time), message.data
 
-    def index(self, topic: str, header: bool) -> tuple[NDArray[np.int64], list[Any]]:
+    def index(self, topics: list[str], header: bool) -> dict[str, tuple[NDArray[np.int64], list[Any]]]:
         """From the MCAP message indexes (no chunk is decompressed) when the file has them; the
-        header stamps then need one pass unless vscli wrote the file (log time = header stamp)."""
-        if not self._chunks or topic not in self._channels:
-            return _index_by_scan(self, topic, header)
+        header stamps then need one pass over the chunks holding ``topics``, unless vscli wrote
+        the file (log time = header stamp)."""
+        wanted = [t for t in topics if t in self._channels]
+        if not self._chunks:
+            return _index_by_scan(self, wanted, header)
+        out = {t: self._log_index(t) for t in wanted}
+        if not header or self.log_is_header:
+            return out
+        work = sorted((key, topic, i) for topic in wanted for i, key in enumerate(out[topic][1]))
+        stamps = {t: np.zeros(len(out[t][1]), dtype=np.int64) for t in wanted}
+        for key, topic, i in work:  # in file order: every chunk decompressed once
+            stamps[topic][i] = _header_stamp_raw(self.read(topic, key), True)
+        return {t: (stamps[t], out[t][1]) for t in wanted}
+
+    def _log_index(self, topic: str) -> tuple[NDArray[np.int64], list[Any]]:
         cid = self._channels[topic].id
         logs, chunk_no, offsets = [], [], []
         with _errors(self.path, f"cannot read the message index of {topic}"):
@@ -238,11 +250,7 @@ class _McapSource:
         log_arr, chunk_arr, off_arr = np.concatenate(logs), np.concatenate(chunk_no), np.concatenate(offsets)
         order = np.lexsort((off_arr, chunk_arr, log_arr))
         log_arr, chunk_arr, off_arr = log_arr[order], chunk_arr[order], off_arr[order]
-        keys = list(zip(chunk_arr.tolist(), off_arr.tolist(), strict=True))
-        if not header or self.log_is_header:
-            return log_arr, keys
-        stamps = np.array([_header_stamp_raw(self.read(topic, key), True) for key in keys], dtype=np.int64)
-        return stamps, keys
+        return log_arr, list(zip(chunk_arr.tolist(), off_arr.tolist(), strict=True))
 
     def read(self, topic: str, key: Any) -> bytes:
         if not self._chunks:
@@ -324,6 +332,39 @@ def _time_range(log_ns: int) -> dict[str, int]:
 def _close_quietly(reader: Any) -> None:
     with contextlib.suppress(Exception):
         reader.close()
+
+
+class _Prefetched:
+    """A source whose small topics (camera_info, TF, poses, twists, homographies) were read in one
+    pass: in a file from another tool they are interleaved with the images, and reading each
+    topic on its own would decompress every chunk once per topic."""
+
+    def __init__(self, source: _Source, topics: Iterable[str]) -> None:
+        self.source = source
+        self.path, self.kind, self.cdr = source.path, source.kind, source.cdr
+        self.log_is_header, self.topics = source.log_is_header, source.topics
+        self.cache: dict[str, list[tuple[str, int, bytes]]] = {t: [] for t in topics if t in source.topics}
+        for message in source.messages(list(self.cache)):
+            self.cache[message[0]].append(message)
+
+    def messages(self, topics: Iterable[str]) -> Iterator[tuple[str, int, bytes]]:
+        wanted = [t for t in topics if t in self.topics]
+        if any(t not in self.cache for t in wanted):
+            yield from self.source.messages(wanted)
+            return
+        yield from sorted((m for t in wanted for m in self.cache[t]), key=lambda m: m[1])
+
+    def index(self, topics: list[str], header: bool) -> dict[str, tuple[NDArray[np.int64], list[Any]]]:
+        return self.source.index(topics, header)
+
+    def read(self, topic: str, key: Any) -> bytes:
+        return self.source.read(topic, key)
+
+    def decode(self, topic: str, raw: bytes) -> Any:
+        return self.source.decode(topic, raw)
+
+    def close(self) -> None:
+        self.source.close()
 
 
 def _open_source(path: Path, kind: str) -> _Source:
@@ -610,18 +651,21 @@ def _frame(name: str) -> str:
 # --- the reader --------------------------------------------------------------------------------
 
 
-def _index_by_scan(source: _Source, topic: str, header: bool) -> tuple[NDArray[np.int64], list[Any]]:
-    """One pass over ``topic``: stamps (header or log) and keys ``(log_ns, ordinal)``, where the
-    ordinal tells apart messages with equal log times."""
-    stamps: list[int] = []
-    keys: list[tuple[int, int]] = []
-    previous, ordinal = None, 0
-    for _, log_ns, raw in source.messages([topic]):
-        ordinal = ordinal + 1 if log_ns == previous else 0
-        previous = log_ns
-        keys.append((log_ns, ordinal))
-        stamps.append(_header_stamp_raw(raw, source.cdr) if header else log_ns)
-    return np.asarray(stamps, dtype=np.int64), keys
+def _index_by_scan(
+    source: _Source, topics: list[str], header: bool
+) -> dict[str, tuple[NDArray[np.int64], list[Any]]]:
+    """One pass over ``topics``: per topic, stamps (header or log) and keys ``(log_ns, ordinal)``,
+    where the ordinal tells apart messages of one topic with equal log times."""
+    stamps: dict[str, list[int]] = {t: [] for t in topics}
+    keys: dict[str, list[Any]] = {t: [] for t in topics}
+    previous: dict[str, tuple[int, int]] = {}
+    for topic, log_ns, raw in source.messages(topics):
+        last = previous.get(topic)
+        ordinal = last[1] + 1 if last is not None and last[0] == log_ns else 0
+        previous[topic] = (log_ns, ordinal)
+        keys[topic].append((log_ns, ordinal))
+        stamps[topic].append(_header_stamp_raw(raw, source.cdr) if header else log_ns)
+    return {t: (np.asarray(stamps[t], dtype=np.int64), keys[t]) for t in topics}
 
 
 def _intrinsics(source: _Source, config: RecordingConfig, width: int, height: int) -> CameraIntrinsics:
@@ -674,8 +718,11 @@ def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Se
     rgb_type = source.topics[rgb_topic][0]
     if rgb_type not in (IMAGE, COMPRESSED):
         raise RecordingError(f"{path}: {rgb_topic}: expected {IMAGE} or {COMPRESSED}, got {rgb_type}")
-    header = config.stamps == "header"
-    rgb_stamps, rgb_keys = source.index(rgb_topic, header)
+    depth_topic = _pick(source, config.depth_topics)
+    indexes = source.index(
+        [rgb_topic] if depth_topic is None else [rgb_topic, depth_topic], config.stamps == "header"
+    )
+    rgb_stamps, rgb_keys = indexes[rgb_topic]
     if len(rgb_stamps) == 0:
         raise RecordingError(f"{path}: {rgb_topic}: no messages")
     check_increasing(rgb_stamps, f"{path}: {rgb_topic}")
@@ -684,7 +731,6 @@ def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Se
         "topics": {t: {"type": ty, "count": n} for t, (ty, n) in sorted(source.topics.items())},
         "streams": {"rgb": _stream(rgb_topic, rgb_type, rgb_stamps)},
     }
-    depth_topic = _pick(source, config.depth_topics)
     stamps = rgb_stamps
     keep = np.arange(len(rgb_stamps))
     depth_keys: list[Any] | None = None
@@ -694,7 +740,7 @@ def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Se
         depth_type = source.topics[depth_topic][0]
         if depth_type not in (IMAGE, COMPRESSED):
             raise RecordingError(f"{path}: {depth_topic}: expected {IMAGE} or {COMPRESSED}, got {depth_type}")
-        d_stamps, d_keys = source.index(depth_topic, header)
+        d_stamps, d_keys = indexes[depth_topic]
         check_increasing(d_stamps, f"{path}: {depth_topic}")
         metadata["streams"]["depth"] = _stream(depth_topic, depth_type, d_stamps)
         ia, ib, missing = associate(rgb_stamps, d_stamps, config.tolerance_ns)
@@ -734,28 +780,38 @@ def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Se
 
     first = load(0)
     h, w = first.rgb.shape[:2]
-    intrinsics = _intrinsics(source, config, w, h)
+    small = [
+        *config.camera_info_topics,
+        *config.tf_topics,
+        *([config.camera_pose_topic] if config.camera_pose_topic else []),
+        config.object_pose_topic,
+        config.camera_twist_topic,
+        config.vd_true_topic,
+        config.homography_topic,
+    ]
+    gt: _Source = _Prefetched(source, small)
+    intrinsics = _intrinsics(gt, config, w, h)
     if (intrinsics.width, intrinsics.height) != (w, h):
         raise RecordingError(
             f"{path}: {rgb_topic}: image is {w}x{h}, "
             f"expected {intrinsics.width}x{intrinsics.height} (camera_info)"
         )
-    camera_poses, object_poses, labels = _ground_truth(source, config)
+    camera_poses, object_poses, labels = _ground_truth(gt, config)
     for name, track in (("camera_poses", camera_poses), ("object_poses", object_poses)):
         if track is not None:
             metadata["streams"][name] = _stream(labels[name], "poses", track.stamps_ns)
     camera_twist = vd_true = None
     if config.camera_twist_topic in source.topics:
-        camera_twist = _read_twist_topic(source, config.camera_twist_topic)
+        camera_twist = _read_twist_topic(gt, config.camera_twist_topic)
         metadata["streams"]["camera_twist"] = _stream(
             config.camera_twist_topic, "twist", camera_twist.stamps_ns
         )
     if config.vd_true_topic in source.topics:
-        vd_true = _read_twist_topic(source, config.vd_true_topic)
+        vd_true = _read_twist_topic(gt, config.vd_true_topic)
         metadata["streams"]["vd_true"] = _stream(config.vd_true_topic, "twist", vd_true.stamps_ns)
     homographies = None
     if config.homography_topic in source.topics:
-        homographies = _read_homographies(source, config.homography_topic, stamps, config.tolerance_ns)
+        homographies = _read_homographies(gt, config.homography_topic, stamps, config.tolerance_ns)
     return Sequence(
         name=path.stem if path.is_file() else path.name,
         intrinsics=intrinsics,
