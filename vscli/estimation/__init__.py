@@ -2,14 +2,20 @@
 
 :class:`VelocityEKF` is the filter the closed-loop simulation calls every vision period;
 :func:`run_estimation` is ``vscli estimate`` as a library call. See ``docs/estimation.md``.
+The names are imported on first use, so that loading the config alone (``vscli config dump
+estimate``) does not import filterpy and pandas.
 """
 
 from __future__ import annotations
 
-from vscli.estimation.config import EstimateConfig, ResetConfig, SettlingConfig
-from vscli.estimation.ekf import EkfStep, VelocityEKF, process_jacobian, process_model
-from vscli.estimation.metrics import estimation_metrics
-from vscli.estimation.run import read_tracking_table, run_estimation
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the real names for type checkers; at run time they load on first use
+    from vscli.estimation.config import EstimateConfig, ResetConfig, SettlingConfig
+    from vscli.estimation.ekf import EkfStep, VelocityEKF, process_jacobian, process_model
+    from vscli.estimation.metrics import estimation_metrics
+    from vscli.estimation.run import read_tracking_table, run_estimation
 
 __all__ = [
     "EkfStep",
@@ -23,3 +29,27 @@ __all__ = [
     "read_tracking_table",
     "run_estimation",
 ]
+
+_HOME = {
+    "EkfStep": "ekf",
+    "EstimateConfig": "config",
+    "ResetConfig": "config",
+    "SettlingConfig": "config",
+    "VelocityEKF": "ekf",
+    "estimation_metrics": "metrics",
+    "process_jacobian": "ekf",
+    "process_model": "ekf",
+    "read_tracking_table": "run",
+    "run_estimation": "run",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _HOME.get(name)
+    if module is None:
+        raise AttributeError(f"module 'vscli.estimation' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"vscli.estimation.{module}"), name)
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
