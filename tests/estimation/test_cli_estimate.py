@@ -126,3 +126,28 @@ def test_missing_input_and_run_folder_without_sequence(tmp_path: Path) -> None:
     assert result.exit_code == 1 and "sequence: expected the path of the tracked sequence" in _error_line(
         result
     )
+
+
+def test_tracking_table_without_any_3d_feature_is_one_line(tmp_path: Path) -> None:
+    """A tracker run on a sequence without depth writes empty x, y, z: nothing to estimate from."""
+    run = tmp_path / "track"
+    run.mkdir()
+    nan = [float("nan")] * 3
+    table = {"stamp_ns": [0, 33_333_333, 66_666_667], "ok": [1, 1, 1]}
+    for i in range(4):
+        table.update({f"x{i}": nan, f"y{i}": nan, f"z{i}": nan})
+    pd.DataFrame(table).to_csv(run / "tracking.csv", index=False)
+    seq = tmp_path / "seq"
+    scene = load_config(
+        SceneConfig,
+        data={
+            "duration_s": 0.1,
+            "camera": {"width": 160, "height": 120, "fx": 150, "fy": 150, "cx": 80, "cy": 60},
+        },
+    )
+    write_sequence(synthesise(scene), seq, "tum")
+    result = runner.invoke(
+        app, ["estimate", str(run / "tracking.csv"), "--set", f"sequence={seq}", "--out", str(tmp_path / "e")]
+    )
+    assert result.exit_code == 1
+    assert "no frame has 3 valid 3D features" in _error_line(result)

@@ -297,6 +297,8 @@ def resolve_input(config: EstimateConfig, work_dir: Path) -> EstimationInput:
     source = Path(source)
     if not source.exists():
         raise EstimationError(f"{source}: input: no such file or folder")
+    if source.is_file() and source.name == "tracking.csv":
+        source = source.parent
     if source.is_dir() and (source / "tracking.csv").is_file():
         table = source / "tracking.csv"
         stamps, xyz, ok = read_tracking_table(table)
@@ -365,6 +367,14 @@ def estimate_features(
     if n_rows < 2:
         raise EstimationError(f"{data.description.get('source', 'input')}: expected at least 2 frames")
     periods = np.diff(stamps) / 1e9
+    if np.any(periods <= 0):
+        raise EstimationError(f"{data.description.get('source', 'input')}: expected increasing time stamps")
+    valid = np.isfinite(data.features).all(axis=2) & (data.features[..., 2] > 0) & data.frame_ok[:, None]
+    if not np.any(valid.sum(axis=1) >= config.min_features):
+        raise EstimationError(
+            f"{data.description.get('source', 'input')}: features: no frame has {config.min_features} "
+            "valid 3D features (finite x, y, z with z > 0); a sequence without depth?"
+        )
     reference = config.reference_period_s or float(np.median(periods))
     ekf = VelocityEKF(n_feat, config, reference_period_s=reference)
     hat = np.full((n_rows, 6), np.nan)
