@@ -333,6 +333,9 @@ def simulate_loop(
     table = pd.DataFrame(data, columns=columns)[_ordered(columns)]
     timing = {name: round(1e3 * value / max(rows, 1), 4) for name, value in spent.items()}
     timing["other"] = round(1e3 * wall / max(rows, 1) - sum(timing.values()), 4)
+    split = getattr(features, "timing_ms", None)
+    if callable(split):
+        timing.update({f"features_{k}": v for k, v in split().items()})
     return SimulationResult(table, status, reason, wall, rows * T, n, {"time_ms_per_period": timing})
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,6 +29,7 @@ class TrackedFeatures:
     tracker: Tracker
     frames: int = 0
     lost: int = 0
+    render_ms: float = 0.0
     track_ms: float = 0.0
 
     @classmethod
@@ -54,7 +56,9 @@ class TrackedFeatures:
         world_from_object: FloatArray,
         twist: FloatArray,
     ) -> tuple[FloatArray, str]:
+        start = time.perf_counter()
         frame = self.renderer.render(world_from_camera, world_from_object, t, twist)
+        self.render_ms += (time.perf_counter() - start) * 1e3
         track = self.tracker.step(Frame(round(t * 1e9), frame.rgb, frame.depth_m))
         self.frames += 1
         self.track_ms += track.time_ms
@@ -63,3 +67,8 @@ class TrackedFeatures:
             return np.full((len(track.valid), 3), np.nan), "lost"
         points = np.where(track.valid[:, None], track.points, np.nan)
         return np.asarray(points, dtype=float), ""
+
+    def timing_ms(self) -> dict[str, float]:
+        """Mean render and track time per frame (ms)."""
+        frames = max(self.frames, 1)
+        return {"render": round(self.render_ms / frames, 4), "track": round(self.track_ms / frames, 4)}
