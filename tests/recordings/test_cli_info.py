@@ -63,3 +63,16 @@ def test_info_on_missing_path(tmp_path: Path) -> None:
     result = runner.invoke(app, ["dataset", "info", str(tmp_path / "nope")])
     assert result.exit_code == 1
     assert result.stderr.count("\n") == 1 and "nope: not found" in result.stderr
+
+
+def test_info_on_sequence_without_depth_and_log_stamps(tmp_path: Path) -> None:
+    from .conftest import make_sequence
+
+    write_sequence(make_sequence(n=3, depth=False), tmp_path / "seq", "rosbag2")
+    result = runner.invoke(app, ["dataset", "info", str(tmp_path / "seq"), "--set", "stamps=log", "--json"])
+    assert result.exit_code == 0, result.output
+    info = json.loads(result.output)
+    assert info["frames"] == 3 and info["depth"] is False and info["association"] is None
+    assert info["format"] == "rosbag2-sqlite3"
+    bad = runner.invoke(app, ["dataset", "info", str(tmp_path / "seq"), "--set", "stamps=sensor"])
+    assert bad.exit_code == 1 and "stamps: expected" in bad.stderr

@@ -3,7 +3,8 @@
 Reading goes through ``rosbags.highlevel.AnyReader`` (ROS 1, ROS 2) or ``mcap.reader.make_reader``
 with ``mcap_ros2.decoder.DecoderFactory`` (plain MCAP). Opening indexes the image topics once
 (log time and header stamp of every message, read from the raw bytes without decoding the
-image); frames are then decoded lazily, one message fetched by its log time.
+image; plain MCAP from its message indexes) and reads the small topics in one pass; frames are
+then decoded lazily, each message fetched by its key (log time, or MCAP chunk and offset).
 
 Topics read: ``sensor_msgs/Image`` (rgb8, bgr8, rgba8, bgra8, mono8; depth 16UC1 mm, 32FC1 m),
 ``sensor_msgs/CompressedImage`` (``cv2.imdecode``), ``CameraInfo``, ``tf2_msgs/TFMessage`` and
