@@ -272,7 +272,6 @@ class VelocityEKF:
         self._gamma = self.config.gamma_matrix()
         self._sigma = self.config.sigma_block()
         self._chi = self.config.chi_block()
-        self._chi_diag = np.diag(self._chi)
         self._p0_v = self.config.initial_velocity_cov()
         self._vd0 = np.asarray(self.config.initial_velocity, dtype=float)
         self._t_ref = self.config.reference_period_s or reference_period_s
@@ -311,7 +310,6 @@ class VelocityEKF:
         vd = self._vd0 if vd0 is None else _twist(vd0)
         valid = np.all(np.isfinite(s), axis=1)
         s = s.copy()
-        var = np.tile(self._chi_diag, (self.n, 1))
         if not valid.all():
             fallback = self._last_seen.copy()
             unknown = ~valid & ~np.all(np.isfinite(fallback), axis=1)
@@ -320,7 +318,6 @@ class VelocityEKF:
             else:
                 fallback[unknown] = (0.0, 0.0, 1.0)
             s[~valid] = fallback[~valid]
-            var[~valid] = _UNKNOWN_FEATURE_VAR
         x = np.concatenate([vd, s.ravel()])
         P = np.zeros((self.dim, self.dim))
         P[:6, :6] = self._p0_v
