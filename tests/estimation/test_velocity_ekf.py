@@ -206,3 +206,19 @@ def test_first_steps_and_api_shapes() -> None:
         ekf.step(s0, np.zeros(6), 0.0)
     ekf.initialise(s0, vd0=np.ones(6))
     np.testing.assert_allclose(ekf.x[:6], 1.0)
+
+
+def test_a_feature_missing_at_start_is_picked_up_when_it_appears() -> None:
+    true = np.array([0.03, 0.0, 0.02, 0.0, -0.1, 0.05])
+    T = 1 / 30
+    y, truth = _simulate(lambda t: true, T, 5.0)
+    y_late = y.copy()
+    y_late[:15, 0] = np.nan  # feature 0 without depth for the first half second
+    ekf = VelocityEKF(6)
+    steps = [ekf.step(y_late[k], np.zeros(6), T) for k in range(len(y))]
+    assert steps[0].reset and steps[0].n_measured == 5
+    # one update later the unknown feature sits on its measurement (its prior was 1 m²)
+    assert np.abs(steps[15].s_hat[0] - y[15, 0]).max() < 1e-3
+    hat = np.array([st.vd_hat for st in steps])
+    lin, ang = _rmse(hat, truth, round(2.0 / T))
+    assert lin < 0.006 and ang < 0.02 and not any(st.reset for st in steps[1:])
