@@ -241,7 +241,10 @@ def simulate_loop(
         vd_hat = est.vd_hat if np.all(np.isfinite(est.vd_hat)) else np.zeros(6)
         s_meas = y if np.all(np.isfinite(y)) else np.where(np.isfinite(y), y, est.s_hat)
         if not np.all(np.isfinite(s_meas)):
-            s_meas = np.where(np.isfinite(s_meas), s_meas, s_true)  # no estimate yet: hold the truth
+            # nothing measured and no estimate yet: the tracker did not find the target at the start
+            status = "stopped"
+            reason = f"no features measured at t = {t:.3f} s (the tracker did not initialise on the target)"
+            break
         t0 = clock()
         lim = plant.limits()
         t1 = clock()
