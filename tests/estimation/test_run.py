@@ -179,3 +179,28 @@ def test_sequence_input_is_tracked_first(tmp_path: Path, tum_sequence: Path) -> 
     assert (tmp_path / "run" / "tracking" / "tracking.csv").is_file()
     assert (tmp_path / "run" / "tracking" / "meta.json").is_file()
     assert summary["frames"] == 60 and summary["features"] == 6 and summary["ground_truth"]
+
+
+def test_held_average_of_a_zero_order_hold_track() -> None:
+    from vscli.estimation.run import held_average
+    from vscli.recordings import TwistTrack
+
+    T = 33_333_333
+    frames = np.arange(6, dtype=np.int64) * T
+    values = np.arange(6, dtype=float)[:, None] * np.ones(6)
+    # one sample per frame, the third stamped 0.4 ms late (clock rounding): each period its own
+    late = frames.copy()
+    late[2] += 400_000
+    out, covered = held_average(TwistTrack(late, values), frames)
+    assert covered.all()
+    np.testing.assert_allclose(out[:, 0], [0, 1, 2, 3, 4])
+    # a dropped frame: the period spans two samples, their mean
+    out, _ = held_average(TwistTrack(frames, values), frames[[0, 1, 3, 4]])
+    np.testing.assert_allclose(out[:, 0], [0.0, 1.5, 3.0])
+    # a track twice as fast as the frames: the duration-weighted mean within each period
+    fast = np.arange(12, dtype=np.int64) * (T // 2)
+    out, _ = held_average(TwistTrack(fast, np.arange(12, dtype=float)[:, None] * np.ones(6)), frames)
+    np.testing.assert_allclose(out[:, 0], [0.5, 2.5, 4.5, 6.5, 8.5], atol=1e-7)
+    # periods before the first sample are not covered
+    _, covered = held_average(TwistTrack(frames[2:], values[2:]), frames)
+    assert covered.tolist() == [False, False, True, True, True]

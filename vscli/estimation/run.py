@@ -29,13 +29,14 @@ from vscli.estimation.config import EstimateConfig
 from vscli.estimation.ekf import EkfStep, VelocityEKF
 from vscli.estimation.metrics import COMPONENTS, estimation_metrics
 from vscli.geometry import body_twist_between, invert_pose
-from vscli.recordings.sequence import Sequence
+from vscli.recordings.sequence import Sequence, TwistTrack
 from vscli.runs import run_folder, write_csv, write_json
 
 __all__ = [
     "EstimationInput",
     "estimate_features",
     "ground_truth_rows",
+    "held_average",
     "read_tracking_table",
     "resolve_input",
     "run_estimation",
@@ -124,20 +125,41 @@ def read_tracking_table(path: Path) -> tuple[NDArray[np.int64], FloatArray, NDAr
 # -- ground truth and commanded twist -----------------------------------------------------------
 
 
-def _period_starts(stamps_ns: NDArray[np.int64]) -> NDArray[np.int64]:
-    """Where the zero-order-hold sample of each period (t_{k-1}, t_k] is looked up: t_{k-1}, plus
-    a little (1 ms, at most a quarter period) so that a sample stamped a hair after the frame it
-    belongs to (clock rounding in recordings) is still the one held."""
-    starts = stamps_ns[:-1]
-    return starts + np.minimum(1_000_000, np.diff(stamps_ns) // 4)
+def held_average(track: TwistTrack, stamps_ns: NDArray[np.int64]) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Time average (N-1, 6) of a zero-order-hold twist track over each period [t_{k-1}, t_k).
+
+    A period holding one sample (the usual case: one twist per frame) gets that sample exactly; a
+    longer period (a dropped frame) or a faster track gets the duration-weighted mean of the
+    samples held in it. Samples stamped up to 1 ms (at most a quarter period) after a frame count
+    as held from it (clock rounding in recordings). Periods before the first sample are not covered.
+    """
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    n = len(stamps) - 1
+    out = np.full((max(n, 0), 6), np.nan)
+    covered = np.zeros(max(n, 0), bool)
+    if n <= 0 or len(track) == 0:
+        return out, covered
+    tol = np.minimum(1_000_000, np.diff(stamps) // 4)
+    starts, ends = stamps[:-1] + tol, stamps[1:]
+    first = np.searchsorted(track.stamps_ns, starts, side="right") - 1  # held at the start
+    last = np.searchsorted(track.stamps_ns, ends, side="left") - 1  # last one starting before the end
+    covered = first >= 0
+    single = covered & (last <= first)
+    out[single] = track.twists[first[single]]
+    for k in np.flatnonzero(covered & (last > first)):
+        idx = np.arange(first[k], last[k] + 1)
+        edges = np.concatenate([[stamps[k]], track.stamps_ns[idx[1:]], [stamps[k + 1]]]).astype(float)
+        weights = np.diff(edges)
+        out[k] = weights @ track.twists[idx] / weights.sum()
+    return out, covered
 
 
 def _twist_rows(sequence: Sequence, stamps_ns: NDArray[np.int64]) -> FloatArray:
-    """v_c held over each period (t_{k-1}, t_k]: the camera twist sample at t_{k-1}; zeros when
+    """v_c over each period (t_{k-1}, t_k] (:func:`held_average` of the camera twist); zeros when
     the recording has none (open loop) or before its first sample."""
     v_c = np.zeros((len(stamps_ns), 6))
     if sequence.camera_twist is not None and len(sequence.camera_twist):
-        held, covered = sequence.camera_twist.at(_period_starts(stamps_ns))
+        held, covered = held_average(sequence.camera_twist, stamps_ns)
         v_c[1:][covered] = held[covered]
     return v_c
 
@@ -149,7 +171,7 @@ def ground_truth_rows(sequence: Sequence, stamps_ns: NDArray[np.int64], v_c: Flo
     n = len(stamps_ns)
     out = np.full((n, 6), np.nan)
     if sequence.vd_true is not None and len(sequence.vd_true):
-        held, covered = sequence.vd_true.at(_period_starts(stamps_ns))
+        held, covered = held_average(sequence.vd_true, stamps_ns)
         out[1:][covered] = held[covered]
         return out
     if sequence.camera_poses is None or len(sequence.camera_poses) < 2:
