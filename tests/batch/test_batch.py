@@ -10,7 +10,6 @@ import sys
 import time
 from pathlib import Path
 
-import batch_tiny_kind  # noqa: F401  (registers the "tiny" kind)
 import pandas as pd
 import pytest
 import yaml
@@ -22,6 +21,9 @@ from vscli.errors import BatchError
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
+# The tiny kind beside this file, importable by workers by its plain module name.
+sys.path.insert(0, str(HERE))
+import batch_tiny_kind  # noqa: E402, F401  (registers the "tiny" kind)
 
 
 def _sweep(**kwargs: object) -> SweepConfig:

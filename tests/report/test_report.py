@@ -4,23 +4,27 @@ from __future__ import annotations
 
 import base64
 import re
+import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pandas as pd
 import pytest
+from typer.testing import CliRunner
+
+from vscli.cli.main import app
+from vscli.errors import ReportError
+from vscli.report import load_run, make_report, precision_curve, tracking_errors
+
+# The helpers beside this file, whether or not tests/ is a package.
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 from report_fixtures import (
     write_estimate_run,
     write_sim_run,
     write_sweep_folder,
     write_tracking_run,
 )
-from typer.testing import CliRunner
-
-from vscli.cli.main import app
-from vscli.errors import ReportError
-from vscli.report import load_run, make_report, precision_curve, tracking_errors
 
 
 @pytest.fixture(scope="module")

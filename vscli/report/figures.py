@@ -862,6 +862,44 @@ def _ordered_values(run: Run, table: pd.DataFrame, key: str) -> list[Any]:
     return sorted(present, key=lambda v: (order.get(str(v).lower(), len(order)), str(v)))
 
 
+def _sweep_curves(run: Run, ok: pd.DataFrame, keys: list[str], slug: str) -> FigureItem | None:
+    """RMSE over time of each sweep point (mean over its seeds, band = min..max) from the runs'
+    ``timeseries.csv``; None when the sweep's run folders hold no time series."""
+    if "run_id" not in ok.columns or not keys:
+        return None
+    points = list(itertools.product(*(_ordered_values(run, ok, k) for k in keys)))
+    fig = _figure(1, 1, height=4.2)
+    (ax,) = _axes(fig)
+    drawn = 0
+    for k, point in enumerate(points):
+        sel = ok
+        for key, value in zip(keys, point, strict=True):
+            sel = sel[sel[key] == value]
+        series = []
+        for run_id in sel["run_id"]:
+            path = run.path / str(run_id) / "timeseries.csv"
+            if path.is_file():
+                frame = pd.read_csv(path, usecols=lambda c: c in ("t", "rmse"))
+                if {"t", "rmse"} <= set(frame.columns):
+                    series.append(frame)
+        if not series:
+            continue
+        n = min(len(f) for f in series)
+        t = series[0]["t"].to_numpy(float)[:n]
+        values = np.stack([f["rmse"].to_numpy(float)[:n] for f in series]) * 1e3
+        label = ", ".join(f"{key}={value}" for key, value in zip(keys, point, strict=True))
+        color = f"C{k % 10}"
+        ax.plot(t, values.mean(axis=0), color=color, lw=1.3, label=label)
+        if len(series) > 1:
+            ax.fill_between(t, values.min(axis=0), values.max(axis=0), color=color, alpha=0.15, lw=0)
+        drawn += 1
+    if not drawn:
+        return None
+    _finish(ax, "feature RMSE (mm)")
+    ax.set_title("Feature error per sweep point (mean over seeds, band: min–max)")
+    return FigureItem(f"sweep__{slug}__rmse", fig, "RMSE over time of every sweep point.")
+
+
 def sweep_section(run: Run) -> Section:
     """A sweep's summary.csv: table of means over seeds, grouped bars of the main metrics."""
     slug = _slug(run.label)
@@ -924,6 +962,9 @@ def sweep_section(run: Run) -> Section:
         )
     else:
         section.notes.append("No sweep keys or numeric results to group.")
+    curves = _sweep_curves(run, ok, keys, slug)
+    if curves is not None:
+        section.items.append(curves)
     shown = [c for c in ["run_id", "status", *keys, "seed", *main] if c in table.columns]
     section.items.append(TableItem(f"sweep__{slug}__runs", table[list(dict.fromkeys(shown))], "Every run."))
     return section
