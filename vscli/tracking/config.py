@@ -52,7 +52,7 @@ class LiftConfig(ConfigModel):
         default=50, ge=3, description="fewest valid depth pixels inside the template for a plane fit"
     )
     max_depth_points: int = Field(
-        default=1500, ge=100, description="depth pixels sub-sampled from the template for the plane fit"
+        default=600, ge=100, description="depth pixels sub-sampled from the template for the plane fit"
     )
     window_px: int = Field(
         default=5, ge=1, description="side of the median window around a pixel (pixel mode)"
@@ -79,6 +79,11 @@ class TrackConfig(ConfigModel):
         le=6,
         description="image pyramid levels, coarse to fine; the last is always full resolution",
     )
+    adaptive_levels: bool = Field(
+        default=True,
+        description="while tracking, start the pyramid at the level the predicted motion needs"
+        " (slow motion: full resolution only); a failure retries the whole pyramid",
+    )
     min_level_size_px: int = Field(
         default=24,
         ge=8,
@@ -95,7 +100,7 @@ class TrackConfig(ConfigModel):
     )
     damping: float = Field(default=1e-3, ge=0.0, description="initial Levenberg-Marquardt damping (relative)")
     tolerance_px: float = Field(
-        default=0.01,
+        default=0.02,
         gt=0.0,
         description="stop a level when the update moves no template corner more than this, px",
     )

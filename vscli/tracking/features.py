@@ -18,7 +18,7 @@ __all__ = ["fit_plane", "lift_features", "map_pixels"]
 
 FloatArray = NDArray[np.float64]
 
-_HYPOTHESES = 32
+_HYPOTHESES = 24
 
 
 def map_pixels(H: FloatArray, pixels: FloatArray) -> FloatArray:
@@ -105,10 +105,9 @@ def lift_features(
     inside &= (px[:, 0] >= -0.5) & (px[:, 0] <= w - 0.5) & (px[:, 1] >= -0.5) & (px[:, 1] <= h - 0.5)
     if not inside.any():
         return points, valid
-    good_depth = np.isfinite(depth) & (depth > cfg.min_depth_m) & (depth < cfg.max_depth_m)
     rays = _rays(px, intrinsics)
     if cfg.mode == "plane" and region_polygon_px is not None and np.all(np.isfinite(region_polygon_px)):
-        plane = _plane_in_region(depth, good_depth, intrinsics, np.asarray(region_polygon_px, float), cfg)
+        plane = _plane_in_region(depth, intrinsics, np.asarray(region_polygon_px, float), cfg)
         if plane is None:
             return points, valid
         n_vec, d0 = plane
@@ -123,7 +122,7 @@ def lift_features(
     for i in np.flatnonzero(inside):  # one small window per feature (n is a handful), not per pixel
         u, v = round(px[i, 0]), round(px[i, 1])
         win = depth[max(0, v - half) : v + half + 1, max(0, u - half) : u + half + 1]
-        ok_win = good_depth[max(0, v - half) : v + half + 1, max(0, u - half) : u + half + 1]
+        ok_win = _good(win, cfg)
         if ok_win.any():
             z = float(np.median(win[ok_win]))
             points[i] = rays[i] * z
@@ -131,9 +130,14 @@ def lift_features(
     return points, valid
 
 
+def _good(depth: NDArray[np.float32], cfg: LiftConfig) -> NDArray[np.bool_]:
+    """Usable depth: finite and inside [min_depth_m, max_depth_m] (0 and NaN are holes)."""
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(depth) & (depth > cfg.min_depth_m) & (depth < cfg.max_depth_m)
+
+
 def _plane_in_region(
     depth: NDArray[np.float32],
-    good: NDArray[np.bool_],
     K: CameraIntrinsics,
     polygon: FloatArray,
     cfg: LiftConfig,
@@ -147,15 +151,17 @@ def _plane_in_region(
     mask = np.zeros((hi[1] - lo[1] + 1, hi[0] - lo[0] + 1), np.uint8)
     pts = np.round((poly - lo) * 16.0).astype(np.int32).reshape(-1, 1, 2)
     cv2.fillPoly(mask, [pts], 1, shift=4)
-    sel = mask.astype(bool) & good[lo[1] : hi[1] + 1, lo[0] : hi[0] + 1]
+    # a regular sub-grid of about max_depth_points pixels: plenty for 3 plane parameters
+    step = max(1, int(np.sqrt(mask.size / (1.5 * cfg.max_depth_points))))
+    sub = depth[lo[1] : hi[1] + 1 : step, lo[0] : hi[0] + 1 : step]
+    sel = mask[::step, ::step].astype(bool) & _good(sub, cfg)
     vs, us = np.nonzero(sel)
-    if len(us) < cfg.min_depth_points:
+    if len(us) * step**2 < cfg.min_depth_points or len(us) < 10:
         return None
-    step = max(1, len(us) // cfg.max_depth_points)
-    us, vs = us[::step] + lo[0], vs[::step] + lo[1]
+    us, vs = us * step + lo[0], vs * step + lo[1]
     z = depth[vs, us].astype(np.float64)
     xyz = _rays(np.c_[us, vs].astype(np.float64), K) * z[:, None]
     fit = fit_plane(xyz, cfg.plane_inlier_m)
-    if fit is None or fit[2] < cfg.min_depth_points:
+    if fit is None or fit[2] * step**2 < cfg.min_depth_points:
         return None
     return fit[0], fit[1]

@@ -17,7 +17,13 @@ from vscli.tracking.config import TrackConfig
 from vscli.tracking.ecc import EccAligner
 from vscli.tracking.features import lift_features, map_pixels
 from vscli.tracking.keypoints import KeypointMatcher, outline_problem
-from vscli.tracking.zncc_ic import AlignResult, TemplateAligner, polygon_mask
+from vscli.tracking.zncc_ic import (
+    AlignResult,
+    TemplateAligner,
+    polygon_mask,
+    single_thread_blas,
+    start_level,
+)
 
 __all__ = ["FrameTrack", "Tracker", "check_target"]
 
@@ -49,6 +55,10 @@ class FrameTrack:
     points: FloatArray
     valid: NDArray[np.bool_]
     message: str = ""
+
+
+def _gray(image: NDArray[Any]) -> NDArray[Any]:
+    return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
 
 
 class _Aligner(Protocol):
@@ -171,17 +181,29 @@ class Tracker:
             return f"ZNCC {zncc:.3f} below zncc_min {cfg.zncc_min}"
         return None
 
-    def _refine(self, gray: NDArray[Any], H0: FloatArray) -> tuple[FloatArray, float, int, str | None]:
+    def _start_level(self, pred: FloatArray) -> int | None:
+        """Pyramid level to start from for the predicted motion (None = all levels)."""
+        if not isinstance(self.aligner, TemplateAligner) or self.H is None or not self.config.adaptive_levels:
+            return None
+        moved = map_pixels(pred, self.polygon) - map_pixels(self.H, self.polygon)
+        return start_level(float(np.max(np.linalg.norm(moved, axis=1))), self.aligner.n_levels)
+
+    def _refine(
+        self, gray: NDArray[Any], H0: FloatArray, start_level: int | None = None
+    ) -> tuple[FloatArray, float, int, str | None]:
         """Align from H0 and check the result: (H, zncc, iterations, problem or None)."""
         if self.aligner is None:
             return H0, float("nan"), 0, self._problem(H0, float("nan"), None)
-        res = self.aligner.align(gray, H0)
+        if isinstance(self.aligner, TemplateAligner):
+            res = self.aligner.align(gray, H0, start_level=start_level)
+        else:
+            res = self.aligner.align(gray, H0)
         visible = res.visible_fraction if isinstance(self.aligner, TemplateAligner) else None
         return res.H, res.zncc, res.iterations, self._problem(res.H, res.zncc, visible)
 
     def _initialise(self, gray: NDArray[Any]) -> tuple[FloatArray, float, int, str | None]:
         try:
-            H0, _ = self.matcher.match(gray)
+            H0, _ = self.matcher.match(_gray(gray))
         except TrackingError as err:
             return np.full((3, 3), np.nan), float("nan"), 0, str(err)
         if self.config.method == "keypoints" or not self.config.keypoints.refine:
@@ -191,9 +213,14 @@ class Tracker:
     def step(self, frame: Frame) -> FrameTrack:
         """Track the template in ``frame``; returns the homography, score, 3D features."""
         start = time.perf_counter()
+        with single_thread_blas():
+            return self._step(frame, start)
+
+    def _step(self, frame: Frame, started: float) -> FrameTrack:
         cfg = self.config
         rgb = np.asarray(frame.rgb)
-        gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY) if rgb.ndim == 3 else rgb
+        # the template aligners convert only the region they read; keypoints and ECC need it all
+        gray = rgb if isinstance(self.aligner, TemplateAligner) else _gray(rgb)
         reinit = False
         problem: str | None
         if cfg.method == "keypoints":
@@ -203,9 +230,16 @@ class Tracker:
             if cfg.motion_model == "constant-velocity" and self._H_prev is not None:
                 pred = self.H @ np.linalg.solve(self._H_prev, self.H)
                 pred = pred / pred[2, 2]
-            H, zncc, its, problem = self._refine(gray, pred)
-            if problem is not None and pred is not self.H:
-                H2, zncc2, its2, problem2 = self._refine(gray, self.H)
+            first_level = self._start_level(pred)
+            H, zncc, its, problem = self._refine(gray, pred, first_level)
+            # fall back to the whole pyramid, then to the last estimate, before declaring a loss
+            retries = [(pred, None)] if first_level is not None else []
+            if pred is not self.H:
+                retries.append((self.H, None))
+            for H_start, level in retries:
+                if problem is None:
+                    break
+                H2, zncc2, its2, problem2 = self._refine(gray, H_start, level)
                 its += its2
                 if problem2 is None:
                     H, zncc, problem = H2, zncc2, None
@@ -240,7 +274,7 @@ class Tracker:
             pixels = np.full((n, 2), np.nan)
             points = np.full((n, 3), np.nan)
             valid = np.zeros(n, dtype=bool)
-        elapsed = (time.perf_counter() - start) * 1e3
+        elapsed = (time.perf_counter() - started) * 1e3
         return FrameTrack(
             stamp_ns=int(frame.stamp_ns),
             H=H,

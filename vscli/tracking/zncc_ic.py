@@ -42,6 +42,8 @@ __all__ = [
     "TemplateAligner",
     "homography_from_params",
     "polygon_mask",
+    "single_thread_blas",
+    "start_level",
     "to_gray_float",
 ]
 
@@ -51,11 +53,13 @@ Robust = Literal["off", "huber", "tukey"]
 
 _MIN_PIXELS = 32
 _TRIU = np.triu_indices(8)
+_COARSE_PIXELS = 1500
+_COARSE_TOLERANCE = 0.1  # level px: a coarse level only brings the next one into its basin
 _MIN_RHO = 0.1  # caps the ZNCC step enlargement 1/ρ at 10
 _BLAS: Any = None
 
 
-def _single_thread_blas() -> Any:
+def single_thread_blas() -> Any:
     """A context limiting BLAS to one thread: the products here are tall and thin (n x 8), and
     OpenBLAS threads on a shared machine make them 10-30x slower."""
     global _BLAS
@@ -76,6 +80,22 @@ def _sym(upper: NDArray[np.floating]) -> FloatArray:
 def homography_from_params(p: FloatArray) -> FloatArray:
     """ViSP's homography warp ``[[1+p0, p3, p6], [p1, 1+p4, p7], [p2, p5, 1]]`` from p (8,)."""
     return np.array([[1.0 + p[0], p[3], p[6]], [p[1], 1.0 + p[4], p[7]], [p[2], p[5], 1.0]], dtype=np.float64)
+
+
+def start_level(moved_px: float, n_levels: int) -> int | None:
+    """Coarsest pyramid level worth starting from when the prediction moved the template corners
+    by ``moved_px`` since the last frame (None: all levels, e.g. for a non-finite motion).
+
+    The motion bounds how far off a constant-velocity prediction can be; level l (pixels 2^l
+    larger) is needed once ``moved_px > 2^l``, so slow motion is refined at full resolution only
+    (the 1/ρ-enlarged ZNCC step converges from a few pixels).
+    """
+    if not np.isfinite(moved_px):
+        return None
+    level = 0
+    while level < n_levels - 1 and moved_px > 2.0 ** (level + 1):
+        level += 1
+    return level
 
 
 def to_gray_float(image: NDArray[np.generic]) -> NDArray[np.float32]:
@@ -99,7 +119,7 @@ def polygon_mask(
 def _blur(image: NDArray[np.float32], sigma: float) -> NDArray[np.float32]:
     if sigma <= 0:
         return image
-    k = 2 * int(np.ceil(3.0 * sigma)) + 1
+    k = 2 * int(np.ceil(2.0 * sigma)) + 1  # same kernel on template and frame: truncation is harmless
     return np.asarray(cv2.GaussianBlur(image, (k, k), sigma, borderType=cv2.BORDER_REPLICATE), np.float32)
 
 
@@ -138,6 +158,12 @@ class _Level:
     GtG: FloatArray  # (8, 8) Gᵀ G, for the unweighted fully visible case
     sum_g: FloatArray  # (8,) column sums of G
     ones: NDArray[np.float32]  # (n,) unit weights
+    # fast path (every pixel in view, plain weights): the normalised template is fixed
+    GT64: FloatArray  # (8, n) G transposed, float64
+    tn: FloatArray  # (n,) normalised template T̃ over all pixels
+    b_t: FloatArray  # (8,) Gᵀ T̃
+    sd_t: float  # σ_T over all pixels
+    H_zncc: FloatArray  # (8, 8) J̃ᵀ J̃ over all pixels
 
     @property
     def n(self) -> int:
@@ -162,7 +188,7 @@ class TemplateAligner:
         blur_sigma_px: float = 1.0,
         min_level_size_px: int = 24,
         damping: float = 1e-3,
-        tolerance_px: float = 0.01,
+        tolerance_px: float = 0.02,
         max_iterations: int = 30,
         robust: Robust = "tukey",
         robust_below_zncc: float = 0.9,
@@ -189,7 +215,9 @@ class TemplateAligner:
         half = 0.5 * float(max(hi - lo))
         for lvl, img in enumerate(pyr):
             scale = float(2**lvl)
-            stride = max(1, sampling // 2**lvl)
+            # coarse levels keep the stride while they have pixels to spare (>= _COARSE_PIXELS)
+            area = abs(float(cv2.contourArea((poly / scale).astype(np.float32))))
+            stride = max(1, min(sampling, int(np.sqrt(area / _COARSE_PIXELS)))) if lvl else sampling
             self.levels.append(
                 self._prepare_level(img, poly / scale, scale, stride, centre / scale, half / scale)
             )
@@ -242,6 +270,12 @@ class TemplateAligner:
         )
         corners = np.c_[poly, np.ones(len(poly))] @ norm.T
         PT = np.ascontiguousarray((G[:, _TRIU[0]] * G[:, _TRIU[1]]).T.astype(np.float32))
+        n = len(T)
+        sd_t = float(np.std(T)) + 1e-9
+        tn = (T - T.mean()) / sd_t
+        mu_g = G.mean(axis=0)
+        c = G.T @ tn / n
+        H_zncc = (G.T @ G - n * np.outer(mu_g, mu_g) - n * np.outer(c, c)) / sd_t**2
         return _Level(
             scale,
             norm,
@@ -255,32 +289,52 @@ class TemplateAligner:
             G.T @ G,
             G.sum(axis=0),
             np.ones(len(T), np.float32),
+            np.ascontiguousarray(G.T),
+            tn,
+            G.T @ tn,
+            sd_t,
+            H_zncc,
         )
 
     # ------------------------------------------------------------------------------------------
-    def align(self, frame_gray: NDArray[np.generic], H_init: FloatArray) -> AlignResult:
+    def align(
+        self, frame_gray: NDArray[np.generic], H_init: FloatArray, *, start_level: int | None = None
+    ) -> AlignResult:
         """Refine ``H_init`` (3, 3), target px -> frame px, on ``frame_gray`` (H, W) grey (uint8 or
-        float), coarse to fine, always finishing at full resolution."""
-        with _single_thread_blas():
-            return self._align(frame_gray, H_init)
+        float), coarse to fine from ``start_level`` (default: the coarsest), always finishing at
+        full resolution."""
+        with single_thread_blas():
+            return self._align(frame_gray, H_init, start_level)
 
-    def _align(self, frame_gray: NDArray[np.generic], H_init: FloatArray) -> AlignResult:
-        frame = to_gray_float(np.asarray(frame_gray))
+    @property
+    def n_levels(self) -> int:
+        """Pyramid levels in use (the template's size limits them)."""
+        return len(self.levels)
+
+    def _align(
+        self, frame_gray: NDArray[np.generic], H_init: FloatArray, start_level: int | None
+    ) -> AlignResult:
+        frame = np.asarray(frame_gray)
         H = np.asarray(H_init, dtype=np.float64)
         if not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12:
             return AlignResult(np.full((3, 3), np.nan), -1.0, 0, 0.0, False)
         H = H / H[2, 2]
         # Work on the frame region around the predicted template only.
-        crop, offset = self._crop(frame, H)
+        top = (
+            len(self.levels) - 1
+            if start_level is None
+            else int(np.clip(start_level, 0, len(self.levels) - 1))
+        )
+        crop, offset = self._crop(frame, H, top)
         if crop is None:
             return AlignResult(H, -1.0, 0, 0.0, False)
-        pyr = _pyramid(_blur(crop, self.blur_sigma_px), len(self.levels))
+        pyr = _pyramid(_blur(to_gray_float(crop), self.blur_sigma_px), top + 1)
         iterations = 0
         converged = False
         self._robust_now = None
         zncc = -1.0
         visible = 0.0
-        for lvl in range(len(self.levels) - 1, -1, -1):
+        for lvl in range(top, -1, -1):
             level = self.levels[lvl]
             img = pyr[lvl]
             s = level.scale
@@ -298,16 +352,18 @@ class TemplateAligner:
         return AlignResult(H, float(zncc), iterations, float(visible), converged)
 
     def _crop(
-        self, frame: NDArray[np.float32], H: FloatArray
-    ) -> tuple[NDArray[np.float32] | None, tuple[int, int]]:
-        h, w = frame.shape
+        self, frame: NDArray[Any], H: FloatArray, top: int
+    ) -> tuple[NDArray[Any] | None, tuple[int, int]]:
+        """The frame (grey or RGB) around the predicted template, with a margin for the motion the
+        coarsest level ``top`` can recover, and its offset (u, v) in the frame."""
+        h, w = frame.shape[:2]
         pts = np.c_[self.polygon_px, np.ones(len(self.polygon_px))] @ H.T
         if np.any(pts[:, 2] <= 1e-9):
             return None, (0, 0)
         uv = pts[:, :2] / pts[:, 2:]
         lo, hi = uv.min(axis=0), uv.max(axis=0)
-        margin = 0.25 * float(max(hi - lo)) + 8.0 * 2 ** (len(self.levels) - 1)
-        align = 2 ** (len(self.levels) - 1)
+        margin = (0.05 + 0.1 * top) * float(max(hi - lo)) + 8.0 * 2**top
+        align = 2**top
         x0 = int(np.clip(np.floor((lo[0] - margin) / align) * align, 0, w))
         y0 = int(np.clip(np.floor((lo[1] - margin) / align) * align, 0, h))
         x1 = int(np.clip(np.ceil(hi[0] + margin), 0, w))
@@ -368,6 +424,8 @@ class TemplateAligner:
         """Hessian (8, 8), gradient b (8,) of the (robustly weighted, when ``robust``) residual, the
         plain score (ZNCC over the pixels in view, or minus the mean squared SSD residual) and the
         score the step acceptance compares (the robustly weighted ZNCC when robust)."""
+        if all_valid and not robust and self.residual == "zncc":
+            return self._evaluate_fast(level, Iw)
         GT, T = level.GT, level.T
         if all_valid:
             I0 = Iw
@@ -407,6 +465,23 @@ class TemplateAligner:
         # the Gauss-Newton step scaled by 1/ρ (as in ECC): far larger steps far from the optimum.
         b *= 1.0 / max(accept, _MIN_RHO)
         return Hh, b.astype(np.float64), score, accept
+
+    @staticmethod
+    def _evaluate_fast(level: _Level, Iw: NDArray[np.float32]) -> tuple[FloatArray, FloatArray, float, float]:
+        """:meth:`_evaluate` when every pixel is in view with plain weights: T̃ and J̃ᵀJ̃ are fixed,
+        and the image enters only through Σ I, I·I, I·T̃ and Gᵀ I (no per-pixel temporaries)."""
+        I = Iw.astype(np.float64)
+        n = float(len(I))
+        mu = float(I.sum()) / n
+        sd_i = float(np.sqrt(max(float(I @ I) / n - mu * mu, 0.0))) + 1e-9
+        i_t = float(I @ level.tn)  # = Σ (I - μ) T̃ since Σ T̃ = 0
+        rho = i_t / (n * sd_i)
+        # J̃ᵀ r with r = (I - μ)/σ_I - T̃, J̃ = (G - 1μ_Gᵀ - T̃cᵀ)/σ_T (J̃ ⊥ 1, J̃ ⊥ T̃)
+        g = (level.GT64 @ I - mu * level.sum_g) / sd_i - level.b_t
+        c = level.b_t / n
+        b = (g - c * (i_t / sd_i - n)) / level.sd_t
+        b *= 1.0 / max(rho, _MIN_RHO)
+        return level.H_zncc, b, rho, rho
 
     def _align_level(
         self, level: _Level, img: NDArray[np.float32], A: FloatArray
@@ -467,7 +542,9 @@ class TemplateAligner:
             move = np.max(np.linalg.norm(after[:, :2] / after[:, 2:] - before[:, :2] / before[:, 2:], axis=1))
             A = A_new
             # coarse levels only need to bring the finer one into its basin
-            if move * level.scale < self.tolerance_px * level.scale**2:
+            if move * level.scale < (
+                self.tolerance_px if level.scale == 1.0 else _COARSE_TOLERANCE * level.scale
+            ):
                 converged = True
                 best_A = A
                 break
