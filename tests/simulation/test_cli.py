@@ -98,6 +98,7 @@ def _broken_urdf(tmp_path: Path) -> Path:
         (["controller.t_f=0.5"], "controller.t_f: the reference needs"),
         (["robot.w_max=0.01"], "controller.t_f: the reference needs"),
         (["robot.q0=[0,3,0,0,0,0,0]"], "robot.q0: joint 2"),
+        (["robot.q0=[0,0,0,0,0,0,0]"], "robot.q0: singular configuration"),
         (["robot.v_max=0"], "robot.v_max: expected"),
         (["controller.kind=fancy"], "controller.kind: expected"),
     ],

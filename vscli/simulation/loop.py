@@ -289,7 +289,7 @@ def simulate_loop(
         rel_twist = _twist_between(invert_pose(rel), invert_pose(rels[-1]), T)
         gain = step.gain
         row = log[k]
-        row[:23] = (
+        row[:24] = (
             t,
             float(np.linalg.norm(step.e)) / sqrt_n,
             float(np.linalg.norm(s_true - step.s_ref)) / sqrt_n,
@@ -311,6 +311,7 @@ def simulate_loop(
             lim.w_max,
             motion.joint_contact,
             motion.speed_clipped,
+            motion.damped,
             est.n_measured,
             est.reset,
         )
@@ -364,6 +365,7 @@ _SCALARS = (
     "w_max",
     "joint_contact",
     "speed_clipped",
+    "dls_damped",
     "n_measured",
     "ekf_reset",
 )

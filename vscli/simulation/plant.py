@@ -26,13 +26,15 @@ class PeriodMotion:
     steps ``0, T/m, …, T`` (the first is the pose at the period's start); ``q``, ``qd`` (n,) joint
     positions (rad) and velocities (rad/s) at the end (empty for a free camera);
     ``joint_contact``: a joint hit a position limit; ``speed_clipped``: joint speeds were scaled
-    down to their limits during the period."""
+    down to their limits during the period; ``damped``: the least squares were damped (near a
+    singularity: the camera twist is then only approximately realised)."""
 
     poses: FloatArray
     q: FloatArray
     qd: FloatArray
     joint_contact: bool = False
     speed_clipped: bool = False
+    damped: bool = False
 
 
 class Plant(Protocol):
@@ -172,4 +174,4 @@ class ArmPlant:
         poses[substeps] = robot.base_from_camera(q)
         poses = self.world_from_base @ poses
         self.q, self.qd = q, qd
-        return PeriodMotion(poses, q.copy(), qd.copy(), contact, clipped)
+        return PeriodMotion(poses, q.copy(), qd.copy(), contact, clipped, mu2 > 0.0)

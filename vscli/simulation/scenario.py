@@ -115,6 +115,12 @@ def build_scenario(cfg: SimulationConfig) -> Scenario:
         damping_threshold=cfg.robot.dls_threshold,
     )
     q0 = robot.check_configuration(cfg.robot.q0)
+    sigma_min = float(np.linalg.svd(robot.camera_jacobian(q0), compute_uv=False)[-1])
+    if cfg.robot.kind != "free_camera" and sigma_min < cfg.robot.dls_threshold:
+        raise SimulationError(
+            f"robot.q0: singular configuration (smallest singular value of the camera Jacobian "
+            f"{sigma_min:.3g} < robot.dls_threshold {cfg.robot.dls_threshold:g}); expected a regular start"
+        )
     world_from_camera0 = robot.base_from_camera(q0)
     start = cfg.task.start.matrix()
     goal = cfg.task.goal.matrix()

@@ -12,6 +12,8 @@ from vscli.simulation.loop import SimulationResult
 
 __all__ = ["summarise"]
 
+TW = ("vx", "vy", "vz", "wx", "wy", "wz")
+
 
 def _max(values: np.ndarray) -> float:
     return float(np.max(values)) if values.size else math.nan
@@ -68,6 +70,15 @@ def summarise(cfg: SimulationConfig, result: SimulationResult) -> dict[str, Any]
         saturated_steps=int(sat.sum()),
         joint_limit_contacts=int(tab["joint_contact"].sum()),
         joint_speed_clipped_steps=int(tab["speed_clipped"].sum()),
+        dls_damped_steps=int(tab["dls_damped"].sum()),
+        twist_tracking_error_max=float(
+            np.max(
+                np.linalg.norm(
+                    tab[[f"vcam_{c}" for c in TW]].to_numpy() - tab[[f"vc_{c}" for c in TW]].to_numpy(),
+                    axis=1,
+                )
+            )
+        ),
         ekf_resets=int(tab["ekf_reset"].sum()),
         vd_hat_linear_error_rms=float(np.sqrt(np.mean(np.sum(vd_err**2, axis=1)))),
         checks={
