@@ -313,11 +313,13 @@ def main() -> None:
         for m, r in seq["methods"].items():
             print(
                 f"  {m:32s} {r['fps_cpu']:8.1f} frames/s cpu ({r['fps_wall']:7.1f} wall)  "
-                f"e_AL rmse {r['e_al_rmse_px']:.3f} px max {r['e_al_max_px']:.3f} px  failed {r['failed_frames']}"
+                f"e_AL rmse {r['e_al_rmse_px']:.3f} px max {r['e_al_max_px']:.3f} px  "
+                f"failed {r['failed_frames']}"
             )
         t = seq["tracker_step_zncc_ic_with_3d"]
         print(
-            f"  Tracker.step zncc-ic + 3D features {t['fps_cpu']:8.1f} frames/s cpu ({t['fps_wall']:.1f} wall)"
+            f"  Tracker.step zncc-ic + 3D features {t['fps_cpu']:8.1f} frames/s cpu "
+            f"({t['fps_wall']:.1f} wall)"
         )
         ratio = seq["methods"]["vscli zncc-ic"]["fps_cpu"] / seq["methods"]["cv2.findTransformECC"]["fps_cpu"]
         print(f"  frames/s: vscli zncc-ic / findTransformECC = {ratio:.2f}x")

@@ -470,14 +470,14 @@ class TemplateAligner:
     def _evaluate_fast(level: _Level, Iw: NDArray[np.float32]) -> tuple[FloatArray, FloatArray, float, float]:
         """:meth:`_evaluate` when every pixel is in view with plain weights: T̃ and J̃ᵀJ̃ are fixed,
         and the image enters only through Σ I, I·I, I·T̃ and Gᵀ I (no per-pixel temporaries)."""
-        I = Iw.astype(np.float64)
-        n = float(len(I))
-        mu = float(I.sum()) / n
-        sd_i = float(np.sqrt(max(float(I @ I) / n - mu * mu, 0.0))) + 1e-9
-        i_t = float(I @ level.tn)  # = Σ (I - μ) T̃ since Σ T̃ = 0
+        img = Iw.astype(np.float64)
+        n = float(len(img))
+        mu = float(img.sum()) / n
+        sd_i = float(np.sqrt(max(float(img @ img) / n - mu * mu, 0.0))) + 1e-9
+        i_t = float(img @ level.tn)  # = Σ (I - μ) T̃ since Σ T̃ = 0
         rho = i_t / (n * sd_i)
         # J̃ᵀ r with r = (I - μ)/σ_I - T̃, J̃ = (G - 1μ_Gᵀ - T̃cᵀ)/σ_T (J̃ ⊥ 1, J̃ ⊥ T̃)
-        g = (level.GT64 @ I - mu * level.sum_g) / sd_i - level.b_t
+        g = (level.GT64 @ img - mu * level.sum_g) / sd_i - level.b_t
         c = level.b_t / n
         b = (g - c * (i_t / sd_i - n)) / level.sd_t
         b *= 1.0 / max(rho, _MIN_RHO)
