@@ -30,6 +30,7 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 DEFAULT_URDF = Path(__file__).with_name("iiwa7.urdf")
+_dposv = lapack.dposv
 
 
 @dataclass(frozen=True)
@@ -133,6 +134,7 @@ class RobotModel:
         self.damping = float(damping)
         self.damping_threshold = float(damping_threshold)
         self.joint_names: tuple[str, ...] = tuple(model.names[1:])
+        self._eye6 = np.eye(6)
 
     @property
     def n_joints(self) -> int:
@@ -171,12 +173,13 @@ class RobotModel:
             )
         )
 
-    def pose_and_jacobian(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        """``base_from_camera(q)`` (4, 4) and ``camera_jacobian(q)`` (6, n) in one pass."""
-        pin.computeJointJacobians(self._model, self._data, np.asarray(q, dtype=float))
-        pose = pin.updateFramePlacement(self._model, self._data, self._camera_id)
-        jac = pin.getFrameJacobian(self._model, self._data, self._camera_id, pin.LOCAL)
-        return np.array(pose.homogeneous), np.array(jac)
+    def pose_and_jacobian(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``base_from_camera(q)`` (4, 4) and ``camera_jacobian(q)`` (6, n) in one pass, for a
+        float (n,) array ``q``."""
+        # runs at the low-level rate: eigenpy already returns fresh arrays, no copies needed
+        pin.computeJointJacobians(self._model, self._data, q)
+        pose = pin.updateFramePlacement(self._model, self._data, self._camera_id).homogeneous
+        return pose, pin.getFrameJacobian(self._model, self._data, self._camera_id, pin.LOCAL)
 
     def damping_factor(self, jac: FloatArray) -> float:
         """Damping ``μ²`` of the least squares: 0 away from singularities, rising to
@@ -192,13 +195,13 @@ class RobotModel:
             mu2 = self.damping_factor(jac)
         gram = jac @ jac.T
         if mu2 > 0.0:
-            gram = gram + mu2 * np.eye(gram.shape[0])
-        # LAPACK's Cholesky solve directly: numpy.linalg.solve costs ~10 us of overhead per call,
-        # and this runs at the low-level rate
-        _, sol, info = lapack.dposv(gram, np.asarray(twist, dtype=float))
+            gram += mu2 * self._eye6
+        # LAPACK's Cholesky solve directly: numpy.linalg.solve costs ~7 us more per call, and this
+        # runs at the low-level rate
+        _, sol, info = _dposv(gram, twist)
         if info != 0:
             sol = np.linalg.lstsq(gram, np.asarray(twist, dtype=float), rcond=None)[0]
-        return np.asarray(jac.T @ sol, dtype=float)
+        return jac.T @ sol
 
     def pseudo_inverse(self, jac: FloatArray) -> FloatArray:
         """The damped least-squares inverse (n, 6) of ``J`` used by :meth:`dls`."""

@@ -159,18 +159,16 @@ class ArmPlant:
             pose, jac = robot.pose_and_jacobian(q)
             poses[j] = pose
             cmd = robot.dls(jac, tw, mu2)
-            ratio = float(np.max(np.abs(cmd) * inv_speed))
+            ratio = (np.abs(cmd) * inv_speed).max()
             if ratio > 1.0:
-                cmd = cmd / ratio
+                cmd /= ratio
                 clipped = True
-            qd = qd + blend * (cmd - qd)
-            q_next = q + qd * dt
-            hit = (q_next < lower) | (q_next > upper)
-            if hit.any():
+            qd += blend * (cmd - qd)
+            q = q + qd * dt
+            if (q < lower).any() or (q > upper).any():
                 contact = True
-                q_next = np.clip(q_next, lower, upper)
-                qd = np.where(hit, 0.0, qd)
-            q = q_next
+                qd[(q < lower) | (q > upper)] = 0.0
+                q = np.clip(q, lower, upper)
         poses[substeps] = robot.base_from_camera(q)
         poses = self.world_from_base @ poses
         self.q, self.qd = q, qd
