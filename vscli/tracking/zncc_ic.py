@@ -82,6 +82,24 @@ def homography_from_params(p: FloatArray) -> FloatArray:
     return np.array([[1.0 + p[0], p[3], p[6]], [p[1], 1.0 + p[4], p[7]], [p[2], p[5], 1.0]], dtype=np.float64)
 
 
+def _inv3(m: FloatArray) -> FloatArray:
+    """Inverse of a 3x3 matrix by its adjugate (a fraction of np.linalg.inv's call overhead)."""
+    (a, b, c), (d, e, f), (g, h, i) = m.tolist()
+    co = [
+        e * i - f * h,
+        c * h - b * i,
+        b * f - c * e,
+        f * g - d * i,
+        a * i - c * g,
+        c * d - a * f,
+        d * h - e * g,
+        b * g - a * h,
+        a * e - b * d,
+    ]
+    det = a * co[0] + b * co[3] + c * co[6]
+    return np.array(co, dtype=np.float64).reshape(3, 3) / det
+
+
 def start_level(moved_px: float, n_levels: int) -> int | None:
     """Coarsest pyramid level worth starting from when the prediction moved the template corners
     by ``moved_px`` since the last frame (None: all levels, e.g. for a non-finite motion).
@@ -503,13 +521,19 @@ class TemplateAligner:
             visible = nv / n
             if nv < max(_MIN_PIXELS, 8):
                 return (best_A if best_A is not None else A), its, False, -1.0, visible
+            evaluated = None
             if self._robust_now is None:
                 # robust weights only when the plain fit is poor (occlusion, specular spots): on
                 # clean data they down-weight the informative edge pixels and cost accuracy
-                self._robust_now = self.robust != "off" and (
-                    self.residual == "ssd" or self._plain_score(level, Iw, valid) < self.robust_below_zncc
-                )
-            Hh, b, plain, score = self._evaluate(level, Iw, valid, nv == n, self._robust_now)
+                self._robust_now = self.robust != "off" and self.residual == "ssd"
+                if self.robust != "off" and self.residual == "zncc":
+                    evaluated = self._evaluate(level, Iw, valid, nv == n, False)
+                    self._robust_now = evaluated[2] < self.robust_below_zncc
+                    if self._robust_now:
+                        evaluated = None
+            if evaluated is None:
+                evaluated = self._evaluate(level, Iw, valid, nv == n, self._robust_now)
+            Hh, b, plain, score = evaluated
             if (
                 best_A is not None
                 and score < best_score - 1e-6 * abs(best_score) - 1e-7
@@ -534,7 +558,7 @@ class TemplateAligner:
                 break
             if not np.all(np.isfinite(dp)):
                 break
-            A_new = A @ np.linalg.inv(homography_from_params(dp))
+            A_new = A @ _inv3(homography_from_params(dp))
             before = level.corners_n @ A.T
             after = level.corners_n @ A_new.T
             if np.any(after[:, 2] <= 1e-12) or np.any(before[:, 2] <= 1e-12):
@@ -550,9 +574,6 @@ class TemplateAligner:
                 break
         final = best_A if best_A is not None else A
         return final, its, converged, zncc, visible
-
-    def _plain_score(self, level: _Level, Iw: NDArray[np.float32], valid: NDArray[np.bool_]) -> float:
-        return self._zncc(level, Iw, valid)
 
     @staticmethod
     def _zncc(level: _Level, Iw: NDArray[np.float32], valid: NDArray[np.bool_]) -> float:
