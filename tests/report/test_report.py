@@ -179,3 +179,12 @@ def test_report_opens_in_headless_chromium_with_every_figure(report: Path, tmp_p
 
     view = open_report(report, tmp_path / "browser")
     assert_visible(view, min_images=12)
+
+
+def test_report_never_replaces_a_run_folder(tmp_path: Path, runs: dict[str, Path]) -> None:
+    with pytest.raises(ReportError, match="is a run folder, not an earlier report"):
+        make_report([runs["estimate"]], runs["ekf"])
+    assert (runs["ekf"] / "timeseries.csv").is_file()
+    first = make_report([runs["estimate"]], tmp_path / "rep")
+    again = make_report([runs["estimate"], runs["tracking"]], tmp_path / "rep")
+    assert first == again and "Tracking: track" in again.read_text(), "an earlier report is replaced"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import html
 import io
+import json
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -237,6 +238,9 @@ def make_report(run_dirs: Sequence[Path], out: Path, *, progress: Progress | Non
     for run in runs:
         if run.path.resolve() == resolved_out:
             raise ReportError(f"--out {out}: is one of the run folders; choose another --out")
+    earlier = out / "meta.json"
+    if earlier.is_file() and json.loads(earlier.read_text(encoding="utf-8")).get("command") != "report":
+        raise ReportError(f"--out {out}: is a run folder, not an earlier report; choose another --out")
     config = {"runs": [str(r.path) for r in runs]}
     sections = _sections(runs)
     with run_folder(
