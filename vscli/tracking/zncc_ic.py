@@ -166,6 +166,7 @@ class AlignResult:
 class _Level:
     scale: float  # 2**l: level-l pixel x is level-0 pixel scale * x
     norm: FloatArray  # (3, 3) level-l template pixels -> normalised template coordinates
+    norm_inv: FloatArray  # (3, 3) its inverse
     grid: FloatArray  # (3, 3) grid index (col, row, 1) -> level-l template pixels
     grid_size: tuple[int, int]  # (cols, rows) of the sampling grid
     index: NDArray[np.intp]  # (n,) flat indices of the grid cells inside the template polygon
@@ -297,6 +298,7 @@ class TemplateAligner:
         return _Level(
             scale,
             norm,
+            np.linalg.inv(norm),
             grid,
             (cols, rows),
             index,
@@ -357,11 +359,13 @@ class TemplateAligner:
             img = pyr[lvl]
             s = level.scale
             to_level = np.array([[1 / s, 0, -offset[0] / s], [0, 1 / s, -offset[1] / s], [0, 0, 1.0]])
-            from_target = np.diag([s, s, 1.0]) @ np.linalg.inv(level.norm)
+            from_level = np.array([[s, 0, offset[0]], [0, s, offset[1]], [0, 0, 1.0]])
+            # normalised template coordinates -> level-l target px -> full-resolution target px
+            from_target = np.diag([s, s, 1.0]) @ level.norm_inv
             A = to_level @ H @ from_target
             A, its, converged, zncc, visible = self._align_level(level, img, A)
             iterations += its
-            H = np.linalg.inv(to_level) @ A @ np.linalg.inv(from_target)
+            H = from_level @ A @ level.norm @ np.diag([1 / s, 1 / s, 1.0])
             if not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12:
                 return AlignResult(np.full((3, 3), np.nan), -1.0, iterations, 0.0, False)
             H = H / H[2, 2]
