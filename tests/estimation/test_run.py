@@ -77,13 +77,21 @@ def test_tracked_features_of_an_inline_scene_give_a_filtered_lagging_estimate(tm
     assert summary["resets"] == 0 and summary["lag_linear_ms"] > 0.0
 
 
-def test_tracking_run_folder_input_reads_the_sequence_it_names(tmp_path: Path, tum_sequence: Path) -> None:
+@pytest.fixture(scope="module")
+def tracking_run(tmp_path_factory: pytest.TempPathFactory, tum_sequence: Path) -> Path:
+    """``vscli track``'s library call on the TUM sequence: a real tracking run folder."""
     from vscli.tracking.config import TrackConfig
     from vscli.tracking.run import run_tracking
 
-    track_dir = tmp_path / "track"
+    track_dir = tmp_path_factory.mktemp("track") / "run"
     run_tracking(TrackConfig(sequence=tum_sequence), track_dir)
-    summary = run_estimation(EstimateConfig(input=track_dir), tmp_path / "est")
+    return track_dir
+
+
+def test_tracking_run_folder_input_reads_the_sequence_it_names(
+    tmp_path: Path, tum_sequence: Path, tracking_run: Path
+) -> None:
+    summary = run_estimation(EstimateConfig(input=tracking_run), tmp_path / "est")
     assert summary["frames"] == len(open_sequence(tum_sequence)) and summary["ground_truth"]
     table = pd.read_csv(tmp_path / "est" / "estimate.csv")
     expected = ["stamp_ns", *(f"vd_hat_{c}" for c in COMPONENTS), *(f"vd_true_{c}" for c in COMPONENTS)]
@@ -204,3 +212,25 @@ def test_held_average_of_a_zero_order_hold_track() -> None:
     # periods before the first sample are not covered
     _, covered = held_average(TwistTrack(frames[2:], values[2:]), frames)
     assert covered.tolist() == [False, False, True, True, True]
+
+
+def test_dropped_rows_of_a_tracking_table_are_bridged(tmp_path: Path, tracking_run: Path) -> None:
+    """Frames missing from tracking.csv: the filter predicts over the longer period and the truth
+    of that period is the average of the twists held in it."""
+    import shutil
+
+    full = run_estimation(EstimateConfig(input=tracking_run), tmp_path / "full")
+    gappy = tmp_path / "gappy"
+    shutil.copytree(tracking_run, gappy)
+    table = pd.read_csv(gappy / "tracking.csv")
+    table.drop(index=[k for k in range(len(table)) if k % 6 == 5]).to_csv(gappy / "tracking.csv", index=False)
+    summary = run_estimation(EstimateConfig(input=gappy), tmp_path / "est")
+    assert summary["frames"] == len(table) - len(table) // 6 and summary["resets"] == 0
+    est = pd.read_csv(tmp_path / "est" / "estimate.csv")
+    truth = est[[f"vd_true_{c}" for c in COMPONENTS]].to_numpy(float)
+    full_truth = pd.read_csv(tmp_path / "full" / "estimate.csv")[
+        [f"vd_true_{c}" for c in COMPONENTS]
+    ].to_numpy(float)
+    # row 5 of the gappy table spans frames 4 -> 6: the mean of the twists of periods 4-5 and 5-6
+    np.testing.assert_allclose(truth[5], 0.5 * (full_truth[5] + full_truth[6]), atol=1e-9)
+    assert summary["rmse_linear_mps"] < 1.5 * full["rmse_linear_mps"] + 0.002
