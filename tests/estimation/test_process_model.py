@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from vscli.estimation.ekf import _zoh_blocks, process_jacobian, process_model
 from vscli.estimation.synthetic import rigid_motion_features, square_target
@@ -101,3 +104,22 @@ def test_bad_state_shapes_raise() -> None:
         process_model(np.zeros(7), np.zeros(6), 0.1)
     with pytest.raises(ValueError, match="v_c"):
         process_jacobian(np.zeros(9), np.zeros(5), 0.1)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    omega=arrays(np.float64, 3, elements=st.floats(-3.0, 3.0)),
+    scale=st.sampled_from([1.0, 1e-3, 1e-8, 0.0]),
+    twist=arrays(np.float64, 6, elements=st.floats(-0.5, 0.5)),
+    points=arrays(np.float64, (2, 3), elements=st.floats(-0.3, 0.3)),
+    T=st.floats(0.01, 0.2),
+)
+def test_jacobian_property_over_random_states(
+    omega: np.ndarray, scale: float, twist: np.ndarray, points: np.ndarray, T: float
+) -> None:
+    """Any state, any period, rotation rates down to exactly zero: (22) = central differences."""
+    x = np.concatenate([twist[:3], omega * scale, (points + np.array([0.0, 0.0, 0.8])).ravel()])
+    v_c = np.concatenate([twist[3:], -0.5 * omega * scale])
+    analytic = process_jacobian(x, v_c, T)
+    numeric = _central_differences(x, v_c, T, "exact")
+    assert np.abs(analytic - numeric).max() <= 1e-6 * max(np.abs(analytic).max(), 1.0)
