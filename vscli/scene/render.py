@@ -32,6 +32,7 @@ FloatArray = NDArray[np.float64]
 _PAD = 64  # margin of the pre-drawn noise fields, so each frame reads them at a random offset
 _LEVELS_PER_OCTAVE = 2
 _SHIFT = 4  # fixed-point bits for sub-pixel polygon filling
+_Window = tuple[int, int, int, int]
 
 
 @dataclass(frozen=True)
@@ -199,17 +200,29 @@ class Renderer:
         pts = target_points_object(self.target, target_px)
         return np.asarray(pts @ cam_from_obj[:3, :3].T + cam_from_obj[:3, 3])
 
-    def _inverse_depth(self, camera_from_plane: FloatArray, offset_m: float = 0.0) -> NDArray[np.float32]:
-        """Inverse depth (H, W) of the plane ``z = -offset_m`` of ``camera_from_plane``; <= 0 where the
-        pixel's ray misses the plane in front of the camera."""
+    def _inverse_depth(
+        self, camera_from_plane: FloatArray, offset_m: float = 0.0, window: _Window | None = None
+    ) -> NDArray[np.float32]:
+        """Inverse depth (H, W), or over ``window``, of the plane ``z = -offset_m`` of
+        ``camera_from_plane``; <= 0 where the pixel's ray misses the plane in front of the camera."""
+        x0, y0, x1, y1 = window if window is not None else (0, 0, self.size[0], self.size[1])
         n = camera_from_plane[:3, 2]
         d = float(n @ camera_from_plane[:3, 3]) - offset_m
         if d == 0.0:
-            return np.zeros((self.size[1], self.size[0]), np.float32)
+            return np.zeros((y1 - y0, x1 - x0), np.float32)
         m = (self._K_inv.T @ n) / d
-        row = np.float32(m[0]) * self._xs
-        col = np.float32(m[1]) * self._ys + np.float32(m[2])
+        row = np.float32(m[0]) * self._xs[:, x0:x1]
+        col = np.float32(m[1]) * self._ys[y0:y1] + np.float32(m[2])
         return row + col
+
+    def _window(self, pts: FloatArray, margin: int = 1) -> _Window | None:
+        """Pixel bounding box ``(x0, y0, x1, y1)`` (end exclusive) of points (n, 2) clipped to the
+        frame, or None when it is empty."""
+        lo = np.floor(pts.min(axis=0)).astype(int) - margin
+        hi = np.ceil(pts.max(axis=0)).astype(int) + margin + 1
+        x0, y0 = max(int(lo[0]), 0), max(int(lo[1]), 0)
+        x1, y1 = min(int(hi[0]), self.size[0]), min(int(hi[1]), self.size[1])
+        return (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else None
 
     # -- rendering -----------------------------------------------------------------------------
 
@@ -270,31 +283,39 @@ class Renderer:
 
         # target
         corners, corner_w = _apply(h_raw, self._tex_corners)
-        inv_target = self._inverse_depth(cam_from_obj)
         if np.all(corner_w > 0):
-            tex, to0 = self._tex_levels[self._level(homography)]
-            cv2.warpPerspective(
-                tex,
-                h_raw @ to0,
-                self.size,
-                dst=rgb,
-                flags=cv2.INTER_LINEAR,
-                borderMode=cv2.BORDER_TRANSPARENT,
-            )
-            mask = np.zeros((h_px, w_px), np.uint8)
-            cv2.fillConvexPoly(
-                mask, np.round(corners * (1 << _SHIFT)).astype(np.int32), 255, cv2.LINE_8, _SHIFT
-            )
-            on_target = mask.view(bool)
+            # the whole target is in front of the camera: draw it inside its bounding box only
+            win = self._window(corners)
+            if win is not None:
+                x0, y0, x1, y1 = win
+                tex, to0 = self._tex_levels[self._level(homography)]
+                shift = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
+                cv2.warpPerspective(
+                    tex,
+                    shift @ h_raw @ to0,
+                    (x1 - x0, y1 - y0),
+                    dst=rgb[y0:y1, x0:x1],
+                    flags=cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_TRANSPARENT,
+                )
+                mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+                local = np.round((corners - [x0, y0]) * (1 << _SHIFT)).astype(np.int32)
+                cv2.fillConvexPoly(mask, local, 255, cv2.LINE_8, _SHIFT)
+                np.copyto(
+                    inv_depth[y0:y1, x0:x1],
+                    self._inverse_depth(cam_from_obj, window=win),
+                    where=mask.view(bool),
+                )
         else:
             # part of the target is behind the camera: draw only where its plane is in front
-            tex, to0 = self._tex_levels[0]
+            tex, _ = self._tex_levels[0]
+            inv_target = self._inverse_depth(cam_from_obj)
             layer = cv2.warpPerspective(tex, h_raw, self.size, flags=cv2.INTER_LINEAR)
             ones = np.full(tex.shape[:2], 255, np.uint8)
             cover = cv2.warpPerspective(ones, h_raw, self.size, flags=cv2.INTER_NEAREST)
             on_target = (cover > 0) & (inv_target > 0)
             rgb[on_target] = layer[on_target]
-        np.copyto(inv_depth, inv_target, where=on_target)
+            np.copyto(inv_depth, inv_target, where=on_target)
 
         # moving occluder card
         occluder_px = self._occluder_polygon(cam_from_obj, t)
@@ -302,9 +323,14 @@ class Renderer:
             pts = np.round(occluder_px * (1 << _SHIFT)).astype(np.int32)
             colour = tuple(float(c) for c in d.occluder.colour)
             cv2.fillConvexPoly(rgb, pts, colour, cv2.LINE_AA, _SHIFT)
-            card = np.zeros((h_px, w_px), np.uint8)
-            cv2.fillConvexPoly(card, pts, 255, cv2.LINE_8, _SHIFT)
-            np.copyto(inv_depth, self._inverse_depth(cam_from_obj, d.occluder.gap_m), where=card.view(bool))
+            card_win = self._window(occluder_px)
+            if card_win is not None:
+                x0, y0, x1, y1 = card_win
+                card = np.zeros((y1 - y0, x1 - x0), np.uint8)
+                local = np.round((occluder_px - [x0, y0]) * (1 << _SHIFT)).astype(np.int32)
+                cv2.fillConvexPoly(card, local, 255, cv2.LINE_8, _SHIFT)
+                card_inv = self._inverse_depth(cam_from_obj, d.occluder.gap_m, window=card_win)
+                np.copyto(inv_depth[y0:y1, x0:x1], card_inv, where=card.view(bool))
 
         if d.motion_blur_exposure_s > 0 and camera_twist is not None:
             self._blur(
@@ -313,12 +339,12 @@ class Renderer:
         gain, offset = self._illumination(t)
         if gain != 1.0 or offset != 0.0:
             lut = np.clip(np.round(np.arange(256) * gain + offset), 0, 255).astype(np.uint8)
-            rgb = np.asarray(cv2.LUT(rgb, lut), np.uint8)
+            cv2.LUT(rgb, lut, dst=rgb)
         if d.noise_sigma > 0:
             oy, ox = rng.integers(0, 2 * _PAD + 1, size=2)
-            win = (slice(oy, oy + h_px), slice(ox, ox + w_px))
-            cv2.add(rgb, self._noise_up[win], dst=rgb)
-            cv2.subtract(rgb, self._noise_down[win], dst=rgb)
+            cut = (slice(oy, oy + h_px), slice(ox, ox + w_px))
+            cv2.add(rgb, self._noise_up[cut], dst=rgb)
+            cv2.subtract(rgb, self._noise_down[cut], dst=rgb)
 
         depth = self._depth(inv_depth, rng)
         visible = self._visible_fraction(homography, occluder_px)
@@ -424,7 +450,7 @@ class Renderer:
         units *= np.float32(1.0 / scale)
         depth = units
         if d.depth_holes_fraction > 0:
-            depth[self._holes(rng)] = np.nan
+            np.copyto(depth, np.float32(np.nan), where=self._holes(rng))
         return depth.astype(np.float32, copy=False)
 
     def _holes(self, rng: np.random.Generator) -> NDArray[np.bool_]:
