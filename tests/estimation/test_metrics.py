@@ -89,6 +89,7 @@ def test_estimation_metrics_block() -> None:
     assert m["lag_ms"]["linear"] == pytest.approx(100.0, abs=3.0)
     assert m["lag_ms"]["angular"] == pytest.approx(100.0, abs=3.0)
     assert np.isnan(m["lag_ms"]["vy"])  # that component never moves
+    assert m["lag_peak_correlation"]["linear"] > 0.99
     assert m["settling"]["settled"] and m["settling"]["time_s"] == pytest.approx(t[1])
     assert m["consistency"]["nis"]["count"] == n and m["consistency"]["nees"]["count"] == n
     assert m["period_s"] == pytest.approx(T, rel=1e-6)
@@ -105,3 +106,18 @@ def test_estimation_metrics_block() -> None:
         max_lag_s=1.0,
     )
     assert no_truth["ground_truth"] is False and "error" not in no_truth
+
+
+def test_lag_is_not_reported_when_the_estimate_does_not_follow() -> None:
+    T = 1 / 30
+    n = 300
+    stamps = np.round(np.arange(n) * T * 1e9).astype(np.int64)
+    rng = np.random.default_rng(4)
+    truth = np.zeros((n, 6))
+    truth[:, 0] = 0.1 * np.sin(2 * np.pi * 0.5 * stamps / 1e9)
+    hat = 0.05 * rng.standard_normal((n, 6))  # unrelated to the truth
+    m = estimation_metrics(
+        stamps, hat, truth, np.full(n, 12.0), np.full(n, 4), None,
+        linear_tol=0.05, angular_tol=0.1, window_s=0.5, max_lag_s=1.0,
+    )  # fmt: skip
+    assert np.isnan(m["lag_ms"]["vx"]) and m["lag_peak_correlation"]["vx"] < 0.5

@@ -20,22 +20,33 @@ __all__ = [
     "COMPONENTS",
     "chi2_fraction_inside",
     "cross_correlation_lag",
+    "cross_correlation_peak",
     "estimation_metrics",
     "settling_index",
 ]
 
 FloatArray = NDArray[np.float64]
 COMPONENTS = ("vx", "vy", "vz", "wx", "wy", "wz")
+#: Below this peak cross-correlation the lag of a component is reported as NaN (no clear relation).
+MIN_LAG_CORRELATION = 0.5
 
 
 def cross_correlation_lag(estimate: ArrayLike, truth: ArrayLike, period_s: float, max_lag_s: float) -> float:
-    """Lag (s) of ``estimate`` behind ``truth`` maximising their cross-correlation.
+    """Lag (s) of ``estimate`` behind ``truth`` maximising their cross-correlation (see
+    :func:`cross_correlation_peak`)."""
+    return cross_correlation_peak(estimate, truth, period_s, max_lag_s)[0]
+
+
+def cross_correlation_peak(
+    estimate: ArrayLike, truth: ArrayLike, period_s: float, max_lag_s: float
+) -> tuple[float, float]:
+    """Lag (s) of ``estimate`` behind ``truth`` maximising their cross-correlation, and that peak
+    correlation (-1..1).
 
     ``estimate`` and ``truth`` are (N,) or (N, m) uniformly sampled every ``period_s`` (rows with a
     NaN are left out); with m columns the covariances are summed over the columns before
-    normalising. The peak
-    is refined by a parabola through its neighbours. Positive: the estimate lags. NaN when the
-    truth does not vary or there are too few samples.
+    normalising. The peak is refined by a parabola through its neighbours. Positive: the
+    estimate lags. NaN when the truth does not vary or there are too few samples.
     """
     a = np.asarray(estimate, dtype=float)
     b = np.asarray(truth, dtype=float)
@@ -45,9 +56,9 @@ def cross_correlation_lag(estimate: ArrayLike, truth: ArrayLike, period_s: float
     n = a.shape[0]
     max_lag = min(round(max_lag_s / period_s), n // 3)
     if ok.sum() < 10 or max_lag < 1:
-        return math.nan
+        return math.nan, math.nan
     if float(np.var(b[ok], axis=0).sum()) <= 1e-24 or float(np.var(a[ok], axis=0).sum()) <= 1e-24:
-        return math.nan
+        return math.nan, math.nan
     lags = np.arange(-max_lag, max_lag + 1)
     score = np.full(len(lags), -np.inf)
     for i, lag in enumerate(lags):
@@ -63,13 +74,15 @@ def cross_correlation_lag(estimate: ArrayLike, truth: ArrayLike, period_s: float
         if denom > 0.0:
             score[i] = float(np.sum(x * y)) / denom
     best = int(np.argmax(score))
+    if not math.isfinite(score[best]):
+        return math.nan, math.nan
     shift = 0.0
     if 0 < best < len(lags) - 1:
         left, mid, right = score[best - 1], score[best], score[best + 1]
         denom = left - 2.0 * mid + right
         if denom < 0.0:
             shift = 0.5 * (left - right) / denom
-    return float((lags[best] + shift) * period_s)
+    return float((lags[best] + shift) * period_s), float(score[best])
 
 
 def settling_index(
@@ -190,12 +203,17 @@ def estimation_metrics(
     }
     out["error_after_settling"] = _error_block(err[k_settle:]) if k_settle is not None else None
     lag: dict[str, float] = {}
+    peak: dict[str, float] = {}
     if math.isfinite(period) and period > 0:
-        for i, c in enumerate(COMPONENTS):
-            lag[c] = 1e3 * cross_correlation_lag(hat[:, i], true[:, i], period, max_lag_s)
-        lag["linear"] = 1e3 * cross_correlation_lag(hat[:, :3], true[:, :3], period, max_lag_s)
-        lag["angular"] = 1e3 * cross_correlation_lag(hat[:, 3:], true[:, 3:], period, max_lag_s)
+        parts = {c: slice(i, i + 1) for i, c in enumerate(COMPONENTS)}
+        parts.update(linear=slice(0, 3), angular=slice(3, 6))
+        for name, cols in parts.items():
+            lag_s, corr = cross_correlation_peak(hat[:, cols], true[:, cols], period, max_lag_s)
+            # a lag means something only where the estimate clearly follows the truth
+            lag[name] = 1e3 * lag_s if corr >= MIN_LAG_CORRELATION else math.nan
+            peak[name] = corr
     out["lag_ms"] = lag
+    out["lag_peak_correlation"] = peak
     if nees is not None:
         out["consistency"]["nees"] = chi2_fraction_inside(nees, 6.0)
     return out
