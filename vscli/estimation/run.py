@@ -5,10 +5,10 @@ in its ``config.resolved.yaml``), a sequence (tracked first, or ideal features f
 truth), or, with ``input`` null, an inline ``scene`` synthesised in memory.
 
 Per frame k (stamps ``t_k``): predict over ``T_k = t_k - t_{k-1}`` with the camera twist held
-from ``t_{k-1}`` (the recording's ``camera_twist``; zeros when it has none: open loop), then update
-with the features valid in frame k. Ground truth for row k is the true ``v_d`` of the period
-``(t_{k-1}, t_k]``: the sequence's ``vd_true`` sample at ``t_{k-1}`` (zero-order hold), else the
-body twist of ``object_from_camera`` between the two stamps minus ``v_c``.
+over that period (the recording's ``camera_twist``, :func:`held_average`; zeros when it has none:
+open loop), then update with the features valid in frame k. Ground truth for row k is the true
+``v_d`` of the period ``(t_{k-1}, t_k]``: the sequence's ``vd_true`` held over it, else the body
+twist of ``object_from_camera`` between the two stamps minus ``v_c``.
 """
 
 from __future__ import annotations
