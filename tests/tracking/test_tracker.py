@@ -7,8 +7,6 @@ import pytest
 
 pytest.importorskip("vscli.scene.synth", reason="the scene renderer is not available")
 
-from tracking_scenes import camera_path, rendered_sequence, true_points
-
 from vscli.recordings.sequence import Frame
 from vscli.scene.config import DefectsConfig, IlluminationConfig, OccluderConfig, SceneConfig
 from vscli.scene.synth import synthesise
@@ -16,6 +14,8 @@ from vscli.tracking.config import TrackConfig
 from vscli.tracking.metrics import tracking_metrics
 from vscli.tracking.run import track_sequence
 from vscli.tracking.tracker import Tracker
+
+from .tracking_scenes import camera_path, rendered_sequence, true_points
 
 OFF = DefectsConfig.off()
 
