@@ -435,7 +435,10 @@ def estimate_features(
             columns[f"vd_true_{c}"] = data.vd_true[:, i]
     for i, c in enumerate(COMPONENTS):
         columns[f"var_{c}"] = var[:, i]
-    columns.update(innovation_norm=innov, nis=nis, nees=nees, reset=reset.astype(np.int64), n_measured=n_meas)
+    columns.update(innovation_norm=innov, nis=nis)
+    if data.vd_true is not None:
+        columns["nees"] = nees
+    columns.update(reset=reset.astype(np.int64), n_measured=n_meas)
     return pd.DataFrame(columns), events
 
 
