@@ -188,3 +188,22 @@ def test_report_never_replaces_a_run_folder(tmp_path: Path, runs: dict[str, Path
     first = make_report([runs["estimate"]], tmp_path / "rep")
     again = make_report([runs["estimate"], runs["tracking"]], tmp_path / "rep")
     assert first == again and "Tracking: track" in again.read_text(), "an earlier report is replaced"
+
+
+def test_tracking_run_without_ground_truth_still_reports(tmp_path: Path, runs: dict[str, Path]) -> None:
+    """A real recording has no homography.txt: the report says e_AL is unavailable and goes on."""
+    import shutil
+
+    import yaml
+
+    run = tmp_path / "track"
+    shutil.copytree(runs["tracking"], run)
+    table = pd.read_csv(run / "tracking.csv")
+    config = yaml.safe_load((run / "config.resolved.yaml").read_text())
+    config["sequence"] = str(tmp_path / "no-such-sequence")
+    (run / "config.resolved.yaml").write_text(yaml.safe_dump(config))
+    assert tracking_errors(load_run(run)) is None
+    page = make_report([run], tmp_path / "rep").read_text()
+    assert "e_AL is not available" in page
+    assert len(_data_uris(page)) >= 2, "the ZNCC figure and the strip are still shown"
+    assert len(table) == 120

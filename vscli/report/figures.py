@@ -750,6 +750,34 @@ def _labels(runs: Sequence[Run]) -> tuple[list[str], dict[str, list[Any]]]:
     return labels, diffs
 
 
+# The results a comparison table shows first (those a run has), by kind of run.
+_KEY_RESULTS = (
+    "status",
+    "rmse",
+    "rmse_max_after_approach",
+    "max_rmse_after_t_f",
+    "lambda_T_mean_after_approach",
+    "margin_min",
+    "min_margin",
+    "dV_positive_steps",
+    "hidden_oscillations",
+    "saturated_steps",
+    "joint_limit_contacts",
+    "vd_hat_linear_error_rms",
+    "real_time_factor",
+    "e_al_px.rmse",
+    "precision.5px",
+    "success_rate",
+    "losses",
+    "feature_error_mm.rmse",
+    "fps",
+    "error.linear_norm.rmse",
+    "error.angular_norm.rmse",
+    "consistency.nis.inside",
+    "consistency.nees.inside",
+)
+
+
 def comparison_section(runs: Sequence[Run]) -> Section:
     """Several runs of one kind: a comparison table and overlaid curves."""
     kind = runs[0].kind
@@ -839,7 +867,15 @@ def comparison_section(runs: Sequence[Run]) -> Section:
         _finish(ax_prec, "precision", xlabel="threshold (px)")
         ax_prec.set_title("Precision curves")
         section.items.append(FigureItem("compare__tracking", fig, "Tracking runs overlaid."))
-    section.items.insert(0, TableItem(f"compare__{kind}", table, "One row per run."))
+    key = [c for c in _KEY_RESULTS if c in table.columns]
+    shorter = len(key) >= 2 and len(table.columns) > len(key) + 1
+    section.items.insert(
+        0, TableItem(f"compare__{kind}", table, "Every result of each run.", collapsed=shorter)
+    )
+    if shorter:
+        section.items.insert(
+            0, TableItem(f"compare__{kind}__key", table[["run", *key]], "Key results per run.")
+        )
     return section
 
 
