@@ -867,14 +867,14 @@ def comparison_section(runs: Sequence[Run]) -> Section:
         _finish(ax_prec, "precision", xlabel="threshold (px)")
         ax_prec.set_title("Precision curves")
         section.items.append(FigureItem("compare__tracking", fig, "Tracking runs overlaid."))
-    key = [c for c in _KEY_RESULTS if c in table.columns]
-    shorter = len(key) >= 2 and len(table.columns) > len(key) + 1
+    key_results = [c for c in _KEY_RESULTS if c in table.columns]
+    shorter = len(key_results) >= 2 and len(table.columns) > len(key_results) + 1
     section.items.insert(
         0, TableItem(f"compare__{kind}", table, "Every result of each run.", collapsed=shorter)
     )
     if shorter:
         section.items.insert(
-            0, TableItem(f"compare__{kind}__key", table[["run", *key]], "Key results per run.")
+            0, TableItem(f"compare__{kind}__key", table[["run", *key_results]], "Key results per run.")
         )
     return section
 
