@@ -28,7 +28,7 @@ from vscli.scene.config import DefectsConfig, OccluderConfig, SceneConfig  # noq
 from vscli.scene.synth import make_renderer, synthesise  # noqa: E402
 
 
-def _fps(run: Callable[[int], object], n: int, repeats: int = 3) -> float:
+def _fps(run: Callable[[int], object], n: int, repeats: int = 5) -> float:
     for i in range(min(n, 10)):
         run(i)
     best = np.inf
