@@ -107,3 +107,39 @@ def test_map_pixels_applies_the_homography_eq_17() -> None:
     px = np.array([[10.0, 20.0], [300.0, 200.0]])
     hom = np.c_[px, np.ones(2)] @ H.T
     assert np.allclose(map_pixels(H, px), hom[:, :2] / hom[:, 2:])
+
+
+@pytest.mark.parametrize(
+    ("frame", "polygon"),
+    [
+        (0, [[20.0, 340.0], [220.0, 340.0], [220.0, 460.0], [20.0, 460.0]]),  # floor
+        (0, [[340.0, 180.0], [460.0, 180.0], [450.0, 320.0], [335.0, 320.0]]),  # cabinet face
+        (10, [[20.0, 340.0], [220.0, 340.0], [220.0, 460.0], [20.0, 460.0]]),
+    ],
+)
+def test_plane_lifting_on_real_kinect_depth_agrees_with_the_local_depth(shared_data, frame, polygon) -> None:
+    """TUM fr3 cabinet: real depth noise and ~13% holes on planar faces; the plane-lifted points agree
+    with the median of the measured depth around each feature, and fill the holes."""
+    import cv2
+
+    raw = cv2.imread(
+        str(shared_data / f"tum-fr3-cabinet/depth_imgs/{frame:04d}_depth_raw.png"), cv2.IMREAD_UNCHANGED
+    )
+    depth = raw.astype(np.float32) / 5000.0
+    depth[raw == 0] = np.nan
+    fr3 = CameraIntrinsics(fx=535.4, fy=539.2, cx=320.1, cy=247.6, width=640, height=480)
+    poly = np.array(polygon)
+    rng = np.random.default_rng(0)
+    pixels = poly.mean(axis=0) + rng.uniform(-0.35, 0.35, (12, 2)) * (poly.max(axis=0) - poly.min(axis=0))
+    points, valid = lift_features(pixels, depth, fr3, poly)
+    local, local_valid = lift_features(pixels, depth, fr3, None, LiftConfig(mode="pixel", window_px=7))
+    assert valid.all()
+    both = valid & local_valid
+    assert both.sum() >= 10
+    dz = np.abs(points[both, 2] - local[both, 2])
+    assert dz.max() < 0.01 and np.median(dz) < 0.004
+    # a hole right under a feature: the plane still gives its point
+    u, v = np.round(pixels[0]).astype(int)
+    depth[v - 8 : v + 9, u - 8 : u + 9] = np.nan
+    filled, filled_valid = lift_features(pixels, depth, fr3, poly)
+    assert filled_valid[0] and np.abs(filled[0] - points[0]).max() < 1e-3

@@ -93,7 +93,8 @@ class TrackConfig(ConfigModel):
         default=2,
         ge=1,
         le=8,
-        description="template pixel stride at full resolution (halved per coarser level)",
+        description="template pixel stride (sub-sampling); coarser levels keep it while they have"
+        " >= 1500 pixels",
     )
     blur_sigma_px: float = Field(
         default=1.0, ge=0.0, description="Gaussian pre-blur of target and frame, px (0 = none)"
