@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from vscli.errors import TrackingError
+from vscli.recordings.sequence import Target
 from vscli.tracking.config import TrackConfig
 from vscli.tracking.ecc import EccAligner
 from vscli.tracking.features import map_pixels
@@ -114,3 +115,35 @@ def test_keypoint_initialisation_fails_with_a_clear_message_on_an_unrelated_fram
     mask = polygon_mask(_rect(300.0, 250.0), target.shape)
     with pytest.raises(TrackingError, match=r"too few (matches|inliers).*got \d+, need 12"):
         initial_homography(target, frame, mask, TrackConfig())
+
+
+def test_real_video_of_a_printed_painting_is_tracked_throughout(shared_data: Path) -> None:
+    """ViSP's template-tracking tutorial video (no ground truth): every frame tracked with a high
+    ZNCC, the tracked homography on the last frame agrees with an independent keypoint estimate,
+    and tracking the video backwards returns to the first frame."""
+    from vscli.recordings.sequence import CameraIntrinsics, Frame
+    from vscli.tracking.keypoints import KeypointMatcher
+    from vscli.tracking.tracker import Tracker
+
+    capture = cv2.VideoCapture(str(shared_data / "videos" / "bruegel.mp4"))
+    frames = []
+    while True:
+        ok, bgr = capture.read()
+        if not ok:
+            break
+        frames.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+    assert len(frames) == 62
+    poly = np.array([[215.0, 205.0], [495.0, 185.0], [500.0, 395.0], [225.0, 420.0]])
+    target = Target(image=frames[0], template_px=poly, features_px=poly.mean(axis=0, keepdims=True))
+    camera = CameraIntrinsics(fx=600.0, fy=600.0, cx=320.0, cy=240.0, width=640, height=480)
+    tracker = Tracker(target, camera)
+    forward = [tracker.step(Frame(k, rgb, None)) for k, rgb in enumerate(frames)]
+    assert all(t.ok for t in forward)
+    assert min(t.zncc for t in forward) > 0.95
+    matcher = KeypointMatcher(frames[0], polygon_mask(poly, frames[0].shape[:2]), None, poly)
+    H_kp, _ = matcher.match(frames[-1])
+    assert np.abs(map_pixels(H_kp, poly) - map_pixels(forward[-1].H, poly)).max() < 1.0
+    backward_tracker = Tracker(target, camera)
+    backward = [backward_tracker.step(Frame(k, rgb, None)) for k, rgb in enumerate(frames[::-1])]
+    assert all(t.ok for t in backward)
+    assert np.abs(map_pixels(backward[-1].H, poly) - poly).max() < 0.1
