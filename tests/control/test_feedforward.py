@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from vscli.control import feedforward, feedforward_residual
-from vscli.model import interaction_pinv_apply, step
+from vscli.control.feedforward import feedforward_least_squares
+from vscli.model import interaction_pinv_apply, step, step_jacobian_twist
 
 T = 1.0 / 30.0
 
@@ -53,3 +54,70 @@ def test_zero_increment_gives_zero_twist_and_warm_start_works() -> None:
 def test_shape_mismatch_is_refused() -> None:
     with pytest.raises(ValueError, match="delta_s_star: expected shape"):
         feedforward(np.ones((4, 3)), np.ones((3, 3)), T)
+
+
+def _increment(
+    rng: np.random.Generator, n: int, spin: float, off_model: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Features and a Δs* from the exact model, pushed ``off_model`` m off the reachable set."""
+    s = _features(rng, n)
+    twist = np.concatenate([rng.normal(scale=0.2, size=3), rng.normal(scale=spin, size=3)])
+    delta = step(s, twist, T) - s + rng.normal(scale=off_model, size=s.shape)
+    return s, delta
+
+
+def _polished(s: np.ndarray, delta: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Oracle: 40 plain Gauss-Newton steps by lstsq on the exact Jacobian (no stopping rule)."""
+    for _ in range(40):
+        r = feedforward_residual(s, delta, T, v).reshape(-1)
+        v = v - np.linalg.lstsq(step_jacobian_twist(s, v, T), r, rcond=None)[0]
+    return v
+
+
+@pytest.mark.parametrize("off_model", [0.0, 1e-5, 1e-3])
+def test_gauss_newton_agrees_with_scipy_least_squares(off_model: float) -> None:
+    """The hand-written Gauss-Newton and MINPACK's LM find the same v_f on reachable and
+    unreachable Δs* (rotations up to ~0.1 rad per period, as along a reference): to 1e-9 where
+    SciPy itself is that accurate (reachable, or 10 µm off the reachable set); 1 mm off, SciPy's
+    ftol stops it up to ~3e-8 short of the minimiser while Gauss-Newton stays within 1e-12 of it."""
+    rng = np.random.default_rng(11)
+    for trial in range(40):
+        s, delta = _increment(rng, 4 + trial % 4, 1.0, off_model)
+        v_gn = feedforward(s, delta, T)
+        v_ls = feedforward_least_squares(s, delta, T)
+        best = _polished(s, delta, v_ls)
+        np.testing.assert_allclose(v_gn, best, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(v_gn, v_ls, rtol=0, atol=1e-9 if off_model <= 1e-5 else 1e-7)
+        cost_gn = float(np.sum(feedforward_residual(s, delta, T, v_gn) ** 2))
+        cost_ls = float(np.sum(feedforward_residual(s, delta, T, v_ls) ** 2))
+        assert cost_gn <= cost_ls * (1 + 1e-9) + 1e-30
+        if off_model == 0.0:
+            assert np.abs(feedforward_residual(s, delta, T, v_gn)).max() < 1e-10
+
+
+def test_large_rotations_reach_scipys_cost() -> None:
+    """Rotations of 1 to 3 rad per period, reachable or not: the same minimum cost as SciPy."""
+    rng = np.random.default_rng(12)
+    for trial in range(30):
+        s, delta = _increment(rng, 4 + trial % 3, 30.0, 1e-3 if trial % 2 else 0.0)
+        v_gn = feedforward(s, delta, T)
+        v_ls = feedforward_least_squares(s, delta, T)
+        cost_gn = float(np.sum(feedforward_residual(s, delta, T, v_gn) ** 2))
+        cost_ls = float(np.sum(feedforward_residual(s, delta, T, v_ls) ** 2))
+        assert cost_gn <= cost_ls * (1 + 1e-9) + 1e-28
+
+
+def test_warm_start_from_the_previous_period_gives_the_same_twist() -> None:
+    """Starting from a neighbouring period's v_f changes nothing beyond 1e-12."""
+    rng = np.random.default_rng(13)
+    s, delta = _increment(rng, 5, 1.0, 1e-4)
+    cold = feedforward(s, delta, T)
+    warm = feedforward(s, delta, T, x0=cold * 1.01 + 1e-3)
+    np.testing.assert_allclose(warm, cold, rtol=0, atol=1e-12)
+
+
+def test_one_feature_is_underdetermined_and_solved_by_scipy() -> None:
+    """n = 1 (3 equations, 6 unknowns): the SciPy path still zeroes the residual."""
+    s = np.array([[0.01, -0.02, 0.6]])
+    delta = step(s, np.array([0.02, 0.0, -0.01, 0.1, 0.0, 0.2]), T) - s
+    assert np.abs(feedforward_residual(s, delta, T, feedforward(s, delta, T))).max() < 1e-12

@@ -218,11 +218,94 @@ class RobotModel:
         twist with ``‖v‖ ≤ v_M`` and ``‖ω‖ ≤ ω_M`` keeps ``|q̇_j| ≤ ‖A_j‖ v_M + ‖B_j‖ ω_M`` within
         ``speed_fraction · q̇max_j``: ``linear_share`` of that budget goes to ``v``, the rest to ``ω``.
         """
-        inv = self.pseudo_inverse(self.camera_jacobian(q))
+        return self.camera_limits_and_damping(q, speed_fraction=speed_fraction, linear_share=linear_share)[0]
+
+    def camera_limits_and_damping(
+        self, q: ArrayLike, *, speed_fraction: float = 1.0, linear_share: float = 0.5
+    ) -> tuple[CameraLimits, float]:
+        """:meth:`camera_limits` and the DLS damping ``μ²`` at ``q`` (:meth:`damping_factor`), from
+        one Jacobian and one SVD ``J = U Σ Vᵀ``: the DLS inverse is ``V Σ (Σ² + μ²)⁻¹ Uᵀ``
+        (equal to :meth:`pseudo_inverse` up to round-off)."""
+        jac = self.camera_jacobian(q)
+        u, sig, vt = np.linalg.svd(jac, full_matrices=False)
+        sigma_min = float(sig[-1])
+        if sigma_min >= self.damping_threshold:
+            mu2 = 0.0
+        else:
+            mu2 = (1.0 - (sigma_min / self.damping_threshold) ** 2) * self.damping**2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gain = np.where(sig > 0.0, sig / (sig * sig + mu2), 0.0)
+        inv = (vt.T * gain) @ u.T  # (n, 6)
         budget = speed_fraction * self.limits.velocity
-        lin = np.linalg.norm(inv[:, :3], axis=1)
-        ang = np.linalg.norm(inv[:, 3:], axis=1)
+        sq = inv * inv
+        lin = np.sqrt(sq[:, :3].sum(axis=1))
+        ang = np.sqrt(sq[:, 3:].sum(axis=1))
         with np.errstate(divide="ignore"):
             v_max = float(np.min(np.where(lin > 0, linear_share * budget / lin, np.inf)))
             w_max = float(np.min(np.where(ang > 0, (1.0 - linear_share) * budget / ang, np.inf)))
-        return CameraLimits(v_max=v_max, w_max=w_max)
+        return CameraLimits(v_max=v_max, w_max=w_max), mu2
+
+    def joint_velocity_loop(
+        self,
+        q: FloatArray,
+        qd: FloatArray,
+        twist: FloatArray,
+        dt: float,
+        substeps: int,
+        blend: float,
+        mu2: float,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, bool, bool]:
+        """The low-level joint-velocity loop over one vision period (``substeps`` steps of ``dt`` s).
+
+        Per step: ``q̇_cmd = dls(J(q), twist, mu2)`` scaled down (whole vector) to the joint speed
+        limits; ``q̇ += blend (q̇_cmd - q̇)`` (first-order lag, exact discretisation); ``q += q̇ dt``;
+        joints beyond a position limit are clipped and stopped. ``q``, ``qd`` (n,) are not
+        modified. Returns the camera poses ``base_from_camera`` (substeps + 1, 4, 4) at the steps
+        (the last at the final q), the final ``q``, ``q̇``, whether a joint hit a limit and whether
+        speeds were clipped.
+
+        The same arithmetic as :meth:`pose_and_jacobian` + :meth:`dls` per step, with the
+        pinocchio calls inlined; the position-limit test is skipped for a period in which no joint
+        can reach a limit (``|q̇_j| <= max(|q̇_j(0)|, q̇max_j)`` throughout, since the lag blends
+        towards a command within the speed limits).
+        """
+        model, data, cid = self._model, self._data, self._camera_id
+        compute, place, frame_jac, local = (
+            pin.computeJointJacobians,
+            pin.updateFramePlacement,
+            pin.getFrameJacobian,
+            pin.LOCAL,
+        )
+        lower, upper = self.limits.lower, self.limits.upper
+        speed = self.limits.velocity
+        inv_speed = 1.0 / speed
+        damp = mu2 * self._eye6 if mu2 > 0.0 else None
+        poses = np.zeros((substeps + 1, 4, 4))
+        q = q.copy()
+        qd = qd.copy()
+        reach = (substeps * dt) * np.maximum(np.abs(qd), speed) * (1.0 + 1e-9) + 1e-12
+        check = bool(np.any(q - reach <= lower) or np.any(q + reach >= upper))
+        contact = clipped = False
+        for j in range(substeps):
+            compute(model, data, q)
+            poses[j] = place(model, data, cid).homogeneous
+            jac = frame_jac(model, data, cid, local)
+            gram = jac @ jac.T
+            if damp is not None:
+                gram += damp
+            _, sol, info = _dposv(gram, twist)
+            if info != 0:
+                sol = np.linalg.lstsq(gram, twist, rcond=None)[0]
+            cmd = jac.T @ sol
+            ratio = (np.abs(cmd) * inv_speed).max()
+            if ratio > 1.0:
+                cmd /= ratio
+                clipped = True
+            qd += blend * (cmd - qd)
+            q = q + qd * dt
+            if check and ((q < lower).any() or (q > upper).any()):
+                contact = True
+                qd[(q < lower) | (q > upper)] = 0.0
+                q = np.clip(q, lower, upper)
+        poses[substeps] = self.base_from_camera(q)
+        return poses, q, qd, contact, clipped

@@ -132,44 +132,39 @@ class ArmPlant:
         self.speed_fraction = float(speed_fraction)
         self.linear_share = float(linear_share)
         self.world_from_base = np.eye(4) if world_from_base is None else np.asarray(world_from_base, float)
+        self._pose: FloatArray | None = None  # world_from_camera at self.q, once computed
+        self._damping: tuple[FloatArray, float] | None = None  # (q, μ²) from limits()
 
     def camera_pose(self) -> FloatArray:
-        return np.asarray(self.world_from_base @ self.robot.base_from_camera(self.q))
+        if self._pose is None:
+            self._pose = np.asarray(self.world_from_base @ self.robot.base_from_camera(self.q))
+        return self._pose.copy()
 
     def limits(self) -> CameraLimits:
-        joint = self.robot.camera_limits(
+        joint, mu2 = self.robot.camera_limits_and_damping(
             self.q, speed_fraction=self.speed_fraction, linear_share=self.linear_share
         )
+        self._damping = (self.q.copy(), mu2)
         return CameraLimits(min(joint.v_max, self.caps.v_max), min(joint.w_max, self.caps.w_max))
 
     def apply(self, twist: ArrayLike, T: float, substeps: int) -> PeriodMotion:
         tw = np.asarray(twist, dtype=float).reshape(6)
         dt = T / substeps
         blend = 1.0 if self.lag_s <= 0.0 else 1.0 - np.exp(-dt / self.lag_s)
-        lower, upper = self.robot.limits.lower, self.robot.limits.upper
-        inv_speed = 1.0 / self.robot.limits.velocity
-        poses = np.zeros((substeps + 1, 4, 4))
-        q, qd = self.q.copy(), self.qd.copy()
-        contact = clipped = False
         robot = self.robot
         # the damping follows the smallest singular value, evaluated once per vision period (an SVD
-        # per low-level step would double the loop's cost; J changes little within 33 ms)
-        mu2 = robot.damping_factor(robot.camera_jacobian(q))
-        for j in range(substeps):
-            pose, jac = robot.pose_and_jacobian(q)
-            poses[j] = pose
-            cmd = robot.dls(jac, tw, mu2)
-            ratio = (np.abs(cmd) * inv_speed).max()
-            if ratio > 1.0:
-                cmd /= ratio
-                clipped = True
-            qd += blend * (cmd - qd)
-            q = q + qd * dt
-            if (q < lower).any() or (q > upper).any():
-                contact = True
-                qd[(q < lower) | (q > upper)] = 0.0
-                q = np.clip(q, lower, upper)
-        poses[substeps] = robot.base_from_camera(q)
+        # per low-level step would double the loop's cost; J changes little within 33 ms); limits()
+        # at the same q has it already
+        cached = self._damping
+        if cached is not None and np.array_equal(cached[0], self.q):
+            mu2 = cached[1]
+        else:
+            mu2 = robot.damping_factor(robot.camera_jacobian(self.q))
+        poses, q, qd, contact, clipped = robot.joint_velocity_loop(
+            self.q, self.qd, tw, dt, substeps, float(blend), mu2
+        )
         poses = self.world_from_base @ poses
         self.q, self.qd = q, qd
+        self._pose = poses[substeps].copy()
+        self._damping = None
         return PeriodMotion(poses, q.copy(), qd.copy(), contact, clipped, mu2 > 0.0)
