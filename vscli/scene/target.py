@@ -57,35 +57,11 @@ def default_template(width: int, height: int, inset: float = 0.1) -> FloatArray:
 
 
 def default_features(template_px: ArrayLike, n: int = 6) -> FloatArray:
-    """``n`` well-spread pixels (n, 2) inside the template polygon (M, 2).
+    """``n`` well-spread pixels (n, 2) inside the template polygon (M, 2): the same choice as for a
+    recorded ``target.yaml`` without features (:func:`vscli.recordings.target.default_features`)."""
+    from vscli.recordings.target import default_features as recorded_default
 
-    Farthest-point sampling, started from the template's centre, over a grid of interior points at
-    least a tenth of the template's size away from its border.
-    """
-    poly = np.asarray(template_px, dtype=float).reshape(-1, 2)
-    area = abs(cv2.contourArea(poly.astype(np.float32)))
-    if area <= 0:
-        raise TargetError("target.template: the polygon has no area")
-    lo, hi = poly.min(axis=0), poly.max(axis=0)
-    step = max(1.0, np.sqrt(area) / 40.0)
-    uu, vv = np.meshgrid(np.arange(lo[0], hi[0] + step, step), np.arange(lo[1], hi[1] + step, step))
-    grid = np.stack([uu.ravel(), vv.ravel()], axis=1)
-    contour = poly.astype(np.float32).reshape(-1, 1, 2)
-    dist = np.array([cv2.pointPolygonTest(contour, (float(u), float(v)), True) for u, v in grid])
-    margin = 0.1 * np.sqrt(area)
-    cand = grid[dist >= margin]
-    if len(cand) < n:
-        cand = grid[dist >= 0]
-    if len(cand) == 0:
-        raise TargetError("target.template: the polygon is too thin to place features in")
-    centre = cand.mean(axis=0)
-    nearest = np.linalg.norm(cand - centre, axis=1)
-    chosen: list[int] = []
-    for _ in range(min(n, len(cand))):
-        i = int(np.argmax(nearest))
-        chosen.append(i)
-        nearest = np.minimum(nearest, np.linalg.norm(cand - cand[i], axis=1))
-    return cand[chosen].copy()
+    return recorded_default(np.asarray(template_px, dtype=float).reshape(-1, 2), n)
 
 
 def metres_per_pixel(target: Target) -> float:
