@@ -55,7 +55,10 @@ _MIN_PIXELS = 32
 _TRIU = np.triu_indices(8)
 _COARSE_PIXELS = 1500
 _COARSE_TOLERANCE = 0.1  # level px: a coarse level only brings the next one into its basin
-_MIN_RHO = 0.1  # caps the ZNCC step enlargement 1/ρ at 10
+_MIN_RHO = 0.1
+# coarse levels: IRLS weights (Huber) only from a really poor start, where they widen the basin;
+# from a fair start they would only slow convergence
+_COARSE_ROBUST_BELOW = 0.7  # caps the ZNCC step enlargement 1/ρ at 10
 _BLAS: Any = None
 
 
@@ -220,6 +223,7 @@ class TemplateAligner:
         self.robust: Robust = robust
         self.robust_below_zncc = float(robust_below_zncc)
         self._robust_now: bool | None = None
+        self._robust_kind: Robust = robust
         poly = np.asarray(polygon_px, dtype=np.float64).reshape(-1, 2)
         self.polygon_px = poly
         gray = _blur(to_gray_float(np.asarray(target_gray)), self.blur_sigma_px)
@@ -363,6 +367,10 @@ class TemplateAligner:
             # normalised template coordinates -> level-l target px -> full-resolution target px
             from_target = np.diag([s, s, 1.0]) @ level.norm_inv
             A = to_level @ H @ from_target
+            # robust weights are decided at the full-resolution level only: on coarse levels a low
+            # ZNCC mostly means misalignment, and IRLS weights would slow convergence there
+            self._robust_now = None
+            self._robust_kind = self.robust if lvl == 0 else "huber"
             A, its, converged, zncc, visible = self._align_level(level, img, A)
             iterations += its
             H = from_level @ A @ level.norm @ np.diag([1 / s, 1 / s, 1.0])
@@ -415,7 +423,7 @@ class TemplateAligner:
         scale = 1.4826 * float(np.partition(sample, half)[half]) + 1e-6
         a = a * np.float32(1 / scale)
         w = wv.copy()
-        if self.robust == "huber":
+        if self._robust_kind == "huber":
             k = np.float32(1.345)
             w *= np.minimum(np.float32(1), k / np.maximum(a, np.float32(1e-12)))
         else:
@@ -532,7 +540,8 @@ class TemplateAligner:
                 self._robust_now = self.robust != "off" and self.residual == "ssd"
                 if self.robust != "off" and self.residual == "zncc":
                     evaluated = self._evaluate(level, Iw, valid, nv == n, False)
-                    self._robust_now = evaluated[2] < self.robust_below_zncc
+                    below = self.robust_below_zncc if level.scale == 1.0 else _COARSE_ROBUST_BELOW
+                    self._robust_now = evaluated[2] < below
                     if self._robust_now:
                         evaluated = None
             if evaluated is None:
