@@ -32,6 +32,7 @@ from vscli.reference import ReferenceTrajectory
 from vscli.robot.kinematics import CameraLimits
 from vscli.scene.motion import ObjectMotion
 from vscli.simulation.config import SimulationConfig
+from vscli.simulation.motion_batch import object_poses_at
 from vscli.simulation.plant import ArmPlant, FreeCameraPlant, Plant
 from vscli.simulation.scenario import Scenario, build_scenario, check_feasible, in_view
 
@@ -208,6 +209,8 @@ def simulate_loop(
     lost_run = 0
     sub_t = np.linspace(0.0, T, m + 1)
     static_object = cfg.object.motion == "static"
+    knots, seg, blend_w = _blend_plan(m + 1)
+    sub_knots = sub_t[knots]
     world_from_object0 = scenario.world_from_object0
     pts = scenario.points_object
     tol = cfg.hidden_oscillation_tol_m
@@ -219,7 +222,12 @@ def simulate_loop(
     for k in range(n_periods):
         t = k * T
         world_from_camera = plant.camera_pose()
-        world_from_object = world_from_object0 if static_object else scenario.motion.pose(t)
+        if static_object:
+            world_from_object = world_from_object0
+        else:
+            # the object at the period's start and at the knots of the check between samples
+            knot_poses = object_poses_at(scenario.motion, t + sub_knots)
+            world_from_object = knot_poses[0]
         rel = _relative(world_from_camera, world_from_object)
         s_true = pts @ rel[:3, :3].T + rel[:3, 3]
         visible = in_view(s_true, scenario.intrinsics)
@@ -270,10 +278,7 @@ def simulate_loop(
 
         # the true continuous error inside the period, at the low-level rate
         times = t + sub_t
-        if static_object:
-            objs = world_from_object[None]
-        else:
-            objs = _object_poses(scenario.motion, world_from_object, times)
+        objs = world_from_object[None] if static_object else _blend_poses(knot_poses, seg, blend_w)
         rels = _relative_batch(motion.poses, objs)
         s_sub = np.einsum("mij,nj->mni", rels[:, :3, :3], pts) + rels[:, None, :3, 3]
         if reference is None:
@@ -408,20 +413,30 @@ def _ordered(columns: list[str]) -> list[str]:
     return head + [c for c in columns if c not in taken]
 
 
-def _object_poses(motion: ObjectMotion, first: FloatArray, times: FloatArray, every: int = 4) -> FloatArray:
-    """``world_from_object`` (m, 4, 4) at ``times`` (m,) s: exact every ``every`` steps and at the
-    end, linear in between (the object is a hand or a conveyor: over 4 ms the target points depart
-    from the blend by < 3e-7 m, far below the hidden-oscillation tolerance), so the scene's motion
-    is evaluated ~9 times per period instead of 34."""
-    m = len(times)
+def _blend_plan(m: int, every: int = 4) -> tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]:
+    """Knots and linear weights for object poses at ``m`` low-level times: exact every ``every``
+    steps and at the end, linear in between (the object is a hand or a conveyor: over 4 ms the
+    target points depart from the blend by < 3e-7 m, far below the hidden-oscillation tolerance),
+    so the scene's motion is evaluated ~9 times per period instead of 34. Returns the knot indices
+    (k,), each time's segment (m,) and its weight (m, 1, 1) towards the segment's right knot."""
     knots = np.unique(np.r_[np.arange(0, m, every), m - 1])
-    poses = np.stack([first, *(motion.pose(float(times[i])) for i in knots[1:])])
-    out = np.empty((m, 4, 4))
     idx = np.arange(m)
     seg = np.clip(np.searchsorted(knots, idx, side="right") - 1, 0, len(knots) - 2)
     w = ((idx - knots[seg]) / (knots[seg + 1] - knots[seg]))[:, None, None]
-    out[:] = (1.0 - w) * poses[seg] + w * poses[seg + 1]
-    return out
+    return knots, seg, np.asarray(w, dtype=float)
+
+
+def _blend_poses(knot_poses: FloatArray, seg: NDArray[np.int64], w: FloatArray) -> FloatArray:
+    """``world_from_object`` (m, 4, 4) blended from the poses at the knots (k, 4, 4)."""
+    return np.asarray((1.0 - w) * knot_poses[seg] + w * knot_poses[seg + 1])
+
+
+def _object_poses(motion: ObjectMotion, first: FloatArray, times: FloatArray, every: int = 4) -> FloatArray:
+    """``world_from_object`` (m, 4, 4) at ``times`` (m,) s, blended as in :func:`_blend_plan`
+    (``first`` is the pose at ``times[0]``)."""
+    knots, seg, w = _blend_plan(len(times), every)
+    poses = np.concatenate([first[None], object_poses_at(motion, times[knots[1:]])])
+    return _blend_poses(poses, seg, w)
 
 
 def _relative(world_from_a: FloatArray, world_from_b: FloatArray) -> FloatArray:
