@@ -138,3 +138,34 @@ def test_baselines_track_a_clean_sequence(method: str, bound_px: float) -> None:
     _, m = _track(_handheld(OFF, seconds=0.4), method=method)
     assert m["tracked_fraction"] == 1.0
     assert m["e_al_px"]["rmse"] < bound_px
+
+
+@pytest.mark.parametrize(
+    "template",
+    [
+        [[60.0, 60.0], [340.0, 80.0], [180.0, 280.0]],  # a triangle
+        [[40.0, 32.0], [359.0, 32.0], [359.0, 150.0], [200.0, 150.0], [200.0, 287.0], [40.0, 287.0]],  # an L
+    ],
+)
+def test_non_rectangular_templates_are_tracked(template) -> None:
+    import dataclasses
+
+    sequence = _handheld(OFF.model_copy(update={"noise_sigma": 2.0}), seconds=0.4)
+    assert sequence.target is not None
+    poly = np.array(template)
+    target = dataclasses.replace(
+        sequence.target, template_px=poly, features_px=poly.mean(axis=0, keepdims=True)
+    )
+    tracks, _ = track_sequence(sequence, target, TrackConfig())
+    metrics, _ = tracking_metrics(tracks, sequence, target)
+    assert metrics["tracked_fraction"] == 1.0
+    assert metrics["e_al_px"]["max"] < 0.3
+
+
+@pytest.mark.parametrize(
+    "options", [{"pyramid_levels": 1, "sampling": 1}, {"robust": "off"}, {"robust": "huber"}]
+)
+def test_tracker_options_keep_tracking(options) -> None:
+    _, m = _track(_handheld(OFF.model_copy(update={"noise_sigma": 2.0}), seconds=0.4), **options)
+    assert m["tracked_fraction"] == 1.0
+    assert m["e_al_px"]["rmse"] < 0.2
