@@ -53,6 +53,7 @@ Robust = Literal["off", "huber", "tukey"]
 
 _MIN_PIXELS = 32
 _TRIU = np.triu_indices(8)
+_DIAG = np.diag_indices(8)
 _COARSE_PIXELS = 1500
 _COARSE_TOLERANCE = 0.1  # level px: a coarse level only brings the next one into its basin
 _MIN_RHO = 0.1
@@ -144,11 +145,19 @@ def _blur(image: NDArray[np.float32], sigma: float) -> NDArray[np.float32]:
     return np.asarray(cv2.GaussianBlur(image, (k, k), sigma, borderType=cv2.BORDER_REPLICATE), np.float32)
 
 
-def _pyramid(image: NDArray[np.float32], levels: int) -> list[NDArray[np.float32]]:
-    """Level l has pixel (i, j) at level-0 pixel (2^l i, 2^l j) (cv2.pyrDown centres its kernel)."""
-    out = [image]
+def _pyramid(image: NDArray[Any], levels: int, sigma: float) -> list[NDArray[np.float32]]:
+    """Grey pyramid of an RGB or grey uint8 image: level 0 blurred by ``sigma``, level l the l-th
+    cv2.pyrDown of the grey image (its own 5x5 Gaussian; computed in uint8, which is fast and
+    precise enough for the coarse levels). Level-l pixel (i, j) is level-0 pixel (2^l i, 2^l j)
+    (cv2.pyrDown centres its kernel). Template and frame go through this same recipe."""
+    gray = np.asarray(image)
+    if gray.ndim == 3:
+        gray = cv2.cvtColor(np.ascontiguousarray(gray), cv2.COLOR_RGB2GRAY)
+    out = [_blur(gray.astype(np.float32), sigma)]
+    level = gray if gray.dtype == np.uint8 else gray.astype(np.float32)
     for _ in range(levels - 1):
-        out.append(np.asarray(cv2.pyrDown(out[-1]), np.float32))
+        level = cv2.pyrDown(level)
+        out.append(np.asarray(level, np.float32))
     return out
 
 
@@ -226,13 +235,13 @@ class TemplateAligner:
         self._robust_kind: Robust = robust
         poly = np.asarray(polygon_px, dtype=np.float64).reshape(-1, 2)
         self.polygon_px = poly
-        gray = _blur(to_gray_float(np.asarray(target_gray)), self.blur_sigma_px)
+        gray = np.asarray(target_gray)
         lo, hi = poly.min(axis=0), poly.max(axis=0)
         side = float(min(hi - lo))
         n_levels = 1
         while n_levels < levels and side / 2**n_levels >= min_level_size_px:
             n_levels += 1
-        pyr = _pyramid(gray, n_levels)
+        pyr = _pyramid(gray, n_levels, self.blur_sigma_px)
         self.levels: list[_Level] = []
         centre = 0.5 * (lo + hi)
         half = 0.5 * float(max(hi - lo))
@@ -352,7 +361,7 @@ class TemplateAligner:
         crop, offset = self._crop(frame, H, top)
         if crop is None:
             return AlignResult(H, -1.0, 0, 0.0, False)
-        pyr = _pyramid(_blur(to_gray_float(crop), self.blur_sigma_px), top + 1)
+        pyr = _pyramid(crop, top + 1, self.blur_sigma_px)
         iterations = 0
         converged = False
         self._robust_now = None
@@ -564,7 +573,8 @@ class TemplateAligner:
                     self._zncc(level, Iw, valid) if self.residual == "ssd" and level.scale == 1.0 else plain
                 )
                 lam = max(lam * 0.3, self.damping)
-            damped = Hh + lam * np.diag(np.diag(Hh))
+            damped = Hh.copy()
+            damped[_DIAG] *= 1.0 + lam
             try:
                 dp = np.asarray(np.linalg.solve(damped, b), np.float64)
             except np.linalg.LinAlgError:
