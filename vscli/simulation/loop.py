@@ -27,7 +27,7 @@ from vscli.control import (
     VelocityLimits,
 )
 from vscli.estimation.ekf import VelocityEKF
-from vscli.geometry import invert_pose, se3_log
+from vscli.geometry import se3_log
 from vscli.reference import ReferenceTrajectory
 from vscli.robot.kinematics import CameraLimits
 from vscli.scene.motion import ObjectMotion
@@ -75,7 +75,7 @@ class IdealFeatures:
         world_from_object: FloatArray,
         twist: FloatArray,
     ) -> tuple[FloatArray, str]:
-        rel = invert_pose(world_from_camera) @ world_from_object
+        rel = _relative(world_from_camera, world_from_object)
         s = self.points_object @ rel[:3, :3].T + rel[:3, 3]
         if self.noise_m > 0:
             s = s + self.rng.normal(0.0, self.noise_m, size=s.shape)
@@ -130,6 +130,37 @@ def _reference_batch(reference: ReferenceTrajectory, times: FloatArray) -> Float
     return np.asarray(
         np.einsum("mij,nj->mni", rot, reference.s0) + sigma[:, None, None] * reference.p_f[None, None, :]
     )
+
+
+class _MemoReference(ReferenceTrajectory):
+    """The reference (13) with ``at(t)`` memoised: the controller asks for s*(kT) and s*((k+1)T)
+    every period, so each vision instant is evaluated once instead of twice, and s*(t) for
+    t >= t_f (σ = 1: the same value at every t) once for the whole run. Values are those of
+    :meth:`ReferenceTrajectory.at` bit for bit (copies of the same computation)."""
+
+    _memo: dict[float, FloatArray]
+    _final: FloatArray | None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        object.__setattr__(self, "_memo", {})
+        object.__setattr__(self, "_final", None)
+
+    def at(self, t: float) -> FloatArray:
+        if t >= self.t_f:
+            final = self._final
+            if final is None:
+                final = super().at(t)
+                object.__setattr__(self, "_final", final)
+            return final.copy()
+        memo = self._memo
+        value = memo.get(t)
+        if value is None:
+            value = super().at(t)
+            if len(memo) >= 4:
+                memo.clear()
+            memo[t] = value
+        return value.copy()
 
 
 @dataclass
@@ -187,7 +218,7 @@ def simulate_loop(
     reference: ReferenceTrajectory | None = None
     controller: ProposedController | ClassicController
     if cfg.controller.kind == "proposed":
-        reference = ReferenceTrajectory.from_features(scenario.s0, scenario.s_goal, cfg.controller.t_f)
+        reference = _MemoReference.from_features(scenario.s0, scenario.s_goal, cfg.controller.t_f)
         origin = (
             "the joint speed limits at robot.q0" if scenario.robot is not None else "robot.v_max, robot.w_max"
         )
@@ -260,7 +291,7 @@ def simulate_loop(
         controller.limits = VelocityLimits(lim.v_max, lim.w_max)
         if k == 0 and reference is not None:
             # the reference starts at the first measured features: s*(0) = s(0) (13)
-            reference = ReferenceTrajectory.from_features(s_meas, scenario.s_goal, cfg.controller.t_f)
+            reference = _MemoReference.from_features(s_meas, scenario.s_goal, cfg.controller.t_f)
             controller = ProposedController(
                 reference, T, controller.limits, params, use_ekf=cfg.controller.use_ekf
             )
@@ -291,7 +322,7 @@ def simulate_loop(
         rise = float(np.max(e_sub - np.minimum.accumulate(e_sub)))
 
         vcam = _twist_between(world_from_camera, motion.poses[-1], T)
-        rel_twist = _twist_between(invert_pose(rel), invert_pose(rels[-1]), T)
+        rel_twist = _twist_between(_inverse(rel), _inverse(rels[-1]), T)
         gain = step.gain
         row = log[k]
         row[:24] = (
@@ -437,6 +468,17 @@ def _object_poses(motion: ObjectMotion, first: FloatArray, times: FloatArray, ev
     knots, seg, w = _blend_plan(len(times), every)
     poses = np.concatenate([first[None], object_poses_at(motion, times[knots[1:]])])
     return _blend_poses(poses, seg, w)
+
+
+def _inverse(a_from_b: FloatArray) -> FloatArray:
+    """``b_from_a`` (4, 4) of a rigid pose (4, 4) (:func:`vscli.geometry.invert_pose` without the
+    batch machinery)."""
+    out = np.empty((4, 4))
+    rt = a_from_b[:3, :3].T
+    out[:3, :3] = rt
+    out[:3, 3] = -(rt @ a_from_b[:3, 3])
+    out[3] = (0.0, 0.0, 0.0, 1.0)
+    return out
 
 
 def _relative(world_from_a: FloatArray, world_from_b: FloatArray) -> FloatArray:

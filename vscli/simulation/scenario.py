@@ -60,9 +60,13 @@ def points_in_camera(
 def in_view(points: FloatArray, intrinsics: CameraIntrinsics, min_depth_m: float = 0.05) -> NDArray[np.bool_]:
     """Which camera-frame points (n, 3) m are in front of the camera and project inside the image."""
     z = points[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
+    if z.min() > 0.0:  # the usual case, once per vision period: no division by zero to silence
         u = intrinsics.fx * points[:, 0] / z + intrinsics.cx
         v = intrinsics.fy * points[:, 1] / z + intrinsics.cy
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = intrinsics.fx * points[:, 0] / z + intrinsics.cx
+            v = intrinsics.fy * points[:, 1] / z + intrinsics.cy
     return np.asarray(
         (z > min_depth_m) & (u >= 0) & (u <= intrinsics.width - 1) & (v >= 0) & (v <= intrinsics.height - 1)
     )
