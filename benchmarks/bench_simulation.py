@@ -1,6 +1,6 @@
 """Speed of the closed loop: real-time factor of 30 s runs, on one core.
 
-Run: ``python benchmarks/bench_simulation.py [--duration 30]``. Cases: ideal features on the free
+Run: ``python benchmarks/bench_simulation.py [--duration 30] [--repeat 3] [--only ideal]``. Cases: ideal features on the free
 camera and on the iiwa 7 (1 kHz joint loop), and the tracker in the loop (rendered RGB-D frames,
 ZNCC tracker) on both. The peer, measured in the same run, is the floor: a bare loop of the same
 length that only moves the camera (the free camera's exp(v T) or the iiwa's 1 kHz joint loop with
@@ -62,10 +62,11 @@ def _floor(cfg: SimulationConfig) -> float:
     return time.perf_counter() - start
 
 
-def _case(name: str, path: Path | None, overrides: list[str]) -> dict[str, object]:
+def _case(name: str, path: Path | None, overrides: list[str], repeat: int) -> dict[str, object]:
+    """Best of ``repeat`` runs (the least disturbed by other jobs) for the case and its floor."""
     cfg = load_config(SimulationConfig, path, overrides)
-    floor = _floor(cfg)
-    result = simulate_loop(cfg)
+    floor = min(_floor(cfg) for _ in range(repeat))
+    result = min((simulate_loop(cfg) for _ in range(repeat)), key=lambda r: r.wall_s)
     summary = summarise(cfg, result)
     return {
         "case": name,
@@ -82,6 +83,8 @@ def _case(name: str, path: Path | None, overrides: list[str]) -> dict[str, objec
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=30.0, help="simulated seconds per case")
+    parser.add_argument("--repeat", type=int, default=1, help="best of N runs per case (shared machines)")
+    parser.add_argument("--only", default="", help="run only the cases whose name contains this text")
     args = parser.parse_args()
     pinned = _one_core()
     info = Path("/proc/cpuinfo").read_text().splitlines() if Path("/proc/cpuinfo").exists() else []
@@ -98,7 +101,9 @@ def main() -> None:
     ]
     print(f"{'case':40s} {'RTF':>7s} {'floor RTF':>10s} {'run/floor':>9s}  ms per period by stage")
     for name, path, overrides in cases:
-        row = _case(name, path, overrides)
+        if args.only not in name:
+            continue
+        row = _case(name, path, overrides, max(1, args.repeat))
         stages = " ".join(f"{k}={v:.2f}" for k, v in row["ms"].items())  # type: ignore[union-attr]
         print(f"{name:40s} {row['rtf']:7.1f} {row['floor_rtf']:10.1f} {row['ratio']:9.1f}  {stages}")
 

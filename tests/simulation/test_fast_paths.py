@@ -9,7 +9,7 @@ from vscli.reference import ReferenceTrajectory
 from vscli.robot import RobotModel
 from vscli.robot.kinematics import CameraLimits
 from vscli.simulation.config import SimulationConfig
-from vscli.simulation.loop import _MemoReference
+from vscli.simulation.loop import _memo_reference, _reference_batch
 from vscli.simulation.plant import ArmPlant
 
 T = 1.0 / 30.0
@@ -111,7 +111,7 @@ def test_memoised_reference_is_the_reference_bit_for_bit() -> None:
     s0 = rng.normal(scale=0.05, size=(5, 3)) + np.array([0.0, 0.0, 0.6])
     goal = s0 @ np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]).T + np.array([0.01, 0.0, 0.05])
     plain = ReferenceTrajectory.from_features(s0, goal, 2.0)
-    memo = _MemoReference.from_features(s0, goal, 2.0)
+    memo = _memo_reference(s0, goal, 2.0)
     for k in range(90):  # past t_f = 2 s, asked twice per instant as the controller does
         for t in (k * T, (k + 1) * T, k * T):
             np.testing.assert_array_equal(memo.at(t), plain.at(t))
@@ -119,3 +119,6 @@ def test_memoised_reference_is_the_reference_bit_for_bit() -> None:
     first += 1.0  # callers get copies
     np.testing.assert_array_equal(memo.at(0.0), plain.at(0.0))
     np.testing.assert_array_equal(memo.velocity(0.7), plain.velocity(0.7))
+    times = np.linspace(0.0, 2.5, 101)
+    np.testing.assert_allclose(memo.batch(times), _reference_batch(plain, times), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(memo.batch(times)[40], plain.at(float(times[40])), rtol=0, atol=1e-15)

@@ -140,11 +140,30 @@ class _MemoReference(ReferenceTrajectory):
 
     _memo: dict[float, FloatArray]
     _final: FloatArray | None
+    _k_s0: FloatArray
+    _k2_s0: FloatArray
 
     def __post_init__(self) -> None:
         super().__post_init__()
         object.__setattr__(self, "_memo", {})
         object.__setattr__(self, "_final", None)
+        a = self.axis
+        kx = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+        object.__setattr__(self, "_k_s0", self.s0 @ kx.T)
+        object.__setattr__(self, "_k2_s0", self.s0 @ (kx @ kx).T)
+
+    def batch(self, times: FloatArray) -> FloatArray:
+        """s*(t) (m, n, 3) of (13) at times (m,) s: Rodrigues about the fixed axis applied to the
+        precomputed ``K s0`` and ``K² s0`` (as :func:`_reference_batch`, to round-off)."""
+        tau = np.clip(times / self.t_f, 0.0, 1.0)
+        sigma = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+        phi = sigma * self.theta_f
+        return np.asarray(
+            self.s0
+            + np.sin(phi)[:, None, None] * self._k_s0
+            + (1.0 - np.cos(phi))[:, None, None] * self._k2_s0
+            + sigma[:, None, None] * self.p_f
+        )
 
     def at(self, t: float) -> FloatArray:
         if t >= self.t_f:
@@ -161,6 +180,12 @@ class _MemoReference(ReferenceTrajectory):
                 memo.clear()
             memo[t] = value
         return value.copy()
+
+
+def _memo_reference(s0: FloatArray, s_goal: FloatArray, t_f: float) -> _MemoReference:
+    """:meth:`ReferenceTrajectory.from_features` as a :class:`_MemoReference` (same fields)."""
+    ref = ReferenceTrajectory.from_features(s0, s_goal, t_f)
+    return _MemoReference(s0=ref.s0, axis=ref.axis, theta_f=ref.theta_f, p_f=ref.p_f, t_f=ref.t_f)
 
 
 @dataclass
@@ -215,10 +240,10 @@ def simulate_loop(
     lim0 = plant.limits()
     limits0 = VelocityLimits(lim0.v_max, lim0.w_max)
 
-    reference: ReferenceTrajectory | None = None
+    reference: _MemoReference | None = None
     controller: ProposedController | ClassicController
     if cfg.controller.kind == "proposed":
-        reference = _MemoReference.from_features(scenario.s0, scenario.s_goal, cfg.controller.t_f)
+        reference = _memo_reference(scenario.s0, scenario.s_goal, cfg.controller.t_f)
         origin = (
             "the joint speed limits at robot.q0" if scenario.robot is not None else "robot.v_max, robot.w_max"
         )
@@ -291,7 +316,7 @@ def simulate_loop(
         controller.limits = VelocityLimits(lim.v_max, lim.w_max)
         if k == 0 and reference is not None:
             # the reference starts at the first measured features: s*(0) = s(0) (13)
-            reference = _MemoReference.from_features(s_meas, scenario.s_goal, cfg.controller.t_f)
+            reference = _memo_reference(s_meas, scenario.s_goal, cfg.controller.t_f)
             controller = ProposedController(
                 reference, T, controller.limits, params, use_ekf=cfg.controller.use_ekf
             )
@@ -317,11 +342,15 @@ def simulate_loop(
         elif t > reference.t_f:
             s_ref_sub = step.s_ref[None]
         else:
-            s_ref_sub = _reference_batch(reference, times)
+            s_ref_sub = reference.batch(times)
         e_sub = np.sqrt(np.sum((s_sub - s_ref_sub) ** 2, axis=(1, 2))) / sqrt_n
         rise = float(np.max(e_sub - np.minimum.accumulate(e_sub)))
 
-        vcam = _twist_between(world_from_camera, motion.poses[-1], T)
+        vcam = (
+            motion.twist
+            if motion.twist is not None
+            else _twist_between(world_from_camera, motion.poses[-1], T)
+        )
         rel_twist = _twist_between(_inverse(rel), _inverse(rels[-1]), T)
         gain = step.gain
         row = log[k]

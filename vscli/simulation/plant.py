@@ -27,7 +27,9 @@ class PeriodMotion:
     positions (rad) and velocities (rad/s) at the end (empty for a free camera);
     ``joint_contact``: a joint hit a position limit; ``speed_clipped``: joint speeds were scaled
     down to their limits during the period; ``damped``: the least squares were damped (near a
-    singularity: the camera twist is then only approximately realised)."""
+    singularity: the camera twist is then only approximately realised); ``twist`` (6,): the
+    constant camera twist that moved the camera over the period, when the carrier holds it
+    exactly (free camera; None for an arm: the loop then fits it to the poses)."""
 
     poses: FloatArray
     q: FloatArray
@@ -35,6 +37,7 @@ class PeriodMotion:
     joint_contact: bool = False
     speed_clipped: bool = False
     damped: bool = False
+    twist: FloatArray | None = None
 
 
 class Plant(Protocol):
@@ -97,11 +100,12 @@ class FreeCameraPlant:
 
     def apply(self, twist: ArrayLike, T: float, substeps: int) -> PeriodMotion:
         taus = np.linspace(0.0, T, substeps + 1)
-        poses = self._pose @ exp_twist_batch(twist, taus)
+        tw = np.array(twist, dtype=float).reshape(6)
+        poses = self._pose @ exp_twist_batch(tw, taus)
         poses[0] = self._pose
         self._pose = poses[-1].copy()
         empty = np.zeros(0)
-        return PeriodMotion(poses, empty, empty)
+        return PeriodMotion(poses, empty, empty, twist=tw)
 
 
 class ArmPlant:
