@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import itertools
 import json
@@ -17,7 +18,7 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from vscli.batch.config import SweepConfig
-from vscli.config.base import ConfigModel, load_config
+from vscli.config.base import ConfigModel, load_config, set_dotted
 from vscli.errors import BatchError, ConfigError
 
 __all__ = ["KINDS", "RunKind", "SweepRun", "plan_sweep", "register_kind", "run_kind"]
@@ -120,26 +121,6 @@ def check_key(model: type[BaseModel], dotted: str, origin: str) -> None:
         current = sub
 
 
-def _set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
-    node = data
-    keys = dotted.split(".")
-    for key in keys[:-1]:
-        child = node.get(key)
-        if not isinstance(child, dict):
-            child = {}
-            node[key] = child
-        node = child
-    node[keys[-1]] = value
-
-
-def _deep_copy(data: Any) -> Any:
-    if isinstance(data, Mapping):
-        return {k: _deep_copy(v) for k, v in data.items()}
-    if isinstance(data, list):
-        return [_deep_copy(v) for v in data]
-    return data
-
-
 _UNSAFE = re.compile(r"[^A-Za-z0-9._+=-]+")
 _MAX_ID = 120
 
@@ -169,7 +150,7 @@ def _base_data(sweep: SweepConfig, model: type[ConfigModel], origin: str) -> dic
             load_config(model, data=sweep.base)
         except ConfigError as err:
             raise BatchError(f"{origin}: base: {err}") from err
-        return _deep_copy(dict(sweep.base))
+        return copy.deepcopy(dict(sweep.base))
     path = Path(sweep.base)
     load_config(model, path)  # one-line ConfigError naming the base file when it is invalid
     loaded = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
@@ -227,9 +208,9 @@ def plan_sweep(sweep: SweepConfig, origin: str = "sweep") -> list[SweepRun]:
     width = max(3, len(str(len(combos) - 1)))
     runs: list[SweepRun] = []
     for index, overrides in enumerate(combos):
-        data = _deep_copy(base)
+        data = copy.deepcopy(base)
         for key, value in overrides.items():
-            _set_dotted(data, key, value)
+            set_dotted(data, key, value, origin)
         rid = run_id(index, width, overrides)
         try:
             config = model.model_validate(data)

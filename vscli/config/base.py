@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import types
 import typing
 from collections.abc import Iterable, Mapping
@@ -13,7 +14,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from vscli.errors import ConfigError
 
-__all__ = ["ConfigModel", "dump_defaults", "load_config", "parse_overrides", "to_yaml"]
+__all__ = ["ConfigModel", "dump_defaults", "load_config", "parse_overrides", "set_dotted", "to_yaml"]
 
 M = TypeVar("M", bound="ConfigModel")
 
@@ -27,7 +28,8 @@ class ConfigModel(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 
 
-def _set_dotted(data: dict[str, Any], dotted: str, value: Any, origin: str) -> None:
+def set_dotted(data: dict[str, Any], dotted: str, value: Any, origin: str = "--set") -> None:
+    """Set ``data[a][b][c] = value`` for ``dotted = "a.b.c"``, creating sections as needed."""
     keys = dotted.split(".")
     node = data
     for i, key in enumerate(keys[:-1]):
@@ -104,10 +106,10 @@ def load_config(
             raise ConfigError(f"{path}: (top level): expected a mapping of keys, got {type(loaded).__name__}")
         raw = loaded
     elif data is not None:
-        raw = _deep_copy(dict(data))
+        raw = copy.deepcopy(dict(data))
     overridden: list[str] = []
     for key, value in parse_overrides(overrides):
-        _set_dotted(raw, key, value, f"--set {key}")
+        set_dotted(raw, key, value, f"--set {key}")
         overridden.append(key)
     try:
         return model.model_validate(raw)
@@ -118,14 +120,6 @@ def load_config(
                 origin = f"--set {key}"
                 break
         raise ConfigError(_format_validation_error(origin, err)) from err
-
-
-def _deep_copy(data: Any) -> Any:
-    if isinstance(data, Mapping):
-        return {k: _deep_copy(v) for k, v in data.items()}
-    if isinstance(data, list):
-        return [_deep_copy(v) for v in data]
-    return data
 
 
 def to_yaml(config: BaseModel) -> str:
