@@ -142,6 +142,14 @@ class Renderer:
         self.K = intrinsics.K
         self._K_inv = np.linalg.inv(self.K)
         self._tex_levels = _pyramid(np.ascontiguousarray(target.image))
+        # the same levels with an opaque alpha channel: warped with a constant (zero) border they give
+        # the premultiplied colour and coverage that BORDER_TRANSPARENT blends, on OpenCV's fast path
+        self._tex_levels_rgba: list[NDArray[np.uint8] | None] = [
+            np.asarray(cv2.cvtColor(img, cv2.COLOR_RGB2RGBA), np.uint8)
+            if img.ndim == 3 and img.shape[2] == 3
+            else None
+            for img, _ in self._tex_levels
+        ]
         self._obj_from_px = object_from_target_px(target)
         th, tw = target.image.shape[:2]
         self._tex_corners = np.array([[0.0, 0.0], [tw - 1.0, 0.0], [tw - 1.0, th - 1.0], [0.0, th - 1.0]])
@@ -257,12 +265,13 @@ class Renderer:
                 # smooth noise magnified ~2x: warp at half resolution and upsample (same pixel-centre
                 # convention as cv2.resize: half-res pixel x sees full-res x/2 - 1/4)
                 half = np.array([[0.5, 0.0, -0.25], [0.0, 0.5, -0.25], [0.0, 0.0, 1.0]]) @ h_bg
+                half_size = ((w_px + 1) // 2, (h_px + 1) // 2)
                 small = cv2.warpPerspective(
                     self._background,
                     half,
-                    ((w_px + 1) // 2, (h_px + 1) // 2),
+                    half_size,
                     flags=cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_REFLECT,
+                    borderMode=_wall_border(half, half_size, self._background.shape),
                 )
                 rgb = np.asarray(cv2.resize(small, self.size, interpolation=cv2.INTER_LINEAR), np.uint8)
             else:
@@ -272,7 +281,7 @@ class Renderer:
                         h_bg,
                         self.size,
                         flags=cv2.INTER_LINEAR,
-                        borderMode=cv2.BORDER_REFLECT,
+                        borderMode=_wall_border(h_bg, self.size, self._background.shape),
                     ),
                     np.uint8,
                 )
@@ -288,16 +297,10 @@ class Renderer:
             win = self._window(corners)
             if win is not None:
                 x0, y0, x1, y1 = win
-                tex, to0 = self._tex_levels[self._level(homography)]
+                level = self._level(homography)
+                tex, to0 = self._tex_levels[level]
                 shift = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
-                cv2.warpPerspective(
-                    tex,
-                    shift @ h_raw @ to0,
-                    (x1 - x0, y1 - y0),
-                    dst=rgb[y0:y1, x0:x1],
-                    flags=cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_TRANSPARENT,
-                )
+                _draw_over(tex, self._tex_levels_rgba[level], shift @ h_raw @ to0, rgb[y0:y1, x0:x1])
                 mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
                 local = np.round((corners - [x0, y0]) * (1 << _SHIFT)).astype(np.int32)
                 cv2.fillConvexPoly(mask, local, 255, cv2.LINE_8, _SHIFT)
@@ -498,6 +501,54 @@ class Renderer:
         if occluder_px is not None:
             vis &= ~_inside_convex(occluder_px, px)
         return float(vis.mean())
+
+
+def _wall_border(src_to_dst: FloatArray, dst_size: tuple[int, int], src_shape: tuple[int, ...]) -> int:
+    """The border mode for warping the wall: BORDER_CONSTANT (OpenCV's fast path) when every output
+    pixel's bilinear support lies inside the texture, so the border is never read and the result is
+    that of BORDER_REFLECT (up to the kernels' fixed-point round-off); otherwise BORDER_REFLECT."""
+    w, h = dst_size
+    corners = np.array([[0.0, 0.0, 1.0], [w - 1.0, 0.0, 1.0], [w - 1.0, h - 1.0, 1.0], [0.0, h - 1.0, 1.0]])
+    src = corners @ np.linalg.inv(src_to_dst).T
+    z = src[:, 2]
+    # with z of one sign on the corners the rectangle maps to the convex quad of the mapped corners
+    if not (np.all(z > 0) or np.all(z < 0)):
+        return cv2.BORDER_REFLECT
+    x, y = src[:, 0] / z, src[:, 1] / z
+    sh, sw = src_shape[:2]
+    inside = x.min() >= 1.0 and y.min() >= 1.0 and x.max() <= sw - 2.0 and y.max() <= sh - 2.0
+    return cv2.BORDER_CONSTANT if inside else cv2.BORDER_REFLECT
+
+
+def _draw_over(
+    tex: NDArray[np.uint8], tex_rgba: NDArray[np.uint8] | None, src_to_dst: FloatArray, dst: NDArray[np.uint8]
+) -> None:
+    """Warp ``tex`` (bilinear) over ``dst`` (a view into the frame) in place, as BORDER_TRANSPARENT
+    does: pixels whose bilinear support misses the texture keep ``dst``; pixels whose support straddles
+    the texture's edge blend, the taps outside it taking ``dst``'s value (anti-aliased edges).
+
+    Done with one constant-border warp of the RGBA texture (OpenCV's fast path, ~2.5x faster than
+    BORDER_TRANSPARENT): its colour is the premultiplied texture and its alpha the coverage ``a``, so
+    ``dst = colour + (1 - a) dst``; the same up to the kernels' fixed-point round-off (±1 level)."""
+    h, w = dst.shape[:2]
+    if tex_rgba is None:
+        cv2.warpPerspective(
+            tex, src_to_dst, (w, h), dst=dst, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT
+        )
+        return
+    warped = cv2.warpPerspective(
+        tex_rgba, src_to_dst, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT
+    )
+    alpha = np.asarray(cv2.extractChannel(warped, 3), np.uint8)
+    colour = np.asarray(cv2.cvtColor(warped, cv2.COLOR_RGBA2RGB), np.uint8)
+    cv2.copyTo(colour, cv2.compare(alpha, np.full(1, 255.0), cv2.CMP_EQ), dst)
+    edge = cv2.findNonZero(cv2.inRange(alpha, 1, 254))
+    if edge is not None:
+        edge = edge.reshape(-1, 2)
+        xs, ys = edge[:, 0], edge[:, 1]
+        keep = (255.0 - alpha[ys, xs].astype(np.float32))[:, None] * np.float32(1.0 / 255.0)
+        blend = colour[ys, xs] + keep * dst[ys, xs]
+        dst[ys, xs] = np.minimum(np.round(blend), 255.0).astype(np.uint8)
 
 
 def _inside_convex(poly: FloatArray, pts: FloatArray) -> NDArray[np.bool_]:
