@@ -472,15 +472,31 @@ def decode_rgb(msg: Any, msgtype: str, topic: str) -> NDArray[np.uint8]:
 
 
 def decode_depth(msg: Any, msgtype: str, topic: str) -> NDArray[np.float32]:
-    """A depth Image (16UC1/mono16 in mm, 32FC1 in m) or compressed depth as (H, W) float32 m, NaN = none."""
+    """A depth Image (16UC1/mono16 in mm, 32FC1 in m) or compressed depth (16UC1 PNG in mm, 32FC1
+    compressedDepth as quantised inverse depth) as (H, W) float32 m, NaN = none."""
     if msgtype == COMPRESSED:
         data = _bytes(msg.data)
-        if "compresseddepth" in str(msg.format).lower():
-            data = data[12:]  # compressed_depth_image_transport's config header
+        fmt = str(msg.format)
+        quant: tuple[float, float] | None = None
+        if "compresseddepth" in fmt.lower():
+            # compressed_depth_image_transport's 12-byte config header: int32 format, float32
+            # depthParam[2]; a 32FC1 image is stored as the inverse depth q = A / z + B in uint16
+            if len(data) < 12:
+                raise RecordingError(f"{topic}: compressedDepth message shorter than its 12-byte header")
+            if fmt.split(";")[0].strip().upper() == "32FC1":
+                quant_a, quant_b = struct.unpack("<ff", bytes(data[4:12]))
+                quant = (float(quant_a), float(quant_b))
+            data = data[12:]
         img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
         if img is None or img.ndim != 2:
             raise RecordingError(f"{topic}: cannot decode the compressed depth image (format {msg.format!r})")
         raw = img
+        if quant is not None:
+            inv = raw.astype(np.float32)
+            out = np.full(raw.shape, np.nan, dtype=np.float32)
+            good = (raw > 0) & (inv > np.float32(quant[1]))
+            out[good] = np.float32(quant[0]) / (inv[good] - np.float32(quant[1]))
+            return out
     else:
         enc = str(msg.encoding)
         if enc in ("16UC1", "mono16"):
