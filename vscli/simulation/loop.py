@@ -351,7 +351,8 @@ def simulate_loop(
             if motion.twist is not None
             else _twist_between(world_from_camera, motion.poses[-1], T)
         )
-        rel_twist = _twist_between(_inverse(rel), _inverse(rels[-1]), T)
+        # the camera's twist relative to the object; a static object leaves the body twist unchanged
+        rel_twist = vcam if static_object else _twist_between(_inverse(rel), _inverse(rels[-1]), T)
         gain = step.gain
         row = log[k]
         row[:24] = (
