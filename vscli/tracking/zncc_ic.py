@@ -28,7 +28,7 @@ The SSD variant (``residual="ssd"``) uses the raw intensities and ``J = G``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import cv2
@@ -61,17 +61,43 @@ _MIN_RHO = 0.1
 # from a fair start they would only slow convergence
 _COARSE_ROBUST_BELOW = 0.7  # caps the ZNCC step enlargement 1/ρ at 10
 _BLAS: Any = None
+_ALL_VALID = np.ones(1, bool)  # stands for 'every pixel in view' (only read when nv == n)
+_BLAS_DEPTH = 0
+
+
+class _SingleThreadBlas:
+    """Holds BLAS to one thread while entered; re-entrant (only the outermost entry touches the
+    libraries) and cheap: one ctypes call per BLAS library instead of threadpoolctl's full
+    library scan per ``limit``."""
+
+    def __enter__(self) -> _SingleThreadBlas:
+        global _BLAS, _BLAS_DEPTH
+        _BLAS_DEPTH += 1
+        self._restore: list[tuple[Any, int]] = []
+        if _BLAS_DEPTH > 1:
+            return self
+        if _BLAS is None:
+            from threadpoolctl import ThreadpoolController
+
+            _BLAS = ThreadpoolController().select(user_api="blas").lib_controllers
+        for lib in _BLAS:
+            threads = int(lib.get_num_threads())
+            if threads != 1:
+                lib.set_num_threads(1)
+                self._restore.append((lib, threads))
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        global _BLAS_DEPTH
+        _BLAS_DEPTH -= 1
+        for lib, threads in self._restore:
+            lib.set_num_threads(threads)
 
 
 def single_thread_blas() -> Any:
     """A context limiting BLAS to one thread: the products here are tall and thin (n x 8), and
     OpenBLAS threads on a shared machine make them 10-30x slower."""
-    global _BLAS
-    if _BLAS is None:
-        from threadpoolctl import ThreadpoolController
-
-        _BLAS = ThreadpoolController()
-    return _BLAS.limit(limits=1, user_api="blas")
+    return _SingleThreadBlas()
 
 
 def _sym(upper: NDArray[np.floating]) -> FloatArray:
@@ -138,6 +164,13 @@ def polygon_mask(
     return mask.astype(bool)
 
 
+def _gray_u8(image: NDArray[Any]) -> NDArray[Any]:
+    """Grey levels of an RGB (H, W, 3) or grey (H, W) region (uint8 stays uint8, for pyrDown)."""
+    if image.ndim == 3:
+        return cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)
+    return image if image.dtype == np.uint8 else image.astype(np.float32)
+
+
 def _blur(image: NDArray[np.float32], sigma: float) -> NDArray[np.float32]:
     if sigma <= 0:
         return image
@@ -195,6 +228,11 @@ class _Level:
     b_t: FloatArray  # (8,) Gᵀ T̃
     sd_t: float  # σ_T over all pixels
     H_zncc: FloatArray  # (8, 8) J̃ᵀ J̃ over all pixels
+    # per-call constants: normalised template coordinates <-> full-resolution target px
+    from_target: FloatArray = field(default_factory=lambda: np.eye(3))  # (3, 3) diag(s, s, 1) norm⁻¹
+    to_target: FloatArray = field(default_factory=lambda: np.eye(3))  # (3, 3) norm diag(1/s, 1/s, 1)
+    # inverses of the damped fixed Hessian H_zncc, by damping (fast path: no 8x8 solve per step)
+    damped_inv: dict[float, FloatArray] = field(default_factory=dict)
 
     @property
     def n(self) -> int:
@@ -235,6 +273,7 @@ class TemplateAligner:
         self._robust_kind: Robust = robust
         poly = np.asarray(polygon_px, dtype=np.float64).reshape(-1, 2)
         self.polygon_px = poly
+        self._poly_h = np.c_[poly, np.ones(len(poly))]
         gray = np.asarray(target_gray)
         lo, hi = poly.min(axis=0), poly.max(axis=0)
         side = float(min(hi - lo))
@@ -327,6 +366,8 @@ class TemplateAligner:
             G.T @ tn,
             sd_t,
             H_zncc,
+            np.diag([scale, scale, 1.0]) @ np.linalg.inv(norm),
+            norm @ np.diag([1 / scale, 1 / scale, 1.0]),
         )
 
     # ------------------------------------------------------------------------------------------
@@ -352,37 +393,54 @@ class TemplateAligner:
         if not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12:
             return AlignResult(np.full((3, 3), np.nan), -1.0, 0, 0.0, False)
         H = H / H[2, 2]
-        # Work on the frame region around the predicted template only.
+        # Work on the frame region around the predicted template only: the coarse levels from a
+        # crop with the margin the coarsest level can recover, the (blurred) full-resolution
+        # level from a tighter crop around the estimate the coarse levels leave.
         top = (
             len(self.levels) - 1
             if start_level is None
             else int(np.clip(start_level, 0, len(self.levels) - 1))
         )
-        crop, offset = self._crop(frame, H, top)
-        if crop is None:
+        window = self._window(frame.shape, H, top)
+        if window is None:
             return AlignResult(H, -1.0, 0, 0.0, False)
-        pyr = _pyramid(crop, top + 1, self.blur_sigma_px)
+        x0, y0, x1, y1 = window
+        gray = _gray_u8(frame[y0:y1, x0:x1])
+        coarse = [gray]
+        for _ in range(top):
+            coarse.append(cv2.pyrDown(coarse[-1]))
         iterations = 0
         converged = False
-        self._robust_now = None
         zncc = -1.0
         visible = 0.0
         for lvl in range(top, -1, -1):
             level = self.levels[lvl]
-            img = pyr[lvl]
+            if lvl:
+                img = np.asarray(coarse[lvl], np.float32)
+                offset = (x0, y0)
+            else:
+                fine = self._window(frame.shape, H, 0) if top else window
+                if fine is None:
+                    break
+                fx0, fy0, fx1, fy1 = fine
+                if fx0 >= x0 and fy0 >= y0 and fx1 <= x1 and fy1 <= y1:
+                    region = gray[fy0 - y0 : fy1 - y0, fx0 - x0 : fx1 - x0]
+                else:
+                    region = _gray_u8(frame[fy0:fy1, fx0:fx1])
+                img = _blur(region.astype(np.float32), self.blur_sigma_px)
+                offset = (fx0, fy0)
             s = level.scale
             to_level = np.array([[1 / s, 0, -offset[0] / s], [0, 1 / s, -offset[1] / s], [0, 0, 1.0]])
             from_level = np.array([[s, 0, offset[0]], [0, s, offset[1]], [0, 0, 1.0]])
             # normalised template coordinates -> level-l target px -> full-resolution target px
-            from_target = np.diag([s, s, 1.0]) @ level.norm_inv
-            A = to_level @ H @ from_target
+            A = to_level @ H @ level.from_target
             # robust weights are decided at the full-resolution level only: on coarse levels a low
             # ZNCC mostly means misalignment, and IRLS weights would slow convergence there
             self._robust_now = None
             self._robust_kind = self.robust if lvl == 0 else "huber"
             A, its, converged, zncc, visible = self._align_level(level, img, A)
             iterations += its
-            H = from_level @ A @ level.norm @ np.diag([1 / s, 1 / s, 1.0])
+            H = from_level @ A @ level.to_target
             if not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12:
                 return AlignResult(np.full((3, 3), np.nan), -1.0, iterations, 0.0, False)
             H = H / H[2, 2]
@@ -390,26 +448,24 @@ class TemplateAligner:
                 break
         return AlignResult(H, float(zncc), iterations, float(visible), converged)
 
-    def _crop(
-        self, frame: NDArray[Any], H: FloatArray, top: int
-    ) -> tuple[NDArray[Any] | None, tuple[int, int]]:
-        """The frame (grey or RGB) around the predicted template, with a margin for the motion the
-        coarsest level ``top`` can recover, and its offset (u, v) in the frame."""
-        h, w = frame.shape[:2]
-        pts = np.c_[self.polygon_px, np.ones(len(self.polygon_px))] @ H.T
+    def _window(self, shape: tuple[int, ...], H: FloatArray, top: int) -> tuple[int, int, int, int] | None:
+        """The frame region (x0, y0, x1, y1) around the template mapped by ``H``, with a margin for
+        the motion the coarsest level ``top`` can recover (x0, y0 multiples of 2^top), or None."""
+        h, w = shape[:2]
+        pts = self._poly_h @ H.T
         if np.any(pts[:, 2] <= 1e-9):
-            return None, (0, 0)
+            return None
         uv = pts[:, :2] / pts[:, 2:]
         lo, hi = uv.min(axis=0), uv.max(axis=0)
         margin = (0.05 + 0.1 * top) * float(max(hi - lo)) + 8.0 * 2**top
         align = 2**top
-        x0 = int(np.clip(np.floor((lo[0] - margin) / align) * align, 0, w))
-        y0 = int(np.clip(np.floor((lo[1] - margin) / align) * align, 0, h))
-        x1 = int(np.clip(np.ceil(hi[0] + margin), 0, w))
-        y1 = int(np.clip(np.ceil(hi[1] + margin), 0, h))
+        x0 = int(min(max(np.floor((lo[0] - margin) / align) * align, 0), w))
+        y0 = int(min(max(np.floor((lo[1] - margin) / align) * align, 0), h))
+        x1 = int(min(max(np.ceil(hi[0] + margin), 0), w))
+        y1 = int(min(max(np.ceil(hi[1] + margin), 0), h))
         if x1 - x0 < 4 or y1 - y0 < 4:
-            return None, (0, 0)
-        return frame[y0:y1, x0:x1], (x0, y0)
+            return None
+        return x0, y0, x1, y1
 
     def _warp(self, level: _Level, img: NDArray[np.float32], A: FloatArray) -> NDArray[np.float32]:
         M = A @ level.norm @ level.grid
@@ -537,8 +593,11 @@ class TemplateAligner:
         while its < self.max_iterations:
             its += 1
             Iw = self._warp(level, img, A)
-            valid = np.isfinite(Iw)
-            nv = int(valid.sum())
+            if np.isfinite(Iw.sum()):
+                valid, nv = _ALL_VALID, n
+            else:
+                valid = np.isfinite(Iw)
+                nv = int(valid.sum())
             visible = nv / n
             if nv < max(_MIN_PIXELS, 8):
                 return (best_A if best_A is not None else A), its, False, -1.0, visible
@@ -573,20 +632,35 @@ class TemplateAligner:
                     self._zncc(level, Iw, valid) if self.residual == "ssd" and level.scale == 1.0 else plain
                 )
                 lam = max(lam * 0.3, self.damping)
-            damped = Hh.copy()
-            damped[_DIAG] *= 1.0 + lam
-            try:
-                dp = np.asarray(np.linalg.solve(damped, b), np.float64)
-            except np.linalg.LinAlgError:
-                break
-            if not np.all(np.isfinite(dp)):
+            if Hh is level.H_zncc:
+                # fast path: the Hessian is fixed, so are its damped inverses
+                cached = level.damped_inv.get(lam)
+                if cached is None:
+                    damped = Hh.copy()
+                    damped[_DIAG] *= 1.0 + lam
+                    try:
+                        cached = np.asarray(np.linalg.inv(damped), np.float64)
+                    except np.linalg.LinAlgError:
+                        break
+                    if len(level.damped_inv) < 32:
+                        level.damped_inv[lam] = cached
+                dp = cached @ b
+            else:
+                damped = Hh.copy()
+                damped[_DIAG] *= 1.0 + lam
+                try:
+                    dp = np.asarray(np.linalg.solve(damped, b), np.float64)
+                except np.linalg.LinAlgError:
+                    break
+            if not np.isfinite(dp.sum()):
                 break
             A_new = A @ _inv3(homography_from_params(dp))
             before = level.corners_n @ A.T
             after = level.corners_n @ A_new.T
-            if np.any(after[:, 2] <= 1e-12) or np.any(before[:, 2] <= 1e-12):
+            if after[:, 2].min() <= 1e-12 or before[:, 2].min() <= 1e-12:
                 break
-            move = np.max(np.linalg.norm(after[:, :2] / after[:, 2:] - before[:, :2] / before[:, 2:], axis=1))
+            d = after[:, :2] / after[:, 2:] - before[:, :2] / before[:, 2:]
+            move = float(np.sqrt((d * d).sum(axis=1).max()))
             A = A_new
             # coarse levels only need to bring the finer one into its basin
             if move * level.scale < (
@@ -600,8 +674,10 @@ class TemplateAligner:
 
     @staticmethod
     def _zncc(level: _Level, Iw: NDArray[np.float32], valid: NDArray[np.bool_]) -> float:
-        t = level.T[valid].astype(np.float64)
-        i = Iw[valid].astype(np.float64)
+        if valid is _ALL_VALID:
+            t, i = level.T.astype(np.float64), Iw.astype(np.float64)
+        else:
+            t, i = level.T[valid].astype(np.float64), Iw[valid].astype(np.float64)
         t = t - t.mean()
         i = i - i.mean()
         den = float(np.sqrt((t @ t) * (i @ i)))
