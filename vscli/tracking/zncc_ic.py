@@ -28,6 +28,7 @@ The SSD variant (``residual="ssd"``) uses the raw intensities and ``J = G``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -223,7 +224,7 @@ class _Level:
     sum_g: FloatArray  # (8,) column sums of G
     ones: NDArray[np.float32]  # (n,) unit weights
     # fast path (every pixel in view, plain weights): the normalised template is fixed
-    GT64: FloatArray  # (8, n) G transposed, float64
+    GT64: FloatArray  # (10, n) G transposed, then T̃ and ones, float64 (one product per step)
     tn: FloatArray  # (n,) normalised template T̃ over all pixels
     b_t: FloatArray  # (8,) Gᵀ T̃
     sd_t: float  # σ_T over all pixels
@@ -361,7 +362,7 @@ class TemplateAligner:
             G.T @ G,
             G.sum(axis=0),
             np.ones(len(T), np.float32),
-            np.ascontiguousarray(G.T),
+            np.ascontiguousarray(np.vstack([G.T, tn, np.ones(n)])),
             tn,
             G.T @ tn,
             sd_t,
@@ -453,16 +454,16 @@ class TemplateAligner:
         the motion the coarsest level ``top`` can recover (x0, y0 multiples of 2^top), or None."""
         h, w = shape[:2]
         pts = self._poly_h @ H.T
-        if np.any(pts[:, 2] <= 1e-9):
+        if float(pts[:, 2].min()) <= 1e-9:
             return None
         uv = pts[:, :2] / pts[:, 2:]
-        lo, hi = uv.min(axis=0), uv.max(axis=0)
-        margin = (0.05 + 0.1 * top) * float(max(hi - lo)) + 8.0 * 2**top
+        (lo_u, lo_v), (hi_u, hi_v) = uv.min(axis=0).tolist(), uv.max(axis=0).tolist()
+        margin = (0.05 + 0.1 * top) * max(hi_u - lo_u, hi_v - lo_v) + 8.0 * 2**top
         align = 2**top
-        x0 = int(min(max(np.floor((lo[0] - margin) / align) * align, 0), w))
-        y0 = int(min(max(np.floor((lo[1] - margin) / align) * align, 0), h))
-        x1 = int(min(max(np.ceil(hi[0] + margin), 0), w))
-        y1 = int(min(max(np.ceil(hi[1] + margin), 0), h))
+        x0 = int(min(max(math.floor((lo_u - margin) / align) * align, 0), w))
+        y0 = int(min(max(math.floor((lo_v - margin) / align) * align, 0), h))
+        x1 = int(min(max(math.ceil(hi_u + margin), 0), w))
+        y1 = int(min(max(math.ceil(hi_v + margin), 0), h))
         if x1 - x0 < 4 or y1 - y0 < 4:
             return None
         return x0, y0, x1, y1
@@ -567,12 +568,13 @@ class TemplateAligner:
         and the image enters only through Σ I, I·I, I·T̃ and Gᵀ I (no per-pixel temporaries)."""
         img = Iw.astype(np.float64)
         n = float(len(img))
-        mu = float(img.sum()) / n
+        proj = level.GT64 @ img  # (10,): Gᵀ I, T̃·I, Σ I in one pass
+        mu = float(proj[9]) / n
         sd_i = float(np.sqrt(max(float(img @ img) / n - mu * mu, 0.0))) + 1e-9
-        i_t = float(img @ level.tn)  # = Σ (I - μ) T̃ since Σ T̃ = 0
+        i_t = float(proj[8])  # = Σ (I - μ) T̃ since Σ T̃ = 0
         rho = i_t / (n * sd_i)
         # J̃ᵀ r with r = (I - μ)/σ_I - T̃, J̃ = (G - 1μ_Gᵀ - T̃cᵀ)/σ_T (J̃ ⊥ 1, J̃ ⊥ T̃)
-        g = (level.GT64 @ img - mu * level.sum_g) / sd_i - level.b_t
+        g = (proj[:8] - mu * level.sum_g) / sd_i - level.b_t
         c = level.b_t / n
         b = (g - c * (i_t / sd_i - n)) / level.sd_t
         b *= 1.0 / max(rho, _MIN_RHO)
