@@ -11,7 +11,7 @@ from vscli.recordings.sequence import Frame
 from vscli.scene.config import DefectsConfig, IlluminationConfig, OccluderConfig, SceneConfig
 from vscli.scene.synth import synthesise
 from vscli.tracking.config import TrackConfig
-from vscli.tracking.metrics import tracking_metrics
+from vscli.tracking.metrics import alignment_errors, tracking_metrics
 from vscli.tracking.run import track_sequence
 from vscli.tracking.tracker import Tracker
 
@@ -118,6 +118,9 @@ def test_sequence_without_depth_tracks_in_2d_and_flags_3d_invalid() -> None:
         truth = sequence.homographies[k] if sequence.homographies is not None else None
         assert truth is not None
         assert np.allclose(tr.H, truth, atol=1e-2 * np.abs(truth).max())
+        # that tolerance (~2 on every entry) cannot catch a wrong h00..h21; the template corners can
+        corners = np.asarray(sequence.target.template_px, float)
+        assert alignment_errors(tr.H[None], truth[None], corners)[0] < 0.3  # measured <= 0.1 px
 
 
 def test_frame_by_frame_api_matches_exact_rigid_motion() -> None:
