@@ -1,11 +1,12 @@
 """Speed of the closed loop: real-time factor of 30 s runs, on one core.
 
-Run: ``python benchmarks/bench_simulation.py [--duration 30] [--repeat 3] [--only ideal]``. Cases: ideal features on the free
-camera and on the iiwa 7 (1 kHz joint loop), and the tracker in the loop (rendered RGB-D frames,
-ZNCC tracker) on both. The peer, measured in the same run, is the floor: a bare loop of the same
-length that only moves the camera (the free camera's exp(v T) or the iiwa's 1 kHz joint loop with
-the same twist), so ``ratio = run wall time / floor wall time`` says how much the vision,
-estimation and control stages cost on top of moving the robot. Targets: >= 10x real time with the
+Run: ``python benchmarks/bench_simulation.py [--duration 30] [--repeat 3] [--only ideal]``.
+Cases: ideal features on the free camera and on the iiwa 7 (1 kHz joint loop), and the tracker
+in the loop (rendered RGB-D frames, ZNCC tracker) on both. The peer, measured in the same run, is
+the floor: a bare loop of the same length that only moves the camera (the free camera's exp(v T)
+or the iiwa's 1 kHz joint loop with the same twist), so ``ratio = run wall time / floor wall
+time`` says how much the vision, estimation and control stages cost on top of moving the robot.
+``--repeat N`` keeps the best of N runs (shared machines). Targets: >= 10x real time with the
 tracker, >= 100x with ideal features.
 """
 
