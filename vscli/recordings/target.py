@@ -8,6 +8,7 @@ template: a 41x41 lattice over the template's bounding box, kept where the point
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -122,8 +123,10 @@ def load_target(path: Path) -> Target:
     size_m = data.get("size_m")
     size: tuple[float, float] | None = None
     if size_m is not None:
-        if not (isinstance(size_m, list) and len(size_m) == 2):
-            raise TargetError(f"{path}: size_m: expected [width, height] in metres")
+        numbers = isinstance(size_m, list) and len(size_m) == 2
+        numbers = numbers and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in size_m)
+        if not numbers or not all(math.isfinite(v) and v > 0 for v in size_m):
+            raise TargetError(f"{path}: size_m: expected [width, height] in metres (> 0), got {size_m!r}")
         size = (float(size_m[0]), float(size_m[1]))
     return Target(image=rgb, template_px=template, features_px=features, source=path, size_m=size)
 
