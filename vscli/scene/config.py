@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, PositiveFloat, model_validator
 
 from vscli.config.base import ConfigModel
 from vscli.recordings.sequence import CameraIntrinsics
@@ -247,7 +247,9 @@ class BackgroundConfig(ConfigModel):
     distance_m: float = Field(
         default=1.0, gt=0, description="distance of the wall behind the target plane (m)"
     )
-    size_m: tuple[float, float] = Field(default=(4.0, 3.0), description="wall width and height (m)")
+    size_m: tuple[PositiveFloat, PositiveFloat] = Field(
+        default=(4.0, 3.0), description="wall width and height (m)"
+    )
 
 
 class SceneConfig(ConfigModel):
