@@ -6,7 +6,12 @@ import cv2
 import numpy as np
 import pytest
 
-from vscli.scene.render import _draw_over, _wall_border, noise_texture
+from vscli.recordings.sequence import CameraIntrinsics
+from vscli.scene.config import DefectsConfig, IlluminationConfig, TargetConfig
+from vscli.scene.render import Renderer, _apply, _draw_over, _wall_border, noise_texture
+from vscli.scene.target import build_target
+
+from .conftest import camera_looking_at_target
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -66,3 +71,63 @@ def test_the_wall_border_is_constant_only_when_it_is_never_read() -> None:
     assert _wall_border(np.linalg.inv(beyond), (160, 120), wall.shape) == cv2.BORDER_REFLECT
     behind = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-0.01, 0.0, 1.0]])  # horizon inside the frame
     assert _wall_border(behind, (160, 120), wall.shape) == cv2.BORDER_REFLECT
+
+
+def _scene_renderer(defects: DefectsConfig) -> Renderer:
+    return Renderer(CameraIntrinsics.d435i(), build_target(TargetConfig()), defects, "noise", seed=4)
+
+
+def test_a_static_camera_reuses_the_wall_and_renders_the_same_frames() -> None:
+    cam = camera_looking_at_target(0.5, (4.0, -6.0, 3.0))
+    objects = [np.eye(4) for _ in range(4)]
+    for k, obj in enumerate(objects):  # the object slides (a conveyor) in front of the static camera
+        obj[0, 3] = 0.01 * k
+    kept = _scene_renderer(DefectsConfig())
+    for k, obj in enumerate(objects):
+        got = kept.render(cam, obj, k / 30.0)
+        fresh = _scene_renderer(DefectsConfig()).render(cam, obj, k / 30.0)
+        np.testing.assert_array_equal(got.rgb, fresh.rgb)
+        np.testing.assert_array_equal(got.depth_m, fresh.depth_m)
+    assert kept._wall_kept is not None  # the camera stayed put: the wall was kept
+    moved = camera_looking_at_target(0.52, (4.0, -6.0, 3.0))
+    got = kept.render(moved, objects[0], 0.0)
+    fresh = _scene_renderer(DefectsConfig()).render(moved, objects[0], 0.0)
+    np.testing.assert_array_equal(got.rgb, fresh.rgb)
+    np.testing.assert_array_equal(got.depth_m, fresh.depth_m)
+
+
+@pytest.mark.parametrize(
+    "distance_m, euler_deg, visible",
+    [
+        (0.5, (0.0, 0.0, 0.0), 1.0),
+        (0.25, (20.0, 30.0, 10.0), 1.0),
+        (0.15, (0.0, 25.0, 0.0), None),
+        (0.12, (0.0, 0.0, 0.0), None),
+    ],
+)
+def test_the_visible_fraction_shortcut_agrees_with_counting_samples(
+    distance_m: float, euler_deg: tuple[float, float, float], visible: float | None
+) -> None:
+    renderer = _scene_renderer(DefectsConfig.off())
+    cam = camera_looking_at_target(distance_m, euler_deg)
+    frame = renderer.render(cam, np.eye(4))
+    # count the samples directly (the general path)
+    px, w = _apply(frame.homography, renderer._template_samples)
+    inside = (w > 0) & (px[:, 0] >= -0.5) & (px[:, 0] <= 639.5) & (px[:, 1] >= -0.5) & (px[:, 1] <= 479.5)
+    assert frame.template_visible_fraction == pytest.approx(float(inside.mean()), abs=0.0)
+    if visible is not None:
+        assert frame.template_visible_fraction == visible
+    else:
+        assert frame.template_visible_fraction < 1.0
+
+
+@pytest.mark.parametrize("gain, offset", [(1.08, 4.0), (0.92, -4.0), (1.0, -0.4), (0.7, 12.0), (1.3, 0.0)])
+def test_illumination_maps_every_level_as_the_rounded_affine_law(gain: float, offset: float) -> None:
+    defects = DefectsConfig.off().model_copy(
+        update={"illumination": IlluminationConfig(gain=gain, offset=offset)}
+    )
+    renderer = _scene_renderer(defects)
+    clean = _scene_renderer(DefectsConfig.off()).render(camera_looking_at_target(0.5), np.eye(4))
+    lit = renderer.render(camera_looking_at_target(0.5), np.eye(4))
+    expected = np.clip(np.round(clean.rgb.astype(float) * gain + offset), 0, 255)
+    np.testing.assert_array_equal(lit.rgb, expected.astype(np.uint8))

@@ -33,6 +33,7 @@ _PAD = 64  # margin of the pre-drawn noise fields, so each frame reads them at a
 _LEVELS_PER_OCTAVE = 2
 _SHIFT = 4  # fixed-point bits for sub-pixel polygon filling
 _Window = tuple[int, int, int, int]
+_LEVELS = np.arange(256, dtype=np.uint8).reshape(16, 16)  # every 8-bit level, to probe a pixel map
 
 
 @dataclass(frozen=True)
@@ -190,7 +191,14 @@ class Renderer:
             self._noise_up = np.maximum(bank, 0).astype(np.uint8)
             self._noise_down = np.maximum(-bank, 0).astype(np.uint8)
         if d.depth_noise_k > 0:
+            # pre-scaled by k / depth_scale: σ(z) = k z² in metres is (k / scale) units² in units
             self._depth_noise = rng.standard_normal((h + 2 * _PAD, w + 2 * _PAD)).astype(np.float32)
+            self._depth_noise *= np.float32(d.depth_noise_k / float(intrinsics.depth_scale))
+        self._nan_frame = np.full((h, w), np.nan, np.float32)
+        # the wall is static in the world: once the camera has stayed put for two frames its colour
+        # and inverse depth are kept and reused until it moves
+        self._wall_key: bytes | None = None
+        self._wall_kept: tuple[NDArray[np.uint8], NDArray[np.float32]] | None = None
 
     # -- geometry ------------------------------------------------------------------------------
 
@@ -248,9 +256,10 @@ class Renderer:
         ``camera_twist`` (6,) ``[v; ω]`` (m/s, rad/s, camera frame): the camera's body twist relative
         to the object during the exposure, used for motion blur (None = no blur).
         """
-        if rng is None:
-            rng = np.random.default_rng([self.seed, round(t * 1e9) & ((1 << 63) - 1)])
         d = self.defects
+        if rng is None and (d.noise_sigma > 0 or d.depth_noise_k > 0 or d.depth_holes_fraction > 0):
+            # (a frame without random defects draws nothing: no generator needed)
+            rng = np.random.default_rng([self.seed, round(t * 1e9) & ((1 << 63) - 1)])
         w_px, h_px = self.size
         w_c = np.asarray(world_from_camera, float)
         cam_from_obj = invert_pose(w_c) @ np.asarray(world_from_object, float)
@@ -260,32 +269,13 @@ class Renderer:
         # background wall
         if self._background is not None:
             cam_from_bg = invert_pose(w_c) @ self.world_from_background
-            h_bg = plane_homography(self.K, cam_from_bg, self._bg_from_px)
-            if self._background_smooth:
-                # smooth noise magnified ~2x: warp at half resolution and upsample (same pixel-centre
-                # convention as cv2.resize: half-res pixel x sees full-res x/2 - 1/4)
-                half = np.array([[0.5, 0.0, -0.25], [0.0, 0.5, -0.25], [0.0, 0.0, 1.0]]) @ h_bg
-                half_size = ((w_px + 1) // 2, (h_px + 1) // 2)
-                small = cv2.warpPerspective(
-                    self._background,
-                    half,
-                    half_size,
-                    flags=cv2.INTER_LINEAR,
-                    borderMode=_wall_border(half, half_size, self._background.shape),
-                )
-                rgb = np.asarray(cv2.resize(small, self.size, interpolation=cv2.INTER_LINEAR), np.uint8)
+            key = cam_from_bg.tobytes()
+            if key == self._wall_key and self._wall_kept is not None:
+                rgb, inv_depth = self._wall_kept[0].copy(), self._wall_kept[1].copy()
             else:
-                rgb = np.asarray(
-                    cv2.warpPerspective(
-                        self._background,
-                        h_bg,
-                        self.size,
-                        flags=cv2.INTER_LINEAR,
-                        borderMode=_wall_border(h_bg, self.size, self._background.shape),
-                    ),
-                    np.uint8,
-                )
-            inv_depth = self._inverse_depth(cam_from_bg)
+                rgb, inv_depth = self._wall(cam_from_bg)
+                self._wall_kept = (rgb.copy(), inv_depth.copy()) if key == self._wall_key else None
+                self._wall_key = key
         else:
             rgb = np.zeros((h_px, w_px, 3), np.uint8)
             inv_depth = np.zeros((h_px, w_px), np.float32)
@@ -342,8 +332,14 @@ class Renderer:
         gain, offset = self._illumination(t)
         if gain != 1.0 or offset != 0.0:
             lut = np.clip(np.round(np.arange(256) * gain + offset), 0, 255).astype(np.uint8)
-            cv2.LUT(rgb, lut, dst=rgb)
+            # the same map by convertScaleAbs (~1.7x faster than LUT) when it is the same on all 256
+            # levels (it is not where the offset is negative: it takes |value|)
+            if np.array_equal(cv2.convertScaleAbs(_LEVELS, alpha=gain, beta=offset).ravel(), lut):
+                cv2.convertScaleAbs(rgb, dst=rgb, alpha=gain, beta=offset)
+            else:
+                cv2.LUT(rgb, lut, dst=rgb)
         if d.noise_sigma > 0:
+            assert rng is not None
             oy, ox = rng.integers(0, 2 * _PAD + 1, size=2)
             cut = (slice(oy, oy + h_px), slice(ox, ox + w_px))
             cv2.add(rgb, self._noise_up[cut], dst=rgb)
@@ -352,6 +348,37 @@ class Renderer:
         depth = self._depth(inv_depth, rng)
         visible = self._visible_fraction(homography, occluder_px)
         return RenderedFrame(rgb=rgb, depth_m=depth, homography=homography, template_visible_fraction=visible)
+
+    def _wall(self, cam_from_bg: FloatArray) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
+        """The wall's colour (H, W, 3) uint8 and inverse depth (H, W) float32 1/m."""
+        assert self._background is not None
+        w_px, h_px = self.size
+        h_bg = plane_homography(self.K, cam_from_bg, self._bg_from_px)
+        if self._background_smooth:
+            # smooth noise magnified ~2x: warp at half resolution and upsample (same pixel-centre
+            # convention as cv2.resize: half-res pixel x sees full-res x/2 - 1/4)
+            half = np.array([[0.5, 0.0, -0.25], [0.0, 0.5, -0.25], [0.0, 0.0, 1.0]]) @ h_bg
+            half_size = ((w_px + 1) // 2, (h_px + 1) // 2)
+            small = cv2.warpPerspective(
+                self._background,
+                half,
+                half_size,
+                flags=cv2.INTER_LINEAR,
+                borderMode=_wall_border(half, half_size, self._background.shape),
+            )
+            rgb = np.asarray(cv2.resize(small, self.size, interpolation=cv2.INTER_LINEAR), np.uint8)
+        else:
+            rgb = np.asarray(
+                cv2.warpPerspective(
+                    self._background,
+                    h_bg,
+                    self.size,
+                    flags=cv2.INTER_LINEAR,
+                    borderMode=_wall_border(h_bg, self.size, self._background.shape),
+                ),
+                np.uint8,
+            )
+        return rgb, self._inverse_depth(cam_from_bg)
 
     def _level(self, homography: FloatArray) -> int:
         """The finest pyramid level whose texels span at least 1/sqrt(2) frame pixel at the template
@@ -432,7 +459,7 @@ class Renderer:
             return
         rgb[y0:y1, x0:x1] = cv2.filter2D(rgb[y0:y1, x0:x1], -1, kernel, borderType=cv2.BORDER_REFLECT)
 
-    def _depth(self, inv_depth: NDArray[np.float32], rng: np.random.Generator) -> NDArray[np.float32]:
+    def _depth(self, inv_depth: NDArray[np.float32], rng: np.random.Generator | None) -> NDArray[np.float32]:
         """Depth (H, W) float32 m from the inverse depth, with noise, 16-bit quantisation and holes."""
         d = self.defects
         h_px, w_px = inv_depth.shape
@@ -440,11 +467,12 @@ class Renderer:
         # depth in 16-bit units, scale / (1/z); OpenCV gives 0 for 1/z = 0 (caught below)
         units = np.asarray(cv2.divide(scale, inv_depth), np.float32)
         if d.depth_noise_k > 0:
-            # σ(z) = k z² in metres is (k / scale) units² in units
+            # σ(z) = k z² in metres is (k / scale) units² in units (the field is pre-scaled by it)
+            assert rng is not None
             oy, ox = rng.integers(0, 2 * _PAD + 1, size=2)
-            noise = cv2.multiply(units, units, scale=d.depth_noise_k / scale)
-            noise = cv2.multiply(noise, self._depth_noise[oy : oy + h_px, ox : ox + w_px])
-            units = np.asarray(cv2.add(units, noise), np.float32)
+            noise = cv2.multiply(units, self._depth_noise[oy : oy + h_px, ox : ox + w_px])
+            cv2.multiply(noise, units, dst=noise)
+            cv2.add(units, noise, dst=units)
         # quantise as the 16-bit PNG stores it, then scale back in float32 exactly as the readers
         # do (units * float32(1 / depth_scale)), so a written and re-read frame is bit-identical
         np.round(units, out=units)
@@ -453,11 +481,12 @@ class Renderer:
         units *= np.float32(1.0 / scale)
         depth = units
         if d.depth_holes_fraction > 0:
-            np.copyto(depth, np.float32(np.nan), where=self._holes(rng))
+            assert rng is not None
+            cv2.copyTo(self._nan_frame, self._holes(rng), depth)
         return depth.astype(np.float32, copy=False)
 
-    def _holes(self, rng: np.random.Generator) -> NDArray[np.bool_]:
-        """Random blobs covering about ``depth_holes_fraction`` of the image."""
+    def _holes(self, rng: np.random.Generator) -> NDArray[np.uint8]:
+        """Random blobs covering about ``depth_holes_fraction`` of the image: mask (H, W), 1 = hole."""
         d = self.defects
         w_px, h_px = self.size
         cells = (max(2, round(w_px / d.depth_hole_size_px)), max(2, round(h_px / d.depth_hole_size_px)))
@@ -468,7 +497,7 @@ class Renderer:
         sample = field[::4, ::4].ravel()
         k = min(len(sample) - 1, int(d.depth_holes_fraction * len(sample)))
         threshold = np.partition(sample, k)[k]
-        return np.asarray(field < threshold)
+        return (field < threshold).view(np.uint8)
 
     @staticmethod
     def _sample_template(template: FloatArray) -> FloatArray:
@@ -489,8 +518,19 @@ class Renderer:
         pts = self._template_samples
         if len(pts) == 0:
             return 0.0
-        px, w = _apply(homography, pts)
         w_px, h_px = self.size
+        if occluder_px is None:
+            # the samples lie in the template's convex hull: when its vertices are all in front and
+            # in the image, so is every sample (the hull maps to the hull of the mapped vertices)
+            px, w = _apply(homography, self._template)
+            if (
+                np.all(w > 0)
+                and px.min() >= -0.5
+                and px[:, 0].max() <= w_px - 0.5
+                and px[:, 1].max() <= h_px - 0.5
+            ):
+                return 1.0
+        px, w = _apply(homography, pts)
         vis = (
             (w > 0)
             & (px[:, 0] >= -0.5)
@@ -541,7 +581,7 @@ def _draw_over(
     )
     alpha = np.asarray(cv2.extractChannel(warped, 3), np.uint8)
     colour = np.asarray(cv2.cvtColor(warped, cv2.COLOR_RGBA2RGB), np.uint8)
-    cv2.copyTo(colour, cv2.compare(alpha, np.full(1, 255.0), cv2.CMP_EQ), dst)
+    cv2.copyTo(colour, (alpha == 255).view(np.uint8), dst)
     edge = cv2.findNonZero(cv2.inRange(alpha, 1, 254))
     if edge is not None:
         edge = edge.reshape(-1, 2)
