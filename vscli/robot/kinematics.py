@@ -233,16 +233,23 @@ class RobotModel:
             mu2 = 0.0
         else:
             mu2 = (1.0 - (sigma_min / self.damping_threshold) ** 2) * self.damping**2
-        with np.errstate(divide="ignore", invalid="ignore"):
-            gain = np.where(sig > 0.0, sig / (sig * sig + mu2), 0.0)
+        if sigma_min > 0.0:  # the usual case: no zero singular value, nothing to guard
+            gain = sig / (sig * sig + mu2)
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                gain = np.where(sig > 0.0, sig / (sig * sig + mu2), 0.0)
         inv = (vt.T * gain) @ u.T  # (n, 6)
         budget = speed_fraction * self.limits.velocity
         sq = inv * inv
         lin = np.sqrt(sq[:, :3].sum(axis=1))
         ang = np.sqrt(sq[:, 3:].sum(axis=1))
-        with np.errstate(divide="ignore"):
-            v_max = float(np.min(np.where(lin > 0, linear_share * budget / lin, np.inf)))
-            w_max = float(np.min(np.where(ang > 0, (1.0 - linear_share) * budget / ang, np.inf)))
+        if lin.min() > 0.0 and ang.min() > 0.0:  # every joint moves the camera both ways
+            v_max = float((linear_share * budget / lin).min())
+            w_max = float(((1.0 - linear_share) * budget / ang).min())
+        else:
+            with np.errstate(divide="ignore"):
+                v_max = float(np.min(np.where(lin > 0, linear_share * budget / lin, np.inf)))
+                w_max = float(np.min(np.where(ang > 0, (1.0 - linear_share) * budget / ang, np.inf)))
         return CameraLimits(v_max=v_max, w_max=w_max), mu2
 
     def joint_velocity_loop(
