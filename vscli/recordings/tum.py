@@ -8,6 +8,7 @@ Layout (docs/recordings.md): ``rgb.txt``/``depth.txt`` (``t path``), ``groundtru
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -140,8 +141,20 @@ def read_intrinsics(path: Path) -> CameraIntrinsics:
     if not isinstance(data, dict):
         raise RecordingError(f"{path}: expected a mapping with fx, fy, cx, cy, width, height")
     for key in ("fx", "fy", "cx", "cy", "width", "height"):
-        if not isinstance(data.get(key), int | float):
+        if not isinstance(data.get(key), int | float) or isinstance(data.get(key), bool):
             raise RecordingError(f"{path}: {key}: expected a number")
+    for key in ("fx", "fy"):
+        if not (math.isfinite(data[key]) and data[key] > 0):
+            raise RecordingError(f"{path}: {key}: expected a focal length > 0 in pixels, got {data[key]}")
+    for key in ("cx", "cy"):
+        if not math.isfinite(data[key]):
+            raise RecordingError(
+                f"{path}: {key}: expected a finite principal point in pixels, got {data[key]}"
+            )
+    for key in ("width", "height"):
+        value = data[key]
+        if not (math.isfinite(value) and value == int(value) and value >= 1):
+            raise RecordingError(f"{path}: {key}: expected a whole number of pixels >= 1, got {data[key]}")
     dist = data.get("distortion", [0.0] * 5) or [0.0] * 5
     if not isinstance(dist, list) or len(dist) > 5 or not all(isinstance(d, int | float) for d in dist):
         raise RecordingError(f"{path}: distortion: expected up to 5 numbers k1 k2 p1 p2 k3")
@@ -188,6 +201,8 @@ def _image_table(folder: Path, name: str) -> tuple[NDArray[np.int64], list[Path]
 
 def read_rgb(path: Path) -> NDArray[np.uint8]:
     """A colour image file as (H, W, 3) uint8 RGB."""
+    if not Path(path).is_file():  # before OpenCV, which would print its own warning
+        raise RecordingError(f"{path}: cannot read as an image (missing or corrupt)")
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise RecordingError(f"{path}: cannot read as an image (missing or corrupt)")
@@ -205,6 +220,8 @@ def read_rgb(path: Path) -> NDArray[np.uint8]:
 
 def read_depth_png(path: Path, depth_scale: float) -> NDArray[np.float32]:
     """A 16-bit depth PNG as (H, W) float32 metres (value / depth_scale), NaN where 0."""
+    if not Path(path).is_file():  # before OpenCV, which would print its own warning
+        raise RecordingError(f"{path}: cannot read as an image (missing or corrupt)")
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise RecordingError(f"{path}: cannot read as an image (missing or corrupt)")
