@@ -269,6 +269,7 @@ def simulate_loop(
     sub_knots = sub_t[knots]
     world_from_object0 = scenario.world_from_object0
     pts = scenario.points_object
+    pts_world = pts @ world_from_object0[:3, :3].T + world_from_object0[:3, 3]  # static object only
     tol = cfg.hidden_oscillation_tol_m
     sqrt_n = math.sqrt(n)
     rows = 0
@@ -334,9 +335,13 @@ def simulate_loop(
 
         # the true continuous error inside the period, at the low-level rate
         times = t + sub_t
-        objs = world_from_object[None] if static_object else _blend_poses(knot_poses, seg, blend_w)
-        rels = _relative_batch(motion.poses, objs)
-        s_sub = np.einsum("mij,nj->mni", rels[:, :3, :3], pts) + rels[:, None, :3, 3]
+        if static_object:
+            # s_i(τ) = R_c(τ)ᵀ (p_i,world - t_c(τ)) with the target points fixed in the world
+            offsets = pts_world[None] - motion.poses[:, None, :3, 3]
+            s_sub = np.einsum("mji,mnj->mni", motion.poses[:, :3, :3], offsets)
+        else:
+            rels = _relative_batch(motion.poses, _blend_poses(knot_poses, seg, blend_w))
+            s_sub = np.einsum("mij,nj->mni", rels[:, :3, :3], pts) + rels[:, None, :3, 3]
         if reference is None:
             s_ref_sub = s_goal[None]
         elif t > reference.t_f:
