@@ -82,6 +82,8 @@ def _vscli(image: np.ndarray, poly: np.ndarray, residual: str) -> Align:
         max_iterations=cfg.max_iterations,
         robust=cfg.robust,
         robust_below_zncc=cfg.robust_below_zncc,
+        search_below_zncc=cfg.search_below_zncc,
+        search_radius_px=cfg.search_radius_px,
     )
 
     def align(frame: np.ndarray, H0: np.ndarray, moved_px: float | None = None) -> np.ndarray:

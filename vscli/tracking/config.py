@@ -116,6 +116,16 @@ class TrackConfig(ConfigModel):
         description="robust weights are switched on for a frame only when its ZNCC at the start of a"
         " pyramid level is below this (clean frames keep the plain, most accurate fit)",
     )
+    search_below_zncc: float = Field(
+        default=0.98,
+        ge=0.0,
+        le=1.0,
+        description="an alignment over the whole pyramid ending below this ZNCC is retried after an"
+        " exhaustive translation search at the coarsest level, keeping the better fit (0 = never)",
+    )
+    search_radius_px: float = Field(
+        default=32.0, ge=0.0, description="reach of that translation search, full-resolution px"
+    )
     motion_model: Literal["static", "constant-velocity"] = Field(
         default="constant-velocity", description="prediction of the next homography from the last ones"
     )

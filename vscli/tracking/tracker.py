@@ -134,6 +134,8 @@ class Tracker:
                 max_iterations=cfg.max_iterations,
                 robust=cfg.robust,
                 robust_below_zncc=cfg.robust_below_zncc,
+                search_below_zncc=cfg.search_below_zncc,
+                search_radius_px=cfg.search_radius_px,
             )
         elif cfg.method == "ecc":
             self.aligner = EccAligner(

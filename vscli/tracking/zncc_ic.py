@@ -234,6 +234,9 @@ class _Level:
     to_target: FloatArray = field(default_factory=lambda: np.eye(3))  # (3, 3) norm diag(1/s, 1/s, 1)
     # inverses of the damped fixed Hessian H_zncc, by damping (fast path: no 8x8 solve per step)
     damped_inv: dict[float, FloatArray] = field(default_factory=dict)
+    # the template on its sampling grid (rows, cols) and its mask (None: every cell), for the search
+    T_grid: NDArray[np.float32] = field(default_factory=lambda: np.zeros((1, 1), np.float32))
+    mask_grid: NDArray[np.uint8] | None = None
 
     @property
     def n(self) -> int:
@@ -262,7 +265,11 @@ class TemplateAligner:
         max_iterations: int = 30,
         robust: Robust = "tukey",
         robust_below_zncc: float = 0.9,
+        search_below_zncc: float = 0.0,
+        search_radius_px: float = 32.0,
     ) -> None:
+        self.search_below_zncc = float(search_below_zncc)
+        self.search_radius_px = float(search_radius_px)
         self.residual: Residual = residual
         self.blur_sigma_px = float(blur_sigma_px)
         self.damping = float(damping)
@@ -343,6 +350,9 @@ class TemplateAligner:
         corners = np.c_[poly, np.ones(len(poly))] @ norm.T
         PT = np.ascontiguousarray((G[:, _TRIU[0]] * G[:, _TRIU[1]]).T.astype(np.float32))
         n = len(T)
+        T_flat = np.zeros(rows * cols, np.float32)
+        T_flat[index] = T
+        T_grid = T_flat.reshape(rows, cols)
         sd_t = float(np.std(T)) + 1e-9
         tn = (T - T.mean()) / sd_t
         mu_g = G.mean(axis=0)
@@ -369,6 +379,9 @@ class TemplateAligner:
             H_zncc,
             np.diag([scale, scale, 1.0]) @ np.linalg.inv(norm),
             norm @ np.diag([1 / scale, 1 / scale, 1.0]),
+            {},
+            T_grid,
+            None if mask.all() else mask.astype(np.uint8),
         )
 
     # ------------------------------------------------------------------------------------------
@@ -379,7 +392,22 @@ class TemplateAligner:
         float), coarse to fine from ``start_level`` (default: the coarsest), always finishing at
         full resolution."""
         with single_thread_blas():
-            return self._align(frame_gray, H_init, start_level)
+            res = self._align(frame_gray, H_init, start_level)
+            coarsest = len(self.levels) - 1
+            if (
+                self.search_below_zncc > 0.0
+                and coarsest > 0
+                and (start_level is None or start_level >= coarsest)
+                and not res.zncc >= self.search_below_zncc
+            ):
+                # a poor fit from the whole pyramid: retry after an exhaustive translation
+                # search at the coarsest level, keep whichever fits better
+                level = self.levels[coarsest]
+                radius = int(np.ceil(self.search_radius_px / (level.scale * level.grid[0, 0])))
+                again = self._align(frame_gray, H_init, None, radius)
+                if again.zncc > res.zncc:
+                    res = again
+            return res
 
     @property
     def n_levels(self) -> int:
@@ -387,7 +415,11 @@ class TemplateAligner:
         return len(self.levels)
 
     def _align(
-        self, frame_gray: NDArray[np.generic], H_init: FloatArray, start_level: int | None
+        self,
+        frame_gray: NDArray[np.generic],
+        H_init: FloatArray,
+        start_level: int | None,
+        search_radius: int = 0,
     ) -> AlignResult:
         frame = np.asarray(frame_gray)
         H = np.asarray(H_init, dtype=np.float64)
@@ -435,6 +467,10 @@ class TemplateAligner:
             from_level = np.array([[s, 0, offset[0]], [0, s, offset[1]], [0, 0, 1.0]])
             # normalised template coordinates -> level-l target px -> full-resolution target px
             A = to_level @ H @ level.from_target
+            if lvl == top and search_radius > 0:
+                A_s, best, here = self._translation_search(level, img, A, search_radius)
+                if best > here + 0.02:
+                    A = A_s
             # robust weights are decided at the full-resolution level only: on coarse levels a low
             # ZNCC mostly means misalignment, and IRLS weights would slow convergence there
             self._robust_now = None
@@ -467,6 +503,30 @@ class TemplateAligner:
         if x1 - x0 < 4 or y1 - y0 < 4:
             return None
         return x0, y0, x1, y1
+
+    def _translation_search(
+        self, level: _Level, img: NDArray[np.float32], A: FloatArray, radius: int
+    ) -> tuple[FloatArray, float, float]:
+        """Exhaustive ZNCC search over the integer shifts (±``radius`` grid cells) of the template
+        against the level image rectified by ``A``: (shifted A, best ZNCC, ZNCC at no shift)."""
+        cols, rows = level.grid_size
+        shift = np.array([[1.0, 0.0, -radius], [0.0, 1.0, -radius], [0.0, 0.0, 1.0]])
+        search = cv2.warpPerspective(
+            img,
+            A @ level.norm @ level.grid @ shift,
+            (cols + 2 * radius, rows + 2 * radius),
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+        if level.mask_grid is None:
+            score = cv2.matchTemplate(search, level.T_grid, cv2.TM_CCOEFF_NORMED)
+        else:
+            score = cv2.matchTemplate(search, level.T_grid, cv2.TM_CCOEFF_NORMED, mask=level.mask_grid)
+        score = np.nan_to_num(score, nan=-1.0, posinf=-1.0, neginf=-1.0)
+        _, best, _, (dx, dy) = cv2.minMaxLoc(score)
+        step = level.grid[0, 0] * level.norm[0, 0]  # one grid cell in normalised coordinates
+        T = np.array([[1.0, 0.0, (dx - radius) * step], [0.0, 1.0, (dy - radius) * step], [0.0, 0.0, 1.0]])
+        return A @ T, float(best), float(score[radius, radius])
 
     def _warp(self, level: _Level, img: NDArray[np.float32], A: FloatArray) -> NDArray[np.float32]:
         M = A @ level.norm @ level.grid
