@@ -303,7 +303,20 @@ def main() -> None:
                 rms = np.nanmedian([r["median_rms_px"] for r in sel])
                 ms = np.mean([r["cpu_ms_per_trial"] for r in sel])
                 cells.append(f"{100 * conv:5.1f}% {rms:6.3f}px {ms:7.2f}ms")
-            print(f"{sigma:5.0f}  " + "  ".join(f"{c:>28}" for c in cells))
+            ratio = np.mean(
+                [
+                    r["cpu_ms_per_trial"]
+                    for r in rows
+                    if r["method"] == "cv2.findTransformECC" and r["sigma_px"] == sigma
+                ]
+            ) / np.mean(
+                [
+                    r["cpu_ms_per_trial"]
+                    for r in rows
+                    if r["method"] == "vscli zncc-ic" and r["sigma_px"] == sigma
+                ]
+            )
+            print(f"{sigma:5.0f}  " + "  ".join(f"{c:>28}" for c in cells) + f"  ECC/zncc-ic {ratio:4.1f}x")
         ours = np.mean([r["cpu_ms_per_trial"] for r in rows if r["method"] == "vscli zncc-ic"])
         ecc = np.mean([r["cpu_ms_per_trial"] for r in rows if r["method"] == "cv2.findTransformECC"])
         print(f"time per trial: findTransformECC / vscli zncc-ic = {ecc / ours:.2f}x")

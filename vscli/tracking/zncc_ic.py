@@ -131,6 +131,27 @@ def _inv3(m: FloatArray) -> FloatArray:
     return np.array(co, dtype=np.float64).reshape(3, 3) / det
 
 
+def _inv_warp(p: FloatArray) -> FloatArray:
+    """Inverse of :func:`homography_from_params` (p), by the adjugate, without temporaries."""
+    p0, p1, p2, p3, p4, p5, p6, p7 = p.tolist()
+    return _inv3_entries(1.0 + p0, p3, p6, p1, 1.0 + p4, p7, p2, p5, 1.0)
+
+
+def _inv3_entries(
+    a: float, b: float, c: float, d: float, e: float, f: float, g: float, h: float, i: float
+) -> FloatArray:
+    co0, co3, co6 = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * co0 + b * co3 + c * co6
+    r = 1.0 / det
+    return np.array(
+        [
+            [co0 * r, (c * h - b * i) * r, (b * f - c * e) * r],
+            [co3 * r, (a * i - c * g) * r, (c * d - a * f) * r],
+            [co6 * r, (b * g - a * h) * r, (a * e - b * d) * r],
+        ]
+    )
+
+
 def start_level(moved_px: float, n_levels: int) -> int | None:
     """Coarsest pyramid level worth starting from when the prediction moved the template corners
     by ``moved_px`` since the last frame (None: all levels, e.g. for a non-finite motion).
@@ -716,7 +737,7 @@ class TemplateAligner:
                     break
             if not np.isfinite(dp.sum()):
                 break
-            A_new = A @ _inv3(homography_from_params(dp))
+            A_new = A @ _inv_warp(dp)
             before = level.corners_n @ A.T
             after = level.corners_n @ A_new.T
             if after[:, 2].min() <= 1e-12 or before[:, 2].min() <= 1e-12:
