@@ -262,13 +262,14 @@ class Renderer:
             rng = np.random.default_rng([self.seed, round(t * 1e9) & ((1 << 63) - 1)])
         w_px, h_px = self.size
         w_c = np.asarray(world_from_camera, float)
-        cam_from_obj = invert_pose(w_c) @ np.asarray(world_from_object, float)
+        cam_from_world = _rigid_inverse(w_c)
+        cam_from_obj = cam_from_world @ np.asarray(world_from_object, float)
         h_raw = plane_homography(self.K, cam_from_obj, self._obj_from_px)
         homography = _normalised(h_raw)
 
         # background wall
         if self._background is not None:
-            cam_from_bg = invert_pose(w_c) @ self.world_from_background
+            cam_from_bg = cam_from_world @ self.world_from_background
             key = cam_from_bg.tobytes()
             if key == self._wall_key and self._wall_kept is not None:
                 rgb, inv_depth = self._wall_kept[0].copy(), self._wall_kept[1].copy()
@@ -294,11 +295,7 @@ class Renderer:
                 mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
                 local = np.round((corners - [x0, y0]) * (1 << _SHIFT)).astype(np.int32)
                 cv2.fillConvexPoly(mask, local, 255, cv2.LINE_8, _SHIFT)
-                np.copyto(
-                    inv_depth[y0:y1, x0:x1],
-                    self._inverse_depth(cam_from_obj, window=win),
-                    where=mask.view(bool),
-                )
+                cv2.copyTo(self._inverse_depth(cam_from_obj, window=win), mask, inv_depth[y0:y1, x0:x1])
         else:
             # part of the target is behind the camera: draw only where its plane is in front
             tex, _ = self._tex_levels[0]
@@ -323,7 +320,7 @@ class Renderer:
                 local = np.round((occluder_px - [x0, y0]) * (1 << _SHIFT)).astype(np.int32)
                 cv2.fillConvexPoly(card, local, 255, cv2.LINE_8, _SHIFT)
                 card_inv = self._inverse_depth(cam_from_obj, d.occluder.gap_m, window=card_win)
-                np.copyto(inv_depth[y0:y1, x0:x1], card_inv, where=card.view(bool))
+                cv2.copyTo(card_inv, card, inv_depth[y0:y1, x0:x1])
 
         if d.motion_blur_exposure_s > 0 and camera_twist is not None:
             self._blur(
@@ -443,7 +440,8 @@ class Renderer:
         c = self._template_centre[None, :]
         ends = []
         for s in (-half, half):
-            h = self.homography(world_from_camera @ se3_exp(twist, s), world_from_object)
+            cam_from_obj = _rigid_inverse(world_from_camera @ se3_exp(twist, s)) @ world_from_object
+            h = _normalised(plane_homography(self.K, cam_from_obj, self._obj_from_px))
             ends.append(_apply(h, c)[0][0])
         delta = ends[1] - ends[0]
         length = float(np.linalg.norm(delta))
@@ -476,7 +474,8 @@ class Renderer:
         # quantise as the 16-bit PNG stores it, then scale back in float32 exactly as the readers
         # do (units * float32(1 / depth_scale)), so a written and re-read frame is bit-identical
         np.round(units, out=units)
-        if units.min() <= 0 or units.max() > 65535:  # behind the camera or not storable in 16 bits
+        lo, hi, _, _ = cv2.minMaxLoc(units)
+        if lo <= 0 or hi > 65535:  # behind the camera or not storable in 16 bits
             units[(units <= 0) | (units > 65535)] = np.nan
         units *= np.float32(1.0 / scale)
         depth = units
@@ -541,6 +540,17 @@ class Renderer:
         if occluder_px is not None:
             vis &= ~_inside_convex(occluder_px, px)
         return float(vis.mean())
+
+
+def _rigid_inverse(pose: FloatArray) -> FloatArray:
+    """``geometry.invert_pose`` of one pose (4, 4), the same values, without its batch machinery."""
+    rot_t = pose[:3, :3].T
+    t = pose[:3, 3]
+    out = np.zeros((4, 4))
+    out[:3, :3] = rot_t
+    out[:3, 3] = -(rot_t[:, 0] * t[0] + rot_t[:, 1] * t[1] + rot_t[:, 2] * t[2])
+    out[3, 3] = 1.0
+    return out
 
 
 def _wall_border(src_to_dst: FloatArray, dst_size: tuple[int, int], src_shape: tuple[int, ...]) -> int:
