@@ -68,7 +68,9 @@ def _format_validation_error(origin: str, err: ValidationError) -> str:
     if kind == "extra_forbidden":
         what = "unknown key"
     else:
-        what = f"expected {first['msg'].removeprefix('Value error, ').lower()}"
+        msg = str(first["msg"]).removeprefix("Value error, ")
+        msg = msg[:1].lower() + msg[1:]  # only the first letter: keep the case of the names quoted
+        what = f"expected {msg.removeprefix('expected ')}"
         if "input" in first and kind != "missing":
             shown = repr(first["input"])
             what += f", got {shown if len(shown) < 60 else shown[:57] + '...'}"
