@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from vscli.recordings.sequence import CameraIntrinsics
-from vscli.scene.config import DefectsConfig, IlluminationConfig, TargetConfig
+from vscli.scene.config import DefectsConfig, IlluminationConfig, OccluderConfig, TargetConfig
 from vscli.scene.render import Renderer, _apply, _draw_over, _wall_border, noise_texture
 from vscli.scene.target import build_target
 
@@ -131,3 +131,45 @@ def test_illumination_maps_every_level_as_the_rounded_affine_law(gain: float, of
     lit = renderer.render(camera_looking_at_target(0.5), np.eye(4))
     expected = np.clip(np.round(clean.rgb.astype(float) * gain + offset), 0, 255)
     np.testing.assert_array_equal(lit.rgb, expected.astype(np.uint8))
+
+
+def test_roi_mode_renders_the_whole_frames_pixels_around_the_target_only() -> None:
+    every = DefectsConfig().model_copy(
+        update={"occluder": OccluderConfig(fraction=0.15), "motion_blur_exposure_s": 0.01}
+    )
+    full = _scene_renderer(every)
+    roi = Renderer(
+        CameraIntrinsics.d435i(), build_target(TargetConfig()), every, "noise", seed=4, roi_margin_px=24
+    )
+    twist = np.array([0.05, -0.02, 0.01, 0.2, 0.3, -0.1])
+    for k, (distance, euler) in enumerate([(0.5, (4.0, -6.0, 3.0)), (0.32, (10.0, 15.0, -20.0))]):
+        cam = camera_looking_at_target(distance, euler)
+        a = full.render(cam, np.eye(4), 0.5 + k, twist, rng=np.random.default_rng(k))
+        b = roi.render(cam, np.eye(4), 0.5 + k, twist, rng=np.random.default_rng(k))
+        np.testing.assert_array_equal(a.homography, b.homography)
+        assert a.template_visible_fraction == b.template_visible_fraction
+        # the rendered region: the target's bounding box grown by the margin (even bounds)
+        h, w = 320, 400
+        corners = (
+            np.array([[0, 0, 1], [w - 1, 0, 1], [w - 1, h - 1, 1], [0, h - 1, 1]], float) @ a.homography.T
+        )
+        px = corners[:, :2] / corners[:, 2:]
+        x0, y0 = np.floor(px.min(axis=0)).astype(int) - 24
+        x1, y1 = np.ceil(px.max(axis=0)).astype(int) + 25
+        x0, y0, x1, y1 = (
+            max(x0 - x0 % 2, 0),
+            max(y0 - y0 % 2, 0),
+            min(x1 + x1 % 2, 640),
+            min(y1 + y1 % 2, 480),
+        )
+        region = np.zeros((480, 640), bool)
+        region[y0:y1, x0:x1] = True
+        assert 0.1 < region.mean() < 0.9
+        assert np.abs(a.rgb[region].astype(int) - b.rgb[region]).max() <= 1  # the wall warp's round-off
+        np.testing.assert_array_equal(a.depth_m[region], b.depth_m[region])
+        assert not b.rgb[~region].any() and np.isnan(b.depth_m[~region]).all()
+
+
+def test_roi_margin_must_not_be_negative() -> None:
+    with pytest.raises(ValueError, match="roi_margin_px"):
+        Renderer(CameraIntrinsics.d435i(), build_target(TargetConfig()), roi_margin_px=-1)

@@ -122,6 +122,10 @@ class Renderer:
     behind the world origin, facing the camera), ``background_size_m`` wide and high.
     ``seed``: seeds the noise fields and the wall; each frame's randomness comes from
     ``render(..., rng=)`` or, when omitted, from ``(seed, t)`` so a frame depends only on its inputs.
+    ``roi_margin_px`` (opt-in, default None = the whole frame): render only the target's bounding box
+    grown by this many pixels (to even pixel bounds); the rest of the frame is black with no depth
+    (NaN). Inside that region the frame is the whole-frame rendering (up to ±1-level round-off of the
+    wall's warp), noise and holes included; motion blur and the occluder card are clipped to it.
     """
 
     def __init__(
@@ -134,8 +138,12 @@ class Renderer:
         seed: int = 0,
         world_from_background: ArrayLike | None = None,
         background_size_m: tuple[float, float] = (4.0, 3.0),
+        roi_margin_px: int | None = None,
     ) -> None:
         self.intrinsics = intrinsics
+        if roi_margin_px is not None and roi_margin_px < 0:
+            raise ValueError(f"roi_margin_px: expected None or >= 0, got {roi_margin_px}")
+        self.roi_margin_px = roi_margin_px
         self.target = target
         self.defects = defects if defects is not None else DefectsConfig.off()
         self.seed = int(seed)
@@ -231,14 +239,27 @@ class Renderer:
         col = np.float32(m[1]) * self._ys[y0:y1] + np.float32(m[2])
         return row + col
 
-    def _window(self, pts: FloatArray, margin: int = 1) -> _Window | None:
+    def _window(self, pts: FloatArray, margin: int = 1, view: _Window | None = None) -> _Window | None:
         """Pixel bounding box ``(x0, y0, x1, y1)`` (end exclusive) of points (n, 2) clipped to the
-        frame, or None when it is empty."""
+        frame (or to ``view``, frame pixels), or None when it is empty."""
+        vx0, vy0, vx1, vy1 = view if view is not None else (0, 0, self.size[0], self.size[1])
         lo = np.floor(pts.min(axis=0)).astype(int) - margin
         hi = np.ceil(pts.max(axis=0)).astype(int) + margin + 1
-        x0, y0 = max(int(lo[0]), 0), max(int(lo[1]), 0)
-        x1, y1 = min(int(hi[0]), self.size[0]), min(int(hi[1]), self.size[1])
+        x0, y0 = max(int(lo[0]), vx0), max(int(lo[1]), vy0)
+        x1, y1 = min(int(hi[0]), vx1), min(int(hi[1]), vy1)
         return (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else None
+
+    def _roi(self, corners: FloatArray) -> _Window | None:
+        """The region rendered in ROI mode: the target's bounding box grown by ``roi_margin_px``, on
+        even pixel bounds (the wall's half-resolution grid), or None (render the whole frame)."""
+        w_px, h_px = self.size
+        if self.roi_margin_px is None or w_px % 2 or h_px % 2:
+            return None
+        win = self._window(corners, margin=self.roi_margin_px)
+        if win is None:
+            return None
+        x0, y0, x1, y1 = win
+        return (x0 - x0 % 2, y0 - y0 % 2, x1 + x1 % 2, y1 + y1 % 2)
 
     # -- rendering -----------------------------------------------------------------------------
 
@@ -260,42 +281,51 @@ class Renderer:
         if rng is None and (d.noise_sigma > 0 or d.depth_noise_k > 0 or d.depth_holes_fraction > 0):
             # (a frame without random defects draws nothing: no generator needed)
             rng = np.random.default_rng([self.seed, round(t * 1e9) & ((1 << 63) - 1)])
-        w_px, h_px = self.size
         w_c = np.asarray(world_from_camera, float)
         cam_from_world = _rigid_inverse(w_c)
         cam_from_obj = cam_from_world @ np.asarray(world_from_object, float)
         h_raw = plane_homography(self.K, cam_from_obj, self._obj_from_px)
         homography = _normalised(h_raw)
+        corners, corner_w = _apply(h_raw, self._tex_corners)
+        in_front = bool(np.all(corner_w > 0))
+        # the rendered region (frame pixels): the whole frame unless in the opt-in ROI mode
+        roi = self._roi(corners) if in_front else None
+        view = roi if roi is not None else (0, 0, self.size[0], self.size[1])
+        vx0, vy0, vx1, vy1 = view
+        vw, vh = vx1 - vx0, vy1 - vy0
 
         # background wall
         if self._background is not None:
             cam_from_bg = cam_from_world @ self.world_from_background
-            key = cam_from_bg.tobytes()
-            if key == self._wall_key and self._wall_kept is not None:
-                rgb, inv_depth = self._wall_kept[0].copy(), self._wall_kept[1].copy()
+            if roi is not None:
+                rgb, inv_depth = self._wall(cam_from_bg, view)
             else:
-                rgb, inv_depth = self._wall(cam_from_bg)
-                self._wall_kept = (rgb.copy(), inv_depth.copy()) if key == self._wall_key else None
-                self._wall_key = key
+                key = cam_from_bg.tobytes()
+                if key == self._wall_key and self._wall_kept is not None:
+                    rgb, inv_depth = self._wall_kept[0].copy(), self._wall_kept[1].copy()
+                else:
+                    rgb, inv_depth = self._wall(cam_from_bg, view)
+                    self._wall_kept = (rgb.copy(), inv_depth.copy()) if key == self._wall_key else None
+                    self._wall_key = key
         else:
-            rgb = np.zeros((h_px, w_px, 3), np.uint8)
-            inv_depth = np.zeros((h_px, w_px), np.float32)
+            rgb = np.zeros((vh, vw, 3), np.uint8)
+            inv_depth = np.zeros((vh, vw), np.float32)
 
         # target
-        corners, corner_w = _apply(h_raw, self._tex_corners)
-        if np.all(corner_w > 0):
+        if in_front:
             # the whole target is in front of the camera: draw it inside its bounding box only
-            win = self._window(corners)
+            win = self._window(corners, view=view)
             if win is not None:
                 x0, y0, x1, y1 = win
                 level = self._level(homography)
                 tex, to0 = self._tex_levels[level]
                 shift = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
-                _draw_over(tex, self._tex_levels_rgba[level], shift @ h_raw @ to0, rgb[y0:y1, x0:x1])
+                inside = (slice(y0 - vy0, y1 - vy0), slice(x0 - vx0, x1 - vx0))
+                _draw_over(tex, self._tex_levels_rgba[level], shift @ h_raw @ to0, rgb[inside])
                 mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
                 local = np.round((corners - [x0, y0]) * (1 << _SHIFT)).astype(np.int32)
                 cv2.fillConvexPoly(mask, local, 255, cv2.LINE_8, _SHIFT)
-                cv2.copyTo(self._inverse_depth(cam_from_obj, window=win), mask, inv_depth[y0:y1, x0:x1])
+                cv2.copyTo(self._inverse_depth(cam_from_obj, window=win), mask, inv_depth[inside])
         else:
             # part of the target is behind the camera: draw only where its plane is in front
             tex, _ = self._tex_levels[0]
@@ -310,21 +340,26 @@ class Renderer:
         # moving occluder card
         occluder_px = self._occluder_polygon(cam_from_obj, t)
         if occluder_px is not None:
-            pts = np.round(occluder_px * (1 << _SHIFT)).astype(np.int32)
+            pts = np.round((occluder_px - [vx0, vy0]) * (1 << _SHIFT)).astype(np.int32)
             colour = tuple(float(c) for c in d.occluder.colour)
             cv2.fillConvexPoly(rgb, pts, colour, cv2.LINE_AA, _SHIFT)
-            card_win = self._window(occluder_px)
+            card_win = self._window(occluder_px, view=view)
             if card_win is not None:
                 x0, y0, x1, y1 = card_win
                 card = np.zeros((y1 - y0, x1 - x0), np.uint8)
                 local = np.round((occluder_px - [x0, y0]) * (1 << _SHIFT)).astype(np.int32)
                 cv2.fillConvexPoly(card, local, 255, cv2.LINE_8, _SHIFT)
                 card_inv = self._inverse_depth(cam_from_obj, d.occluder.gap_m, window=card_win)
-                cv2.copyTo(card_inv, card, inv_depth[y0:y1, x0:x1])
+                cv2.copyTo(card_inv, card, inv_depth[y0 - vy0 : y1 - vy0, x0 - vx0 : x1 - vx0])
 
         if d.motion_blur_exposure_s > 0 and camera_twist is not None:
             self._blur(
-                rgb, w_c, np.asarray(world_from_object, float), np.asarray(camera_twist, float), corners
+                rgb,
+                w_c,
+                np.asarray(world_from_object, float),
+                np.asarray(camera_twist, float),
+                corners,
+                view,
             )
         gain, offset = self._illumination(t)
         if gain != 1.0 or offset != 0.0:
@@ -338,44 +373,74 @@ class Renderer:
         if d.noise_sigma > 0:
             assert rng is not None
             oy, ox = rng.integers(0, 2 * _PAD + 1, size=2)
-            cut = (slice(oy, oy + h_px), slice(ox, ox + w_px))
+            cut = (slice(oy + vy0, oy + vy1), slice(ox + vx0, ox + vx1))
             cv2.add(rgb, self._noise_up[cut], dst=rgb)
             cv2.subtract(rgb, self._noise_down[cut], dst=rgb)
 
-        depth = self._depth(inv_depth, rng)
+        depth = self._depth(inv_depth, rng, view)
         visible = self._visible_fraction(homography, occluder_px)
+        if roi is not None:
+            w_px, h_px = self.size
+            full_rgb = np.zeros((h_px, w_px, 3), np.uint8)
+            full_rgb[vy0:vy1, vx0:vx1] = rgb
+            full_depth = np.full((h_px, w_px), np.nan, np.float32)
+            full_depth[vy0:vy1, vx0:vx1] = depth
+            rgb, depth = full_rgb, full_depth
         return RenderedFrame(rgb=rgb, depth_m=depth, homography=homography, template_visible_fraction=visible)
 
-    def _wall(self, cam_from_bg: FloatArray) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
-        """The wall's colour (H, W, 3) uint8 and inverse depth (H, W) float32 1/m."""
+    def _wall(self, cam_from_bg: FloatArray, view: _Window) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
+        """The wall's colour (h, w, 3) uint8 and inverse depth (h, w) float32 1/m over ``view``
+        (frame pixels; the whole frame, or an even-aligned ROI)."""
         assert self._background is not None
         w_px, h_px = self.size
+        vx0, vy0, vx1, vy1 = view
+        full = view == (0, 0, w_px, h_px)
         h_bg = plane_homography(self.K, cam_from_bg, self._bg_from_px)
         if self._background_smooth:
             # smooth noise magnified ~2x: warp at half resolution and upsample (same pixel-centre
             # convention as cv2.resize: half-res pixel x sees full-res x/2 - 1/4)
             half = np.array([[0.5, 0.0, -0.25], [0.0, 0.5, -0.25], [0.0, 0.0, 1.0]]) @ h_bg
-            half_size = ((w_px + 1) // 2, (h_px + 1) // 2)
-            small = cv2.warpPerspective(
-                self._background,
-                half,
-                half_size,
-                flags=cv2.INTER_LINEAR,
-                borderMode=_wall_border(half, half_size, self._background.shape),
-            )
-            rgb = np.asarray(cv2.resize(small, self.size, interpolation=cv2.INTER_LINEAR), np.uint8)
+            half_w, half_h = (w_px + 1) // 2, (h_px + 1) // 2
+            if full:
+                small = cv2.warpPerspective(
+                    self._background,
+                    half,
+                    (half_w, half_h),
+                    flags=cv2.INTER_LINEAR,
+                    borderMode=_wall_border(half, (half_w, half_h), self._background.shape),
+                )
+                rgb = np.asarray(cv2.resize(small, self.size, interpolation=cv2.INTER_LINEAR), np.uint8)
+            else:
+                # the half-res block under the view plus one pixel each side (where the frame has
+                # one), upsampled 2x: the same pixels as the whole frame's upsample there
+                hx0, hy0 = max(vx0 // 2 - 1, 0), max(vy0 // 2 - 1, 0)
+                hx1, hy1 = min(vx1 // 2 + 1, half_w), min(vy1 // 2 + 1, half_h)
+                size = (hx1 - hx0, hy1 - hy0)
+                block = np.array([[1.0, 0.0, -hx0], [0.0, 1.0, -hy0], [0.0, 0.0, 1.0]]) @ half
+                small = cv2.warpPerspective(
+                    self._background,
+                    block,
+                    size,
+                    flags=cv2.INTER_LINEAR,
+                    borderMode=_wall_border(block, size, self._background.shape),
+                )
+                up = cv2.resize(small, (2 * size[0], 2 * size[1]), interpolation=cv2.INTER_LINEAR)
+                ox, oy = vx0 - 2 * hx0, vy0 - 2 * hy0
+                rgb = np.ascontiguousarray(up[oy : oy + vy1 - vy0, ox : ox + vx1 - vx0])
         else:
+            shift = np.array([[1.0, 0.0, -vx0], [0.0, 1.0, -vy0], [0.0, 0.0, 1.0]]) @ h_bg
+            size = (vx1 - vx0, vy1 - vy0)
             rgb = np.asarray(
                 cv2.warpPerspective(
                     self._background,
-                    h_bg,
-                    self.size,
+                    shift,
+                    size,
                     flags=cv2.INTER_LINEAR,
-                    borderMode=_wall_border(h_bg, self.size, self._background.shape),
+                    borderMode=_wall_border(shift, size, self._background.shape),
                 ),
                 np.uint8,
             )
-        return rgb, self._inverse_depth(cam_from_bg)
+        return rgb, self._inverse_depth(cam_from_bg, window=None if full else view)
 
     def _level(self, homography: FloatArray) -> int:
         """The finest pyramid level whose texels span at least 1/sqrt(2) frame pixel at the template
@@ -434,8 +499,10 @@ class Renderer:
         world_from_object: FloatArray,
         twist: FloatArray,
         corners: FloatArray,
+        view: _Window,
     ) -> None:
-        """Blur the target's region in place along its image motion over the exposure (a line kernel)."""
+        """Blur the target's region in place along its image motion over the exposure (a line kernel);
+        ``rgb`` covers ``view`` (frame pixels)."""
         half = self.defects.motion_blur_exposure_s / 2.0
         c = self._template_centre[None, :]
         ends = []
@@ -449,18 +516,22 @@ class Renderer:
             return
         kernel = _line_kernel(delta)
         r = kernel.shape[0] // 2
-        w_px, h_px = self.size
+        vx0, vy0, vx1, vy1 = view
         x0, y0 = np.floor(corners.min(axis=0)).astype(int) - r - 1
         x1, y1 = np.ceil(corners.max(axis=0)).astype(int) + r + 2
-        x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w_px), min(y1, h_px)
+        x0, y0, x1, y1 = max(x0, vx0), max(y0, vy0), min(x1, vx1), min(y1, vy1)
         if x1 - x0 <= 2 * r or y1 - y0 <= 2 * r:
             return
-        rgb[y0:y1, x0:x1] = cv2.filter2D(rgb[y0:y1, x0:x1], -1, kernel, borderType=cv2.BORDER_REFLECT)
+        region = (slice(y0 - vy0, y1 - vy0), slice(x0 - vx0, x1 - vx0))
+        rgb[region] = cv2.filter2D(rgb[region], -1, kernel, borderType=cv2.BORDER_REFLECT)
 
-    def _depth(self, inv_depth: NDArray[np.float32], rng: np.random.Generator | None) -> NDArray[np.float32]:
-        """Depth (H, W) float32 m from the inverse depth, with noise, 16-bit quantisation and holes."""
+    def _depth(
+        self, inv_depth: NDArray[np.float32], rng: np.random.Generator | None, view: _Window
+    ) -> NDArray[np.float32]:
+        """Depth (h, w) float32 m from the inverse depth over ``view`` (frame pixels), with noise,
+        16-bit quantisation and holes."""
         d = self.defects
-        h_px, w_px = inv_depth.shape
+        vx0, vy0, vx1, vy1 = view
         scale = float(self.intrinsics.depth_scale)
         # depth in 16-bit units, scale / (1/z); OpenCV gives 0 for 1/z = 0 (caught below)
         units = np.asarray(cv2.divide(scale, inv_depth), np.float32)
@@ -468,7 +539,7 @@ class Renderer:
             # σ(z) = k z² in metres is (k / scale) units² in units (the field is pre-scaled by it)
             assert rng is not None
             oy, ox = rng.integers(0, 2 * _PAD + 1, size=2)
-            noise = cv2.multiply(units, self._depth_noise[oy : oy + h_px, ox : ox + w_px])
+            noise = cv2.multiply(units, self._depth_noise[oy + vy0 : oy + vy1, ox + vx0 : ox + vx1])
             cv2.multiply(noise, units, dst=noise)
             cv2.add(units, noise, dst=units)
         # quantise as the 16-bit PNG stores it, then scale back in float32 exactly as the readers
@@ -481,7 +552,8 @@ class Renderer:
         depth = units
         if d.depth_holes_fraction > 0:
             assert rng is not None
-            cv2.copyTo(self._nan_frame, self._holes(rng), depth)
+            holes = self._holes(rng)[vy0:vy1, vx0:vx1]
+            cv2.copyTo(self._nan_frame[vy0:vy1, vx0:vx1], holes, depth)
         return depth.astype(np.float32, copy=False)
 
     def _holes(self, rng: np.random.Generator) -> NDArray[np.uint8]:
