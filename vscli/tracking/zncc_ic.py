@@ -29,6 +29,7 @@ The SSD variant (``residual="ssd"``) uses the raw intensities and ``J = G``.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -63,19 +64,20 @@ _MIN_RHO = 0.1
 _COARSE_ROBUST_BELOW = 0.7  # caps the ZNCC step enlargement 1/ρ at 10
 _BLAS: Any = None
 _ALL_VALID = np.ones(1, bool)  # stands for 'every pixel in view' (only read when nv == n)
-_BLAS_DEPTH = 0
+_BLAS_STATE = threading.local()  # per-thread nesting depth of single_thread_blas
 
 
 class _SingleThreadBlas:
-    """Holds BLAS to one thread while entered; re-entrant (only the outermost entry touches the
-    libraries) and cheap: one ctypes call per BLAS library instead of threadpoolctl's full
-    library scan per ``limit``."""
+    """Holds BLAS to one thread while entered; re-entrant (only the outermost entry of a thread
+    touches the libraries) and cheap: one ctypes call per BLAS library instead of threadpoolctl's
+    full library scan per ``limit``."""
 
     def __enter__(self) -> _SingleThreadBlas:
-        global _BLAS, _BLAS_DEPTH
-        _BLAS_DEPTH += 1
+        global _BLAS
+        depth = getattr(_BLAS_STATE, "depth", 0)
+        _BLAS_STATE.depth = depth + 1
         self._restore: list[tuple[Any, int]] = []
-        if _BLAS_DEPTH > 1:
+        if depth:
             return self
         if _BLAS is None:
             from threadpoolctl import ThreadpoolController
@@ -89,8 +91,7 @@ class _SingleThreadBlas:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        global _BLAS_DEPTH
-        _BLAS_DEPTH -= 1
+        _BLAS_STATE.depth -= 1
         for lib, threads in self._restore:
             lib.set_num_threads(threads)
 
