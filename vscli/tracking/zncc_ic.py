@@ -153,6 +153,18 @@ def _inv3_entries(
     )
 
 
+def _similarity_start(poly: FloatArray, H: FloatArray) -> FloatArray:
+    """The similarity transform (3, 3) closest to ``H`` in least squares on the polygon's vertices:
+    the start of the last retry, without the shape distortion of a poor initial estimate."""
+    pts = np.c_[poly, np.ones(len(poly))] @ H.T
+    dst = pts[:, :2] / pts[:, 2:]
+    x, y = poly[:, 0], poly[:, 1]
+    one, zero = np.ones(len(poly)), np.zeros(len(poly))
+    M = np.r_[np.c_[x, -y, one, zero], np.c_[y, x, zero, one]]
+    a_, b_, tx, ty = np.linalg.lstsq(M, np.r_[dst[:, 0], dst[:, 1]], rcond=None)[0]
+    return np.array([[a_, -b_, tx], [b_, a_, ty], [0.0, 0.0, 1.0]])
+
+
 def start_level(moved_px: float, n_levels: int) -> int | None:
     """Coarsest pyramid level worth starting from when the prediction moved the template corners
     by ``moved_px`` since the last frame (None: all levels, e.g. for a non-finite motion).
@@ -421,14 +433,19 @@ class TemplateAligner:
                 and coarsest > 0
                 and (start_level is None or start_level >= coarsest)
                 and not res.zncc >= self.search_below_zncc
+                and bool(np.all(np.isfinite(H_init)))
             ):
-                # a poor fit from the whole pyramid: retry after an exhaustive translation
-                # search at the coarsest level, keep whichever fits better
+                # a poor fit from the whole pyramid: retry after an exhaustive translation search
+                # at the coarsest level, from the start and then from the similarity closest to it
+                # (without the start's shape distortion), keeping the best fit
                 level = self.levels[coarsest]
                 radius = int(np.ceil(self.search_radius_px / (level.scale * level.grid[0, 0])))
-                again = self._align(frame_gray, H_init, None, radius)
-                if again.zncc > res.zncc:
-                    res = again
+                for start in (H_init, _similarity_start(self.polygon_px, H_init)):
+                    again = self._align(frame_gray, start, None, radius)
+                    if again.zncc > res.zncc:
+                        res = again
+                    if res.zncc >= self.search_below_zncc:
+                        break
             return res
 
     @property
