@@ -12,10 +12,10 @@ from vscli.control.gain import (
     GainParams,
     GainStep,
     VelocityLimits,
+    _error_terms_fast,
+    _select_gain,
     cost_pi,
-    error_terms,
     saturate,
-    select_gain,
 )
 from vscli.model.sampled_data import check_points, check_twist
 from vscli.reference import ReferenceTrajectory
@@ -68,9 +68,16 @@ class ProposedController:
         self.limits = limits
         self.params = params
         self.use_ekf = use_ekf
+        self._v_f_prev: FloatArray | None = None  # warm start of (26) at the next period
 
     def step(self, k: int, s: ArrayLike, vd_hat: ArrayLike) -> ControlStep:
-        """Command for period k (t = kT) from the features ``s`` (n, 3) m and the estimate ``v̂_d`` (6,)."""
+        """Command for period k (t = kT) from the features ``s`` (n, 3) m and the estimate ``v̂_d`` (6,).
+
+        The feed-forward (26) starts from the previous period's ``v_f`` when its residual is
+        lower (same minimiser, fewer Gauss-Newton iterations); the gain law takes ``L^† e`` from
+        its closed form (:func:`vscli.control.gain._error_terms_fast`). Inputs are validated here
+        once.
+        """
         pts = check_points(s)
         if pts.shape != self.reference.s0.shape:
             raise ValueError(f"s: expected shape {self.reference.s0.shape}, got {pts.shape}")
@@ -78,9 +85,11 @@ class ProposedController:
         s_ref = self.reference.at(k * self.T)
         delta = self.reference.at((k + 1) * self.T) - s_ref
         e = pts - s_ref
-        v_f = feedforward(pts, delta, self.T)
+        v_f = feedforward(pts, delta, self.T, x0=self._v_f_prev)
+        self._v_f_prev = v_f if np.any(v_f) else None
         v_open = v_f - vd if self.use_ekf else v_f
-        gain = select_gain(e, pts, v_open, self.T, self.limits, self.params)
+        terms = _error_terms_fast(e, pts, self.params.noise_level)
+        gain = _select_gain(terms, v_open, self.T, self.limits, self.params)
         return ControlStep(gain.command.copy(), gain, v_f, e, s_ref, delta)
 
 
@@ -110,7 +119,7 @@ class ClassicController:
             raise ValueError(f"s: expected shape {self.s_target.shape}, got {pts.shape}")
         check_twist(vd_hat, "vd_hat")
         e = pts - self.s_target
-        terms = error_terms(e, pts)
+        terms = _error_terms_fast(e, pts, 0.0)
         v_cl = -self.gain * terms.lpinv_e
         command, scale = saturate(v_cl, self.limits)
         w1 = float(np.linalg.norm(terms.omega1))

@@ -115,24 +115,95 @@ def error_terms(e: ArrayLike, s: ArrayLike, noise_level: float = 0.0) -> ErrorTe
     """``L^† e``, ``ω1``, ``e_I = L L^† e`` and ``α = ‖e‖/‖e_I‖`` of (28)-(29) for e, s (n, 3) m.
 
     α = 1 when ``e_M = ‖e‖/√n`` is below ``noise_level`` or when e is 0 or orthogonal to Im(L)
-    (then ``L^† e = 0`` and α multiplies a zero ‖ω1‖): never NaN.
+    (then ``L^† e = 0`` and α multiplies a zero ‖ω1‖): never NaN. ``L^† e`` by
+    ``np.linalg.lstsq`` (the reference; the controllers use :func:`_error_terms_fast`).
     """
     pts = check_points(s)
     err = check_points(e, "e")
     if err.shape != pts.shape:
         raise ValueError(f"e: expected shape {pts.shape}, got {err.shape}")
+    return _error_terms_lstsq(err, pts, noise_level)
+
+
+def _error_terms_lstsq(err: FloatArray, pts: FloatArray, noise_level: float) -> ErrorTerms:
     lmat = interaction_matrix(pts)
     flat = err.reshape(-1)
     sol, *_ = np.linalg.lstsq(lmat, flat, rcond=None)
     lpinv_e = np.asarray(sol, dtype=float)
     e_norm = float(np.linalg.norm(flat))
     e_I_norm = float(np.linalg.norm(lmat @ lpinv_e))
-    e_M = e_norm / math.sqrt(pts.shape[0])
+    return _terms(lpinv_e, e_norm, e_I_norm, pts.shape[0], noise_level)
+
+
+def _terms(lpinv_e: FloatArray, e_norm: float, e_I_norm: float, n: int, noise_level: float) -> ErrorTerms:
+    e_M = e_norm / math.sqrt(n)
     if e_M <= noise_level or e_I_norm <= 1e-12 * e_norm or e_I_norm == 0.0:
         alpha = 1.0
     else:
         alpha = max(e_norm / e_I_norm, 1.0)  # >= 1 up to round-off
     return ErrorTerms(lpinv_e, -lpinv_e[3:].copy(), e_norm, e_I_norm, alpha, e_M)
+
+
+# The closed form below is used while the bound tr(C)³ / (4 det C) on cond(C) is under this;
+# its error grows like cond(C) eps (< 1e-12 relative here), else np.linalg.lstsq is used.
+_MAX_COND_BOUND = 1e4
+
+
+def _error_terms_fast(err: FloatArray, pts: FloatArray, noise_level: float) -> ErrorTerms:
+    """:func:`error_terms` for validated (n, 3) arrays, ``L^† e`` from the normal equations in
+    closed form (tested against ``lstsq`` to 1e-10 relative).
+
+    With ``L_i = [-I, S(s_i)]``, ``LᵀL = [[n I, -S(Σs)], [S(Σs), Σ(|s_i|² I - s_i s_iᵀ)]]``;
+    eliminating the translation (Schur complement of ``n I``) leaves, with ``d_i = s_i - s̄``,
+    ``C ω = Σ e_i × d_i``, ``C = Σ (|d_i|² I - d_i d_iᵀ)`` (3x3, positive definite iff the points
+    are not collinear), and ``v = -ē + s̄ × ω``; ``L L^† e`` is ``ē + d_i × ω`` per point, so
+    ``‖e_I‖² = n |ē|² + ωᵀ C ω``. C is solved by a 3x3 Cholesky factorisation; n <= 2,
+    collinear or nearly collinear points (the bound on cond(C) above ``_MAX_COND_BOUND``) go to
+    ``np.linalg.lstsq``.
+    """
+    n = pts.shape[0]
+    if n < 3:
+        return _error_terms_lstsq(err, pts, noise_level)
+    mean = pts.sum(axis=0) / n
+    d = pts - mean
+    e_mean = err.sum(axis=0) / n
+    dd = d.T @ d  # Σ d_i d_iᵀ
+    # Σ (e_i - ē) d_iᵀ (= Σ e_i d_iᵀ, better rounded): Σ e_i × d_i = [de_yz - de_zy, de_zx - de_xz, ...]
+    de = (err - e_mean).T @ d
+    (c00, c01, c02), (_, c11, c12), (_, _, c22) = dd.tolist()
+    (_, b01, b02), (b10, _, b12), (b20, b21, _) = de.tolist()
+    tr = c00 + c11 + c22
+    # C = tr(dd) I - dd
+    a00, a11, a22 = tr - c00, tr - c11, tr - c22
+    a01, a02, a12 = -c01, -c02, -c12
+    det = a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
+    trace_c = 2.0 * tr
+    if not det > 0.0 or trace_c**3 > 4.0 * _MAX_COND_BOUND * det:
+        return _error_terms_lstsq(err, pts, noise_level)
+    r0, r1, r2 = b12 - b21, b20 - b02, b01 - b10
+    # Cholesky C = U^T U, then U^T z = r, U w = z
+    u00 = math.sqrt(a00)
+    u01, u02 = a01 / u00, a02 / u00
+    u11 = math.sqrt(a11 - u01 * u01)
+    u12 = (a12 - u01 * u02) / u11
+    u22 = math.sqrt(a22 - u02 * u02 - u12 * u12)
+    z0 = r0 / u00
+    z1 = (r1 - u01 * z0) / u11
+    z2 = (r2 - u02 * z0 - u12 * z1) / u22
+    w2 = z2 / u22
+    w1 = (z1 - u12 * w2) / u11
+    w0 = (z0 - u01 * w1 - u02 * w2) / u00
+    m0, m1, m2 = mean.tolist()
+    e0, e1, e2 = e_mean.tolist()
+    lpinv_e = np.array([m1 * w2 - m2 * w1 - e0, m2 * w0 - m0 * w2 - e1, m0 * w1 - m1 * w0 - e2, w0, w1, w2])
+    flat = err.reshape(-1)
+    e_norm = math.sqrt(float(flat @ flat))
+    # ωᵀ C ω = |U ω|²
+    q0 = u00 * w0 + u01 * w1 + u02 * w2
+    q1 = u11 * w1 + u12 * w2
+    q2 = u22 * w2
+    e_I_norm = math.sqrt(n * (e0 * e0 + e1 * e1 + e2 * e2) + q0 * q0 + q1 * q1 + q2 * q2)
+    return _terms(lpinv_e, e_norm, e_I_norm, n, noise_level)
 
 
 def cost_pi(x: float, land: float, alpha: float, omega1_norm: float) -> float:
@@ -189,7 +260,13 @@ def select_gain(
     if not T > 0:
         raise ValueError(f"T: expected a period > 0 s, got {T}")
     vo = check_twist(v_open, "v_open")
-    terms = error_terms(e, s, params.noise_level)
+    return _select_gain(error_terms(e, s, params.noise_level), vo, T, limits, params)
+
+
+def _select_gain(
+    terms: ErrorTerms, vo: FloatArray, T: float, limits: VelocityLimits, params: GainParams
+) -> GainStep:
+    """:func:`select_gain` from the error terms, for validated inputs (the controllers' hot path)."""
     w1 = float(np.linalg.norm(terms.omega1))
     land = landing(terms.e_M, params.beta, params.e_L, params.e_H)
     x_star = land / (1.0 + terms.alpha * w1)

@@ -25,6 +25,8 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 from numpy.lib.stride_tricks import as_strided
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg.lapack import dpotrf as _potrf
+from scipy.linalg.lapack import dpotrs as _potrs
 
 from vscli.estimation.config import EstimateConfig
 from vscli.model import p3
@@ -198,11 +200,6 @@ def process_jacobian(x: ArrayLike, v_c: ArrayLike, T: float, model: ProcessModel
     return F
 
 
-def _all_features(x: FloatArray) -> FloatArray:
-    """h(x) of (21) when every feature is measured: the feature part of the state."""
-    return x[6:]
-
-
 def _twist(v: ArrayLike) -> FloatArray:
     arr = np.asarray(v, dtype=float)
     if arr.shape != (6,):
@@ -234,11 +231,16 @@ class EkfStep:
 
 
 class _SampledDataEKF(ExtendedKalmanFilter):
-    """filterpy's EKF whose prediction is the nonlinear model (20) with its Jacobian (22)."""
+    """filterpy's EKF whose prediction is the nonlinear model (20) with its Jacobian (22).
+
+    :meth:`update_features` is filterpy's :meth:`update` for the measurement (21), written for its
+    structure: the same equations (Joseph form), the same attributes set, fewer copies.
+    """
 
     def __init__(self, dim_x: int, dim_z: int, model: ProcessModel) -> None:
         super().__init__(dim_x=dim_x, dim_z=dim_z)
         self.x = np.zeros(dim_x)
+        self.P: FloatArray = np.eye(dim_x)  # filterpy's default, typed
         self.model: ProcessModel = model
         self._jacobian = _Jacobian((dim_x - 6) // 3)
 
@@ -246,6 +248,43 @@ class _SampledDataEKF(ExtendedKalmanFilter):
         # u = (v_c, T). F is the Jacobian at the state *before* this prediction, as it must be.
         v_c, T = u
         self.x, self.F = _propagate(self.x, v_c, T, self.model, self._jacobian)
+
+    def update_features(
+        self, z: FloatArray, rows: NDArray[np.intp] | slice, R: NDArray[np.floating[Any]]
+    ) -> None:
+        """filterpy's EKF update for ``h(x) = x[rows]`` (``H = [0 | I]`` restricted to the measured
+        coordinates ``rows`` of the state), ``z`` (m,), ``R`` (m, m).
+
+        The same equations as :meth:`ExtendedKalmanFilter.update` with ``H`` a row selection, so
+        ``H P`` and ``P Hᵀ`` are slices of ``P``: ``S = P[r, r] + R``, ``K = P Hᵀ S⁻¹`` from a
+        Cholesky factor of S (LAPACK potrf/potrs, instead of ``scipy.linalg.inv``),
+        ``x += K y``, and filterpy's Joseph form ``P = (I - KH) P (I - KH)ᵀ + K R Kᵀ`` expanded
+        as ``A - A[:, r] Kᵀ + K R Kᵀ`` with ``A = P - K P[r, :]``. Sets ``S``, ``SI``, ``K``,
+        ``y``, ``z``, ``x``, ``P``, ``x_post``, ``P_post`` and clears the cached likelihoods, as
+        filterpy does. Falls back to filterpy's own update when S is not positive definite.
+        """
+        P = self.P
+        hp = P[rows]  # H P (m, dim)
+        S = hp[:, rows] + R
+        chol, info = _potrf(S, lower=0, clean=0)
+        if info != 0:
+            H = np.eye(self.dim_x)[rows]
+            self.update(z, HJacobian=lambda _x: H, Hx=lambda x: x[rows], R=R)
+            return
+        kt, _ = _potrs(chol, hp, lower=0)  # Kᵀ = S⁻¹ H P (S and P symmetric)
+        si, _ = _potrs(chol, np.eye(S.shape[0]), lower=0)
+        K = kt.T
+        y = z - self.x[rows]
+        self.x = self.x + K @ y
+        a = P - K @ hp  # (I - KH) P
+        self.P = a - a[:, rows] @ kt + (K @ R) @ kt
+        self.S, self.SI, self.K, self.y = S, si, K, y
+        self._log_likelihood = None
+        self._likelihood = None
+        self._mahalanobis = None
+        self.z = np.array(z, dtype=float)
+        self.x_post = self.x.copy()
+        self.P_post = self.P.copy()
 
 
 class VelocityEKF:
@@ -280,8 +319,7 @@ class VelocityEKF:
         self._q_ref[:6, :6] = self._gamma
         self._q_ref[6:, 6:] = np.kron(eye_n, self._sigma)
         self._r_full = np.kron(eye_n, self._chi)
-        self._h_full = np.zeros((3 * n_features, self.dim))
-        self._h_full[:, 6:] = np.eye(3 * n_features)
+        self._rows_full = slice(6, self.dim)
         self._outliers = 0
         self._q_period = math.nan
         self._none_valid = np.zeros(n_features, bool)
@@ -380,14 +418,10 @@ class VelocityEKF:
 
         assert meas is not None
         if n_meas == self.n:
-            H, R, z = self._h_full, self._r_full, meas.ravel()
-            self.kf.update(z, HJacobian=lambda _x: H, Hx=_all_features, R=R)
+            self.kf.update_features(meas.ravel(), self._rows_full, self._r_full)
         else:
-            rows = np.flatnonzero(valid.repeat(3))
-            H = self._h_full[rows]
-            R = np.kron(np.eye(n_meas), self._chi)
-            z = meas[valid].ravel()
-            self.kf.update(z, HJacobian=lambda _x: H, Hx=lambda x: x[6 + rows], R=R)
+            rows = 6 + np.flatnonzero(valid.repeat(3))
+            self.kf.update_features(meas[valid].ravel(), rows, np.kron(np.eye(n_meas), self._chi))
         # keep P symmetric over long runs (the Joseph form is symmetric only up to rounding)
         self.kf.P = 0.5 * (self.kf.P + self.kf.P.T)
         self.kf.P_post = self.kf.P.copy()
