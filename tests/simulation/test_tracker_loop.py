@@ -33,3 +33,19 @@ def test_tracker_in_the_loop_follows_the_reference_on_rendered_frames() -> None:
     # ... and the loop follows the reference on them
     assert summary["rmse_true_max_after_approach"] < 2e-3
     assert all(summary["checks"].values())
+
+
+def test_roi_rendering_gives_the_same_closed_loop_as_whole_frames() -> None:
+    """The opt-in ROI renderer draws the same pixels around the target, so the loop is unchanged."""
+    base = [
+        "features.source=tracker",
+        "duration_s=0.6",
+        "controller.t_f=1.2",
+        "task.goal.position_m=[0.04,-0.03,0.48]",
+    ]
+    whole = simulate_loop(load_config(SimulationConfig, None, base)).table
+    roi_cfg = load_config(SimulationConfig, None, [*base, "features.render_roi_margin_px=32"])
+    roi = simulate_loop(roi_cfg).table
+    assert len(roi) == len(whole)
+    # identical pixels near the target; the depth plane fit sees the same samples up to round-off
+    np.testing.assert_allclose(features(roi, "s"), features(whole, "s"), atol=1e-5)

@@ -180,6 +180,12 @@ class FeaturesConfig(ConfigModel):
     max_lost_frames: int = Field(
         10, ge=1, description="tracker: stop the run when this many consecutive frames are lost"
     )
+    render_roi_margin_px: int | None = Field(
+        None,
+        ge=0,
+        description="tracker: render only the target's bounding box grown by this many pixels (the rest "
+        "of the frame black, no depth): about 1.5x faster frames; null = the whole frame",
+    )
 
 
 class GainConfig(ConfigModel):

@@ -44,6 +44,7 @@ class TrackedFeatures:
             "noise",
             seed=cfg.seed,
             world_from_background=wall,
+            roi_margin_px=cfg.features.render_roi_margin_px,
         )
         tracker = Tracker(scenario.target, scenario.intrinsics, cfg.features.tracking)
         return cls(renderer, tracker)
