@@ -56,12 +56,15 @@ def _split_state(x: ArrayLike) -> tuple[FloatArray, FloatArray]:
 
 def _batch_skew(s: FloatArray) -> FloatArray:
     """S(s_i) for each row of s (n, 3) -> (n, 3, 3)."""
-    out = np.zeros((s.shape[0], 3, 3))
-    x, y, z = s[:, 0], s[:, 1], s[:, 2]
-    out[:, 0, 1], out[:, 0, 2] = -z, y
-    out[:, 1, 0], out[:, 1, 2] = z, -x
-    out[:, 2, 0], out[:, 2, 1] = -y, x
-    return out
+    out = np.zeros((s.shape[0], 9))
+    out[:, _SKEW_AT] = s[:, _SKEW_FROM] * _SKEW_SIGN
+    return out.reshape(-1, 3, 3)
+
+
+# S(s) flattened row-major: entries 1, 2, 3, 5, 6, 7 are -z, y, z, -x, -y, x
+_SKEW_AT = np.array([1, 2, 3, 5, 6, 7])
+_SKEW_FROM = np.array([2, 1, 2, 0, 1, 0])
+_SKEW_SIGN = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
 
 
 def _skew3(a: FloatArray) -> FloatArray:
@@ -238,11 +241,31 @@ class _SampledDataEKF(ExtendedKalmanFilter):
     """
 
     def __init__(self, dim_x: int, dim_z: int, model: ProcessModel) -> None:
+        self._si: FloatArray | None = None  # S⁻¹ (filterpy's SI), None: not computed yet
         super().__init__(dim_x=dim_x, dim_z=dim_z)
         self.x = np.zeros(dim_x)
         self.P: FloatArray = np.eye(dim_x)  # filterpy's default, typed
+        self._chol = np.eye(dim_z)
         self.model: ProcessModel = model
         self._jacobian = _Jacobian((dim_x - 6) // 3)
+
+    @property
+    def SI(self) -> FloatArray:
+        """S⁻¹, from the Cholesky factor of the last :meth:`update_features` when first asked for."""
+        if self._si is None:
+            self._si = _potrs(self._chol, np.eye(self._chol.shape[0]), lower=0)[0]
+        return self._si
+
+    @SI.setter
+    def SI(self, value: FloatArray) -> None:
+        self._si = value
+
+    def nis(self) -> float:
+        """``yᵀ S⁻¹ y`` of the last update (the squared Mahalanobis distance of the innovation)."""
+        y = self.y
+        if self._si is None:
+            return float(y @ _potrs(self._chol, y, lower=0)[0])
+        return float(y @ self._si @ y)
 
     def predict_x(self, u: Any = 0) -> None:
         # u = (v_c, T). F is the Jacobian at the state *before* this prediction, as it must be.
@@ -260,8 +283,9 @@ class _SampledDataEKF(ExtendedKalmanFilter):
         Cholesky factor of S (LAPACK potrf/potrs, instead of ``scipy.linalg.inv``),
         ``x += K y``, and filterpy's Joseph form ``P = (I - KH) P (I - KH)ᵀ + K R Kᵀ`` expanded
         as ``A - A[:, r] Kᵀ + K R Kᵀ`` with ``A = P - K P[r, :]``. Sets ``S``, ``SI``, ``K``,
-        ``y``, ``z``, ``x``, ``P``, ``x_post``, ``P_post`` and clears the cached likelihoods, as
-        filterpy does. Falls back to filterpy's own update when S is not positive definite.
+        ``y``, ``z``, ``x``, ``P``, ``x_post``, ``P_post`` (``SI`` on demand) and clears the
+        cached likelihoods, as filterpy does. Falls back to filterpy's own update when S is not
+        positive definite.
         """
         P = self.P
         hp = P[rows]  # H P (m, dim)
@@ -272,13 +296,13 @@ class _SampledDataEKF(ExtendedKalmanFilter):
             self.update(z, HJacobian=lambda _x: H, Hx=lambda x: x[rows], R=R)
             return
         kt, _ = _potrs(chol, hp, lower=0)  # Kᵀ = S⁻¹ H P (S and P symmetric)
-        si, _ = _potrs(chol, np.eye(S.shape[0]), lower=0)
         K = kt.T
         y = z - self.x[rows]
         self.x = self.x + K @ y
         a = P - K @ hp  # (I - KH) P
         self.P = a - a[:, rows] @ kt + (K @ R) @ kt
-        self.S, self.SI, self.K, self.y = S, si, K, y
+        self.S, self.K, self.y = S, K, y
+        self._chol, self._si = chol, None  # SI = S⁻¹ computed on demand
         self._log_likelihood = None
         self._likelihood = None
         self._mahalanobis = None
@@ -323,6 +347,7 @@ class VelocityEKF:
         self._outliers = 0
         self._q_period = math.nan
         self._none_valid = np.zeros(n_features, bool)
+        self._all_valid = np.ones(n_features, bool)
         self._last_seen = np.full((n_features, 3), np.nan)
         self.kf = _SampledDataEKF(self.dim, 3 * n_features, self.model)
         self.initialised = False
@@ -384,8 +409,11 @@ class VelocityEKF:
         if meas is not None and meas.shape != (self.n, 3):
             raise ValueError(f"y: expected shape ({self.n}, 3), got {meas.shape}")
         if meas is not None:
-            valid = np.isfinite(meas).all(axis=1) & (meas[:, 2] > 0.0)
-            n_meas = int(valid.sum())
+            if math.isfinite(float(meas.sum())) and float(meas[:, 2].min()) > 0.0:
+                valid, n_meas = self._all_valid, self.n  # the usual frame: every feature measured
+            else:
+                valid = np.isfinite(meas).all(axis=1) & (meas[:, 2] > 0.0)
+                n_meas = int(valid.sum())
         else:
             valid = self._none_valid
             n_meas = 0
@@ -426,9 +454,12 @@ class VelocityEKF:
         self.kf.P = 0.5 * (self.kf.P + self.kf.P.T)
         self.kf.P_post = self.kf.P.copy()
         innov = np.asarray(self.kf.y, dtype=float)
-        nis = float(innov @ self.kf.SI @ innov)
+        nis = self.kf.nis()
         innovation_norm = float(np.sqrt(innov @ innov))
-        self._last_seen[valid] = meas[valid]
+        if n_meas == self.n:
+            self._last_seen[:] = meas
+        else:
+            self._last_seen[valid] = meas[valid]
         if not self._finite() or not math.isfinite(nis):
             return self._restart(meas, valid, n_meas, "non-finite state after the update")
 
@@ -470,13 +501,15 @@ class VelocityEKF:
             x = np.array(self.kf.x, dtype=float)
             cov = np.array(self.kf.P[:6, :6], dtype=float)
             vd, s = x[:6], x[6:].reshape(self.n, 3)
+            vd_var = cov.diagonal().copy()
         else:
             vd = np.full(6, np.nan)
             cov = np.full((6, 6), np.nan)
             s = np.full((self.n, 3), np.nan)
+            vd_var = np.full(6, np.nan)
         return EkfStep(
             vd_hat=vd,
-            vd_var=np.diag(cov).copy(),
+            vd_var=vd_var,
             vd_cov=cov,
             s_hat=s,
             innovation_norm=innovation_norm,
