@@ -266,45 +266,70 @@ def select_gain(
 def _select_gain(
     terms: ErrorTerms, vo: FloatArray, T: float, limits: VelocityLimits, params: GainParams
 ) -> GainStep:
-    """:func:`select_gain` from the error terms, for validated inputs (the controllers' hot path)."""
-    w1 = float(np.linalg.norm(terms.omega1))
+    """:func:`select_gain` from the error terms, for validated inputs (the controllers' hot path):
+    the same computation on Python floats (3-vectors), without re-validating."""
+    l0, l1, l2, l3, l4, l5 = terms.lpinv_e.tolist()
+    w1 = math.sqrt(l3 * l3 + l4 * l4 + l5 * l5)  # ‖ω1‖, ω1 = -[0 I] L^† e
     land = landing(terms.e_M, params.beta, params.e_L, params.e_H)
-    x_star = land / (1.0 + terms.alpha * w1)
+    alpha = terms.alpha
+    x_star = land / (1.0 + alpha * w1)
     x_max = 2.0 * x_star
-    direction = -terms.lpinv_e / T  # d v / d x
+    k = -1.0 / T
+    d = (l0 * k, l1 * k, l2 * k, l3 * k, l4 * k, l5 * k)  # d v / d x = -L^† e / T
+    v = vo.tolist()
 
     lo, hi = 0.0, x_star
     feasible = True
-    for part, limit in ((slice(0, 3), limits.v_max), (slice(3, 6), limits.w_max)):
-        interval = feasible_interval(vo[part], direction[part], limit)
+    for first, limit in ((0, limits.v_max), (3, limits.w_max)):
+        interval = _interval3(v[first : first + 3], d[first : first + 3], limit)
         if interval is None:
             feasible = False
             break
         lo, hi = max(lo, interval[0]), min(hi, interval[1])
     feasible = feasible and lo <= hi
 
-    if feasible:
-        x = hi
-        command = vo + x * direction
-        scale = 1.0
-    else:
-        x = x_star
-        command, scale = saturate(vo + x * direction, limits)
-    v_cl = x * direction
+    x = hi if feasible else x_star
+    v_cl = np.array(d) * x
+    command = vo + v_cl
+    scale = 1.0
+    if not feasible:
+        command, scale = saturate(command, limits)
     return GainStep(
         x=float(x),
         x_star=float(x_star),
         x_max=float(x_max),
-        alpha=float(terms.alpha),
+        alpha=float(alpha),
         omega1_norm=w1,
         landing=float(land),
-        pi=cost_pi(x, land, terms.alpha, w1),
+        pi=cost_pi(x, land, alpha, w1),
         saturated=not feasible,
-        command=np.asarray(command, dtype=float),
-        v_cl=np.asarray(v_cl, dtype=float),
-        dV_bound=float(-x * (2.0 - terms.alpha * w1 * x - x) * terms.e_I_norm**2),
+        command=command,
+        v_cl=v_cl,
+        dV_bound=float(-x * (2.0 - alpha * w1 * x - x) * terms.e_I_norm**2),
         e_norm=terms.e_norm,
         e_I_norm=terms.e_I_norm,
         limited=bool(feasible and x < x_star),
         scale=float(scale),
     )
+
+
+def _interval3(a: list[float], b: tuple[float, ...], limit: float) -> tuple[float, float] | None:
+    """:func:`feasible_interval` for 3-vectors given as Python floats (same formulas)."""
+    if math.isinf(limit):
+        return -math.inf, math.inf
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    aa = a0 * a0 + a1 * a1 + a2 * a2 - limit * limit
+    ab = a0 * b0 + a1 * b1 + a2 * b2
+    bb = b0 * b0 + b1 * b1 + b2 * b2
+    if bb <= 1e-300:
+        return (-math.inf, math.inf) if aa <= 0.0 else None
+    disc = ab * ab - bb * aa
+    if disc < 0.0:
+        return None
+    root = math.sqrt(disc)
+    q = -(ab + math.copysign(root, ab)) if ab != 0.0 else root
+    if q == 0.0:
+        return 0.0, 0.0
+    r1, r2 = q / bb, aa / q
+    return min(r1, r2), max(r1, r2)
