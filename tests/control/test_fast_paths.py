@@ -1,5 +1,5 @@
 """The controllers' fast paths equal the reference computations: the closed-form ``L^† e`` against
-``np.linalg.lstsq`` and the warm-started feed-forward against the cold one."""
+``np.linalg.lstsq``, the float gain step against ``select_gain``, the controller against both."""
 
 from __future__ import annotations
 
@@ -98,10 +98,10 @@ def test_fast_gain_step_equals_select_gain() -> None:
         np.testing.assert_allclose(fast.command, ref.command, rtol=1e-10, atol=1e-14)
 
 
-def test_controller_with_warm_start_equals_the_cold_computation() -> None:
-    """ProposedController.step (warm-started v_f, closed-form L^† e) against feedforward from
-    its cold start and select_gain (lstsq) on the same inputs, along a closed-loop run with an
-    offset and an estimate, under velocity limits."""
+def test_controller_equals_feedforward_and_select_gain_along_a_run() -> None:
+    """ProposedController.step (closed-form L^† e, float gain step) against feedforward and
+    select_gain (lstsq) on the same inputs, along a closed-loop run with an offset and an
+    estimate, under velocity limits."""
     target = np.array(
         [[-0.05, -0.05, 0.40], [0.05, -0.05, 0.40], [0.05, 0.05, 0.41], [-0.05, 0.06, 0.40], [0.0, 0.0, 0.43]]
     )

@@ -68,15 +68,14 @@ class ProposedController:
         self.limits = limits
         self.params = params
         self.use_ekf = use_ekf
-        self._v_f_prev: FloatArray | None = None  # warm start of (26) at the next period
 
     def step(self, k: int, s: ArrayLike, vd_hat: ArrayLike) -> ControlStep:
         """Command for period k (t = kT) from the features ``s`` (n, 3) m and the estimate ``v̂_d`` (6,).
 
-        The feed-forward (26) starts from the previous period's ``v_f`` when its residual is
-        lower (same minimiser, fewer Gauss-Newton iterations); the gain law takes ``L^† e`` from
-        its closed form (:func:`vscli.control.gain._error_terms_fast`). Inputs are validated here
-        once.
+        The gain law takes ``L^† e`` from its closed form (:func:`vscli.control.gain._error_terms_fast`);
+        inputs are validated here once. The feed-forward (26) starts cold from ``L^† Δs*/T``: the
+        previous period's ``v_f`` as ``x0`` was measured to be a worse start (residual ~300x
+        larger in the default task), so it only added two residual evaluations.
         """
         pts = check_points(s)
         if pts.shape != self.reference.s0.shape:
@@ -85,8 +84,7 @@ class ProposedController:
         s_ref = self.reference.at(k * self.T)
         delta = self.reference.at((k + 1) * self.T) - s_ref
         e = pts - s_ref
-        v_f = feedforward(pts, delta, self.T, x0=self._v_f_prev)
-        self._v_f_prev = v_f if np.any(v_f) else None
+        v_f = feedforward(pts, delta, self.T)
         v_open = v_f - vd if self.use_ekf else v_f
         terms = _error_terms_fast(e, pts, self.params.noise_level)
         gain = _select_gain(terms, v_open, self.T, self.limits, self.params)
