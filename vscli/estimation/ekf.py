@@ -117,13 +117,10 @@ _SERIES = np.array(
 _POWERS = np.arange(9)
 
 
-def _zoh_blocks(w: FloatArray, T: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """p3(ω, T), e^{-S(ω)T} and ∂p3/∂ω (3, 3, 3) ``[j]`` = ∂p3/∂ω_j, in one pass.
-
-    The same closed form (23) and derivative as :func:`vscli.model.p3`, :func:`exp_neg_skew` and
-    :func:`dp3_domega` (the tests hold them equal to 1e-14), fused and vectorised because the
-    filter evaluates them every frame and the separate calls dominated its cost.
-    """
+def _zoh_core(
+    w: FloatArray, T: float, sw: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, float, float]:
+    """p3(ω, T), e^{-S(ω)T}, the radial part of ∂p3/∂ω and a = T² f, b = T³ g, with ``sw`` = S(ω)."""
     x2 = float(w @ w) * T * T
     if x2 < _SERIES_BELOW**2:
         sinc, f, g, df, dg = _SERIES @ (x2**_POWERS)
@@ -133,16 +130,31 @@ def _zoh_blocks(w: FloatArray, T: float) -> tuple[FloatArray, FloatArray, FloatA
         sinc, f, g = sx / x, (1.0 - cx) / x2, (x - sx) / (x2 * x)
         df = (x * sx - 2.0 * (1.0 - cx)) / (x2 * x2)
         dg = (1.0 - cx) / (x2 * x2) - 3.0 * (x - sx) / (x2 * x2 * x)
-    sw = _skew3(w)
     sw2 = sw @ sw
     a, b = T * T * f, T**3 * g
     p = T * _EYE3 - a * sw + b * sw2
     e = _EYE3 - (T * sinc) * sw + a * sw2
     # ∂p3/∂ω_j = -a G_j - (∂a/∂ω_j) S + (∂b/∂ω_j) S² + b (G_j S + S G_j), ∂a/∂ω_j = T⁴ (f'/x) ω_j.
     radial = (-(T**4) * df) * sw + (T**5 * dg) * sw2
+    return p, e, radial, a, b
+
+
+def _zoh_blocks(w: FloatArray, T: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """p3(ω, T), e^{-S(ω)T} and ∂p3/∂ω (3, 3, 3) ``[j]`` = ∂p3/∂ω_j, in one pass.
+
+    The same closed form (23) and derivative as :func:`vscli.model.p3`, :func:`exp_neg_skew` and
+    :func:`dp3_domega` (the tests hold them equal to 1e-14), fused and vectorised because the
+    filter evaluates them every frame and the separate calls dominated its cost.
+    """
+    p, e, radial, a, b = _zoh_core(w, T, _skew3(w))
     # G_j S + S G_j = w e_j^T + e_j w^T - 2 ω_j I, linear in ω: one product with a constant
     dp = -a * _G + w[:, None, None] * radial + b * (_SYM @ w).reshape(3, 3, 3)
     return p, e, dp
+
+
+# The same tensors laid out [b, (a, j)] for ∂f_i/∂ζ = lv_i · ∂p3/∂ω (see _propagate).
+_G_T = _G.transpose(2, 1, 0).reshape(3, 9)
+_SYM_T = _SYM.reshape(3, 3, 3, 3).transpose(2, 1, 0, 3).reshape(27, 3)
 
 
 def _propagate(
@@ -154,8 +166,9 @@ def _propagate(
     n = s.shape[0]
     tw = v_c + vd
     w = tw[3:]
-    # L(s) (v_c + v_d) = s × ω - v per point (n, 3)
-    lv = s[:, _I1] * w[_I2] - s[:, _I2] * w[_I1] - tw[:3]
+    # L(s) (v_c + v_d) = s × ω - v per point (n, 3); s_i × ω = S(ω)ᵀ s_i, i.e. rows s @ S(ω)
+    sw = _skew3(w)
+    lv = s @ sw - tw[:3]
     x_next = np.empty_like(x)
     x_next[:6] = vd
     if model == "euler":
@@ -169,13 +182,14 @@ def _propagate(
         x_next[6:] = (s + lv @ p3(w, T).T).ravel()
         return x_next, None
     else:
-        p, d_s, dp = _zoh_blocks(w, T)
+        p, d_s, radial, a, b = _zoh_core(w, T, sw)
         x_next[6:] = (s + lv @ p.T).ravel()
         # ∂f/∂η = -P (1_n ⊗ I3); ∂f/∂s = I - P S̄(ω) = e^{-S̄(ω) T} (the printed (22) drops the T);
-        # ∂f/∂ζ_j = ∂P/∂ω_j L(s) v + P L(s) [0; e_j], with ∂P/∂ω_j differentiated from (23).
+        # ∂f/∂ζ_j = ∂P/∂ω_j L(s) v + P L(s) [0; e_j], with ∂P/∂ω_j differentiated from (23)
+        # (as in _zoh_blocks, laid out [b, (a, j)]) and P L(s_i) [0; e_j] = Σ_k s_ik (P G_k) e_j.
         d_eta = -p
-        term1 = (lv @ dp.reshape(9, 3).T).reshape(n, 3, 3).transpose(0, 2, 1)
-        d_zeta = term1 + np.matmul(p, _batch_skew(s))  # (n, 3, 3): [i, :, j] = ∂f_i/∂ζ_j
+        dp_t = -a * _G_T + (radial.T[:, :, None] * w).reshape(3, 9) + b * (_SYM_T @ w).reshape(3, 9)
+        d_zeta = (lv @ dp_t + s @ (p @ _G).reshape(3, 9)).reshape(n, 3, 3)  # [i, a, j] = ∂f_ia/∂ζ_j
 
     jac.d_eta[:] = d_eta
     jac.d_zeta[:] = d_zeta
