@@ -135,6 +135,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3000, help="filter steps per timing run")
     parser.add_argument("--repeats", type=int, default=3, help="timing runs (the best is kept)")
     parser.add_argument("--seeds", type=int, default=3, help="noise seeds of the accuracy table")
+    parser.add_argument("--speed-only", action="store_true", help="skip the accuracy table")
     args = parser.parse_args()
 
     now = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
@@ -150,6 +151,8 @@ def main() -> None:
         euler = _steps_per_second(partial(VelocityEKF, n, euler_cfg), n, args.steps, args.repeats)
         plain = _steps_per_second(partial(PlainEulerEKF, n, EstimateConfig()), n, args.steps, args.repeats)
         print(f"| {n} | {exact:,.0f} | {euler:,.0f} | {plain:,.0f} | {exact / plain:.2f} |")
+    if args.speed_only:
+        return
     print()
     print("## Exact vs forward-Euler model: velocity RMSE after 2 s (orbit at 1.4 rad/s, 6 features)")
     print()
