@@ -84,7 +84,8 @@ class ProposedController:
         s_ref = self.reference.at(k * self.T)
         delta = self.reference.at((k + 1) * self.T) - s_ref
         e = pts - s_ref
-        v_f = feedforward(pts, delta, self.T)
+        # after t_f the reference is constant: v_f = 0 (what feedforward returns, without its checks)
+        v_f = feedforward(pts, delta, self.T) if delta.any() else np.zeros(6)
         v_open = v_f - vd if self.use_ekf else v_f
         terms = _error_terms_fast(e, pts, self.params.noise_level)
         gain = _select_gain(terms, v_open, self.T, self.limits, self.params)
