@@ -164,14 +164,16 @@ def _error_terms_fast(err: FloatArray, pts: FloatArray, noise_level: float) -> E
     n = pts.shape[0]
     if n < 3:
         return _error_terms_lstsq(err, pts, noise_level)
-    mean = pts.sum(axis=0) / n
-    d = pts - mean
-    e_mean = err.sum(axis=0) / n
-    dd = d.T @ d  # Σ d_i d_iᵀ
-    # Σ (e_i - ē) d_iᵀ (= Σ e_i d_iᵀ, better rounded): Σ e_i × d_i = [de_yz - de_zy, de_zx - de_xz, ...]
-    de = (err - e_mean).T @ d
-    (c00, c01, c02), (_, c11, c12), (_, _, c22) = dd.tolist()
-    (_, b01, b02), (b10, _, b12), (b20, b21, _) = de.tolist()
+    both = np.concatenate((pts, err), axis=1)  # (n, 6): [s_i, e_i]
+    mean = both.sum(axis=0) / n
+    centred = both - mean
+    # [[Σ d dᵀ, ·], [Σ (e - ē) dᵀ, Σ (e - ē)(e - ē)ᵀ]] (6, 6): moments of the centred features and
+    # errors; Σ (e_i - ē) d_iᵀ = Σ e_i d_iᵀ, better rounded, gives Σ e_i × d_i
+    moments = (centred.T @ centred).tolist()
+    (c00, c01, c02), (_, c11, c12), (_, _, c22) = (row[:3] for row in moments[:3])
+    (_, b01, b02), (b10, _, b12), (b20, b21, _) = (row[:3] for row in moments[3:])
+    m0, m1, m2, e0, e1, e2 = mean.tolist()
+    e_var = moments[3][3] + moments[4][4] + moments[5][5]  # Σ |e_i - ē|²
     tr = c00 + c11 + c22
     # C = tr(dd) I - dd
     a00, a11, a22 = tr - c00, tr - c11, tr - c22
@@ -193,16 +195,14 @@ def _error_terms_fast(err: FloatArray, pts: FloatArray, noise_level: float) -> E
     w2 = z2 / u22
     w1 = (z1 - u12 * w2) / u11
     w0 = (z0 - u01 * w1 - u02 * w2) / u00
-    m0, m1, m2 = mean.tolist()
-    e0, e1, e2 = e_mean.tolist()
     lpinv_e = np.array([m1 * w2 - m2 * w1 - e0, m2 * w0 - m0 * w2 - e1, m0 * w1 - m1 * w0 - e2, w0, w1, w2])
-    flat = err.reshape(-1)
-    e_norm = math.sqrt(float(flat @ flat))
+    e_mean2 = e0 * e0 + e1 * e1 + e2 * e2
+    e_norm = math.sqrt(e_var + n * e_mean2)  # ‖e‖² = Σ |e_i - ē|² + n |ē|²
     # ωᵀ C ω = |U ω|²
     q0 = u00 * w0 + u01 * w1 + u02 * w2
     q1 = u11 * w1 + u12 * w2
     q2 = u22 * w2
-    e_I_norm = math.sqrt(n * (e0 * e0 + e1 * e1 + e2 * e2) + q0 * q0 + q1 * q1 + q2 * q2)
+    e_I_norm = math.sqrt(n * e_mean2 + q0 * q0 + q1 * q1 + q2 * q2)
     return _terms(lpinv_e, e_norm, e_I_norm, n, noise_level)
 
 
