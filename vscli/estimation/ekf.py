@@ -123,7 +123,7 @@ def _zoh_core(
     """p3(ω, T), e^{-S(ω)T}, the radial part of ∂p3/∂ω and a = T² f, b = T³ g, with ``sw`` = S(ω)."""
     x2 = float(w @ w) * T * T
     if x2 < _SERIES_BELOW**2:
-        sinc, f, g, df, dg = _SERIES @ (x2**_POWERS)
+        sinc, f, g, df, dg = (_SERIES @ (x2**_POWERS)).tolist()
     else:
         x = math.sqrt(x2)
         sx, cx = math.sin(x), math.cos(x)
@@ -155,6 +155,8 @@ def _zoh_blocks(w: FloatArray, T: float) -> tuple[FloatArray, FloatArray, FloatA
 # The same tensors laid out [b, (a, j)] for ∂f_i/∂ζ = lv_i · ∂p3/∂ω (see _propagate).
 _G_T = _G.transpose(2, 1, 0).reshape(3, 9)
 _SYM_T = _SYM.reshape(3, 3, 3, 3).transpose(2, 1, 0, 3).reshape(27, 3)
+# [_SYM_T | _G_T] so that (_SYM_G_T @ [b ω; -a]) = b (_SYM_T @ ω) - a _G_T in one product
+_SYM_G_T = np.hstack([_SYM_T, _G_T.reshape(27, 1)])
 
 
 def _propagate(
@@ -188,7 +190,8 @@ def _propagate(
         # ∂f/∂ζ_j = ∂P/∂ω_j L(s) v + P L(s) [0; e_j], with ∂P/∂ω_j differentiated from (23)
         # (as in _zoh_blocks, laid out [b, (a, j)]) and P L(s_i) [0; e_j] = Σ_k s_ik (P G_k) e_j.
         d_eta = -p
-        dp_t = -a * _G_T + (radial.T[:, :, None] * w).reshape(3, 9) + b * (_SYM_T @ w).reshape(3, 9)
+        dp_t = (_SYM_G_T @ np.array([b * w[0], b * w[1], b * w[2], -a])).reshape(3, 9)
+        dp_t += (radial.T[:, :, None] * w).reshape(3, 9)
         d_zeta = (lv @ dp_t + s @ (p @ _G).reshape(3, 9)).reshape(n, 3, 3)  # [i, a, j] = ∂f_ia/∂ζ_j
 
     jac.d_eta[:] = d_eta
