@@ -317,7 +317,7 @@ class _SampledDataEKF(ExtendedKalmanFilter):
         y = z - self.x[rows]
         self.x = self.x + K @ y
         a = P - K @ hp  # (I - KH) P
-        self.P = a - a[:, rows] @ kt + (K @ R) @ kt
+        self.P = a - (a[:, rows] - K @ R) @ kt  # = A - A[:, r] Kᵀ + K R Kᵀ
         self.S, self.K, self.y = S, K, y
         self._chol, self._si = chol, None  # SI = S⁻¹ computed on demand
         self._log_likelihood = None
@@ -515,8 +515,8 @@ class VelocityEKF:
 
     def _output(self, innovation_norm: float, nis: float, n_meas: int, reset: bool, reason: str) -> EkfStep:
         if self.initialised:
-            x = np.array(self.kf.x, dtype=float)
-            cov = np.array(self.kf.P[:6, :6], dtype=float)
+            x = self.kf.x.copy()  # float64 (6 + 3n,), set by this class
+            cov = self.kf.P[:6, :6].copy()
             vd, s = x[:6], x[6:].reshape(self.n, 3)
             vd_var = cov.diagonal().copy()
         else:
