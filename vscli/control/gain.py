@@ -141,7 +141,7 @@ def _terms(lpinv_e: FloatArray, e_norm: float, e_I_norm: float, n: int, noise_le
         alpha = 1.0
     else:
         alpha = max(e_norm / e_I_norm, 1.0)  # >= 1 up to round-off
-    return ErrorTerms(lpinv_e, -lpinv_e[3:].copy(), e_norm, e_I_norm, alpha, e_M)
+    return ErrorTerms(lpinv_e, -lpinv_e[3:], e_norm, e_I_norm, alpha, e_M)
 
 
 # The closed form below is used while the bound tr(C)³ / (4 det C) on cond(C) is under this;
@@ -165,13 +165,13 @@ def _error_terms_fast(err: FloatArray, pts: FloatArray, noise_level: float) -> E
     if n < 3:
         return _error_terms_lstsq(err, pts, noise_level)
     both = np.concatenate((pts, err), axis=1)  # (n, 6): [s_i, e_i]
-    mean = both.sum(axis=0) / n
+    mean = np.add.reduce(both, 0) / n
     centred = both - mean
     # [[Σ d dᵀ, ·], [Σ (e - ē) dᵀ, Σ (e - ē)(e - ē)ᵀ]] (6, 6): moments of the centred features and
     # errors; Σ (e_i - ē) d_iᵀ = Σ e_i d_iᵀ, better rounded, gives Σ e_i × d_i
     moments = (centred.T @ centred).tolist()
-    (c00, c01, c02), (_, c11, c12), (_, _, c22) = (row[:3] for row in moments[:3])
-    (_, b01, b02), (b10, _, b12), (b20, b21, _) = (row[:3] for row in moments[3:])
+    (c00, c01, c02, *_), (_, c11, c12, *_), (_, _, c22, *_) = moments[:3]
+    (_, b01, b02, *_), (b10, _, b12, *_), (b20, b21, _, *_) = moments[3:]
     m0, m1, m2, e0, e1, e2 = mean.tolist()
     e_var = moments[3][3] + moments[4][4] + moments[5][5]  # Σ |e_i - ē|²
     tr = c00 + c11 + c22
