@@ -215,9 +215,11 @@ def feasible_interval(a: FloatArray, b: FloatArray, limit: float) -> tuple[float
     """The x with ``‖a + x b‖ <= limit`` as a closed interval ``(lo, hi)`` (maybe unbounded), or None."""
     if math.isinf(limit):
         return -math.inf, math.inf
-    aa = float(a @ a) - limit * limit
-    ab = float(a @ b)
-    bb = float(b @ b)
+    return _quadratic_interval(float(a @ a) - limit * limit, float(a @ b), float(b @ b))
+
+
+def _quadratic_interval(aa: float, ab: float, bb: float) -> tuple[float, float] | None:
+    """The x with ``bb x² + 2 ab x + aa <= 0`` (``bb >= 0``) as ``(lo, hi)``, or None."""
     if bb <= 1e-300:
         return (-math.inf, math.inf) if aa <= 0.0 else None
     disc = ab * ab - bb * aa
@@ -319,17 +321,8 @@ def _interval3(a: list[float], b: tuple[float, ...], limit: float) -> tuple[floa
         return -math.inf, math.inf
     a0, a1, a2 = a
     b0, b1, b2 = b
-    aa = a0 * a0 + a1 * a1 + a2 * a2 - limit * limit
-    ab = a0 * b0 + a1 * b1 + a2 * b2
-    bb = b0 * b0 + b1 * b1 + b2 * b2
-    if bb <= 1e-300:
-        return (-math.inf, math.inf) if aa <= 0.0 else None
-    disc = ab * ab - bb * aa
-    if disc < 0.0:
-        return None
-    root = math.sqrt(disc)
-    q = -(ab + math.copysign(root, ab)) if ab != 0.0 else root
-    if q == 0.0:
-        return 0.0, 0.0
-    r1, r2 = q / bb, aa / q
-    return min(r1, r2), max(r1, r2)
+    return _quadratic_interval(
+        a0 * a0 + a1 * a1 + a2 * a2 - limit * limit,
+        a0 * b0 + a1 * b1 + a2 * b2,
+        b0 * b0 + b1 * b1 + b2 * b2,
+    )
