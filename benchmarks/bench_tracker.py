@@ -42,7 +42,8 @@ import numpy as np  # noqa: E402
 
 from vscli.tracking.config import TrackConfig  # noqa: E402
 from vscli.tracking.features import map_pixels  # noqa: E402
-from vscli.tracking.zncc_ic import TemplateAligner, start_level  # noqa: E402
+from vscli.tracking.tracker import template_aligner  # noqa: E402
+from vscli.tracking.zncc_ic import start_level  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO / ".." / "shared" / "data"
@@ -68,23 +69,8 @@ def _photos() -> dict[str, np.ndarray]:
 
 
 def _vscli(image: np.ndarray, poly: np.ndarray, residual: str) -> Align:
-    cfg = TrackConfig()
-    aligner = TemplateAligner(
-        image,
-        poly,
-        residual=residual,  # type: ignore[arg-type]
-        levels=cfg.pyramid_levels,
-        sampling=cfg.sampling,
-        blur_sigma_px=cfg.blur_sigma_px,
-        min_level_size_px=cfg.min_level_size_px,
-        damping=cfg.damping,
-        tolerance_px=cfg.tolerance_px,
-        max_iterations=cfg.max_iterations,
-        robust=cfg.robust,
-        robust_below_zncc=cfg.robust_below_zncc,
-        search_below_zncc=cfg.search_below_zncc,
-        search_radius_px=cfg.search_radius_px,
-    )
+    cfg = TrackConfig.model_validate({"method": f"{residual}-ic"})
+    aligner = template_aligner(image, poly, cfg)
 
     def align(frame: np.ndarray, H0: np.ndarray, moved_px: float | None = None) -> np.ndarray:
         # as Tracker.step: start at the level the predicted motion needs, the whole pyramid on failure

@@ -61,6 +61,29 @@ def _gray(image: NDArray[Any]) -> NDArray[Any]:
     return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
 
 
+def template_aligner(
+    gray: NDArray[np.uint8], polygon: NDArray[np.float64], cfg: TrackConfig
+) -> TemplateAligner:
+    """The ZNCC (``zncc-ic``) or SSD (``ssd-ic``) inverse-compositional aligner ``cfg`` describes,
+    for the grey target image (H, W) and the template polygon (M, 2) in target pixels."""
+    return TemplateAligner(
+        gray,
+        polygon,
+        residual="ssd" if cfg.method == "ssd-ic" else "zncc",
+        levels=cfg.pyramid_levels,
+        sampling=cfg.sampling,
+        blur_sigma_px=cfg.blur_sigma_px,
+        min_level_size_px=cfg.min_level_size_px,
+        damping=cfg.damping,
+        tolerance_px=cfg.tolerance_px,
+        max_iterations=cfg.max_iterations,
+        robust=cfg.robust,
+        robust_below_zncc=cfg.robust_below_zncc,
+        search_below_zncc=cfg.search_below_zncc,
+        search_radius_px=cfg.search_radius_px,
+    )
+
+
 class _Aligner(Protocol):
     def align(self, frame_gray: NDArray[np.generic], H_init: FloatArray) -> AlignResult: ...
 
@@ -121,22 +144,7 @@ class Tracker:
         self.matcher = KeypointMatcher(gray, self._mask, cfg.keypoints, self.polygon)
         self.aligner: _Aligner | None = None
         if cfg.method in ("zncc-ic", "ssd-ic"):
-            self.aligner = TemplateAligner(
-                gray,
-                self.polygon,
-                residual="zncc" if cfg.method == "zncc-ic" else "ssd",
-                levels=cfg.pyramid_levels,
-                sampling=cfg.sampling,
-                blur_sigma_px=cfg.blur_sigma_px,
-                min_level_size_px=cfg.min_level_size_px,
-                damping=cfg.damping,
-                tolerance_px=cfg.tolerance_px,
-                max_iterations=cfg.max_iterations,
-                robust=cfg.robust,
-                robust_below_zncc=cfg.robust_below_zncc,
-                search_below_zncc=cfg.search_below_zncc,
-                search_radius_px=cfg.search_radius_px,
-            )
+            self.aligner = template_aligner(gray, self.polygon, cfg)
         elif cfg.method == "ecc":
             self.aligner = EccAligner(
                 gray, self.polygon, iterations=cfg.ecc_iterations, epsilon=cfg.ecc_epsilon
