@@ -62,7 +62,7 @@ def _gray(image: NDArray[Any]) -> NDArray[Any]:
 
 
 def template_aligner(
-    gray: NDArray[np.uint8], polygon: NDArray[np.float64], cfg: TrackConfig
+    gray: NDArray[Any], polygon: NDArray[np.float64], cfg: TrackConfig
 ) -> TemplateAligner:
     """The ZNCC (``zncc-ic``) or SSD (``ssd-ic``) inverse-compositional aligner ``cfg`` describes,
     for the grey target image (H, W) and the template polygon (M, 2) in target pixels."""
