@@ -12,7 +12,11 @@ from scipy.spatial.transform import Rotation
 from vscli.recordings import CameraIntrinsics, Frame, PoseTrack, Sequence, Target, TwistTrack
 
 DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
-GRAFFITI = DATA / "hpatches" / "v_graffiti" / "1.png"
+# a real photograph: the HPatches original when the shared data is here, else the 400x320 copy
+# that ships with vscli as the default scene texture (the same image, resized)
+_SHIPPED = Path(__file__).resolve().parents[2] / "vscli" / "scene" / "data" / "graffiti.png"
+_ORIGINAL = DATA / "hpatches" / "v_graffiti" / "1.png"
+GRAFFITI = _ORIGINAL if _ORIGINAL.exists() else _SHIPPED
 
 
 def need(path: Path) -> Path:
