@@ -28,6 +28,7 @@ from vscli.control import (
 )
 from vscli.estimation.ekf import VelocityEKF
 from vscli.geometry import se3_log
+from vscli.recordings.sequence import CameraIntrinsics
 from vscli.reference import ReferenceTrajectory
 from vscli.robot.kinematics import CameraLimits
 from vscli.scene.motion import ObjectMotion
@@ -273,6 +274,8 @@ def simulate_loop(
     tol = cfg.hidden_oscillation_tol_m
     sqrt_n = math.sqrt(n)
     rows = 0
+    intrinsics = scenario.intrinsics
+    lim_prev = lim0
     clock = time.perf_counter
     spent = dict.fromkeys(("features", "ekf", "limits", "control", "robot"), 0.0)
     started = clock()
@@ -287,8 +290,8 @@ def simulate_loop(
             world_from_object = knot_poses[0]
         rel = _relative(world_from_camera, world_from_object)
         s_true = pts @ rel[:3, :3].T + rel[:3, 3]
-        visible = in_view(s_true, scenario.intrinsics)
-        if not visible.all():
+        if not _all_in_view(s_true, intrinsics):
+            visible = in_view(s_true, intrinsics)
             status = "stopped"
             reason = f"target out of view at t = {t:.3f} s ({int((~visible).sum())} of {n} features)"
             break
@@ -303,9 +306,9 @@ def simulate_loop(
         if lost_run >= cfg.features.max_lost_frames:
             status, reason = "stopped", f"tracker lost the target for {lost_run} frames at t = {t:.3f} s"
             break
-        vd_hat = est.vd_hat if np.all(np.isfinite(est.vd_hat)) else np.zeros(6)
-        s_meas = y if np.all(np.isfinite(y)) else np.where(np.isfinite(y), y, est.s_hat)
-        if not np.all(np.isfinite(s_meas)):
+        vd_hat = est.vd_hat if _all_finite(est.vd_hat) else np.zeros(6)
+        s_meas = y if _all_finite(y) else np.where(np.isfinite(y), y, est.s_hat)
+        if s_meas is not y and not _all_finite(s_meas):
             # nothing measured and no estimate yet: the tracker did not find the target at the start
             status = "stopped"
             reason = f"no features measured at t = {t:.3f} s (the tracker did not initialise on the target)"
@@ -314,7 +317,9 @@ def simulate_loop(
         lim = plant.limits()
         t1 = clock()
         spent["limits"] += t1 - t0
-        controller.limits = VelocityLimits(lim.v_max, lim.w_max)
+        if lim is not lim_prev:  # the free camera returns the same caps every period
+            controller.limits = VelocityLimits(lim.v_max, lim.w_max)
+            lim_prev = lim
         if k == 0 and reference is not None:
             # the reference starts at the first measured features: s*(0) = s(0) (13)
             reference = _memo_reference(s_meas, scenario.s_goal, cfg.controller.t_f)
@@ -326,7 +331,7 @@ def simulate_loop(
         t1 = clock()
         spent["control"] += t1 - t0
         command = step.command
-        if not np.all(np.isfinite(command)):
+        if not _all_finite(command):
             status, reason = "stopped", f"non-finite command at t = {t:.3f} s"
             break
         t0 = clock()
@@ -334,11 +339,11 @@ def simulate_loop(
         spent["robot"] += clock() - t0
 
         # the true continuous error inside the period, at the low-level rate
-        times = t + sub_t
         if static_object:
-            # s_i(τ) = R_c(τ)ᵀ (p_i,world - t_c(τ)) with the target points fixed in the world
-            offsets = pts_world[None] - motion.poses[:, None, :3, 3]
-            s_sub = np.einsum("mji,mnj->mni", motion.poses[:, :3, :3], offsets)
+            # s_i(τ) = R_c(τ)ᵀ (p_i,world - t_c(τ)) with the target points fixed in the world:
+            # (offsets (m, n, 3) @ R_c (m, 3, 3))[m, n, i] = Σ_j offset_j R_c[j, i]
+            poses = motion.poses
+            s_sub = (pts_world[None] - poses[:, None, :3, 3]) @ poses[:, :3, :3]
         else:
             rels = _relative_batch(motion.poses, _blend_poses(knot_poses, seg, blend_w))
             s_sub = np.einsum("mij,nj->mni", rels[:, :3, :3], pts) + rels[:, None, :3, 3]
@@ -347,8 +352,9 @@ def simulate_loop(
         elif t > reference.t_f:
             s_ref_sub = step.s_ref[None]
         else:
-            s_ref_sub = reference.batch(times)
-        e_sub = np.sqrt(np.sum((s_sub - s_ref_sub) ** 2, axis=(1, 2))) / sqrt_n
+            s_ref_sub = reference.batch(t + sub_t)
+        diff = (s_sub - s_ref_sub).reshape(len(s_sub), 3 * n)
+        e_sub = np.sqrt(np.einsum("ij,ij->i", diff, diff)) / sqrt_n
         rise = float(np.max(e_sub - np.minimum.accumulate(e_sub)))
 
         vcam = (
@@ -359,11 +365,12 @@ def simulate_loop(
         # the camera's twist relative to the object; a static object leaves the body twist unchanged
         rel_twist = vcam if static_object else _twist_between(_inverse(rel), _inverse(rels[-1]), T)
         gain = step.gain
+        err_true = s_true - step.s_ref
         row = log[k]
         row[:24] = (
             t,
-            float(np.linalg.norm(step.e)) / sqrt_n,
-            float(np.linalg.norm(s_true - step.s_ref)) / sqrt_n,
+            math.sqrt(float(np.vdot(step.e, step.e))) / sqrt_n,
+            math.sqrt(float(np.vdot(err_true, err_true))) / sqrt_n,
             gain.x,
             gain.x_star,
             gain.x_max,
@@ -503,6 +510,27 @@ def _object_poses(motion: ObjectMotion, first: FloatArray, times: FloatArray, ev
     knots, seg, w = _blend_plan(len(times), every)
     poses = np.concatenate([first[None], object_poses_at(motion, times[knots[1:]])])
     return _blend_poses(poses, seg, w)
+
+
+def _all_finite(a: FloatArray) -> bool:
+    """Whether every entry of ``a`` is finite: a finite sum proves it (a NaN or inf entry makes the
+    sum non-finite); a non-finite sum (an overflow, or a NaN/inf entry) is checked entry by entry."""
+    return math.isfinite(float(a.sum())) or bool(np.isfinite(a).all())
+
+
+def _all_in_view(points: FloatArray, intrinsics: CameraIntrinsics, min_depth_m: float = 0.05) -> bool:
+    """Whether every camera-frame point (n, 3) m is in view: :func:`vscli.simulation.scenario.in_view`
+    on Python floats (the same operations, so the same answer), without its ~10 array calls."""
+    fx, fy, cx, cy = intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy
+    u_max, v_max = intrinsics.width - 1, intrinsics.height - 1
+    for x, y, z in points.tolist():
+        if not z > min_depth_m:
+            return False
+        u = fx * x / z + cx
+        v = fy * y / z + cy
+        if not (u >= 0 and u <= u_max and v >= 0 and v <= v_max):
+            return False
+    return True
 
 
 def _inverse(a_from_b: FloatArray) -> FloatArray:
