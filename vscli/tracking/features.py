@@ -7,6 +7,10 @@ valid depth inside the tracked template and each feature's viewing ray is inters
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Mapping
+from typing import Any
+
 import cv2
 import numpy as np
 from numpy.typing import NDArray
@@ -30,21 +34,63 @@ def map_pixels(H: FloatArray, pixels: FloatArray) -> FloatArray:
 
 def _rays(pixels: FloatArray, K: CameraIntrinsics) -> FloatArray:
     """Viewing rays (n, 3) ``K⁻¹ [u, v, 1]ᵀ`` (z = 1), camera frame."""
-    return np.c_[(pixels[:, 0] - K.cx) / K.fx, (pixels[:, 1] - K.cy) / K.fy, np.ones(len(pixels))]
+    out = np.empty((len(pixels), 3))
+    out[:, 0] = (pixels[:, 0] - K.cx) / K.fx
+    out[:, 1] = (pixels[:, 1] - K.cy) / K.fy
+    out[:, 2] = 1.0
+    return out
+
+
+_GENERATORS = threading.local()
+
+
+def _hypothesis_indices(n_points: int, seed: int) -> NDArray[np.int64]:
+    """The RANSAC samples (hypotheses, 3) of indices into ``n_points`` points, those of
+    ``np.random.default_rng(seed)``: one generator per thread, reset to the seed's initial state
+    (half the cost of building a new one; no state carried from one call to the next)."""
+    cache: dict[int, tuple[np.random.Generator, Mapping[str, Any]]] | None
+    cache = getattr(_GENERATORS, "by_seed", None)
+    if cache is None:
+        cache = _GENERATORS.by_seed = {}
+    entry = cache.get(seed)
+    if entry is None:
+        fresh = np.random.default_rng(seed)
+        entry = cache[seed] = (fresh, fresh.bit_generator.state)
+    gen, initial = entry
+    gen.bit_generator.state = initial
+    return gen.integers(0, n_points, size=(_HYPOTHESES, 3))
+
+
+def _median(values: FloatArray) -> float:
+    """``np.median`` of a non-empty 1-D float array without NaN (the same partition and mean of the
+    middle pair, so the same value), without its generic wrapper."""
+    n = len(values)
+    half = n // 2
+    if n % 2:
+        return float(np.partition(values, half)[half])
+    part = np.partition(values, (half - 1, half))
+    return float((part[half - 1] + part[half]) / 2.0)
 
 
 def fit_plane(points: FloatArray, inlier_m: float, *, seed: int = 0) -> tuple[FloatArray, float, int] | None:
     """Plane ``n·X + d = 0`` (unit n (3,), d m) fitted to points (N, 3) m: RANSAC over
-    vectorised 3-point hypotheses, then least squares (SVD) on the inliers, twice.
+    vectorised 3-point hypotheses, then least squares on the inliers, twice (the normal is the
+    eigenvector of the smallest eigenvalue of the 3x3 scatter matrix of the centred inliers, i.e.
+    the last right singular vector of the centred (N, 3) points, without the N x 3 SVD).
     Returns (n, d, inlier count), or None when no plane is supported by three points."""
     N = len(points)
     if N < 3:
         return None
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, N, size=(_HYPOTHESES, 3))
-    p0, p1, p2 = points[idx[:, 0]], points[idx[:, 1]], points[idx[:, 2]]
-    normals = np.cross(p1 - p0, p2 - p0)
-    norm = np.linalg.norm(normals, axis=1)
+    idx = _hypothesis_indices(N, seed)
+    sample = points[idx]  # (hypotheses, 3 points, xyz)
+    p0 = sample[:, 0]
+    a = sample[:, 1] - p0
+    b = sample[:, 2] - p0
+    normals = np.empty_like(a)  # a × b, written out (np.cross's formula without its dispatch)
+    normals[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    normals[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    normals[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    norm = np.sqrt(np.einsum("ij,ij->i", normals, normals))
     ok = norm > 1e-12
     if not ok.any():
         return None
@@ -59,12 +105,13 @@ def fit_plane(points: FloatArray, inlier_m: float, *, seed: int = 0) -> tuple[Fl
         if inliers.sum() < 3:
             return None
         sel = points[inliers]
-        centre = sel.mean(axis=0)
-        _, _, vt = np.linalg.svd(sel - centre, full_matrices=False)
-        n_vec = vt[2]
+        centre = sel.sum(axis=0) / len(sel)
+        centred = sel - centre
+        _, vecs = np.linalg.eigh(centred.T @ centred)  # ascending eigenvalues
+        n_vec = vecs[:, 0]
         d0 = -float(n_vec @ centre)
         res = np.abs(points @ n_vec + d0)
-        mad = 1.4826 * float(np.median(res[inliers]))
+        mad = 1.4826 * _median(res[inliers])
         inliers = res < min(inlier_m, max(3.0 * mad, 1e-4))
     if d0 > 0:  # orient the normal towards the camera: n·X + d = 0 with d < 0 for z > 0 points
         n_vec, d0 = -n_vec, -d0
@@ -160,7 +207,10 @@ def _plane_in_region(
         return None
     us, vs = us * step + lo[0], vs * step + lo[1]
     z = depth[vs, us].astype(np.float64)
-    xyz = _rays(np.c_[us, vs].astype(np.float64), K) * z[:, None]
+    xyz = np.empty((len(z), 3))  # the rays K⁻¹ [u, v, 1]ᵀ scaled by z
+    xyz[:, 0] = (us - K.cx) / K.fx * z
+    xyz[:, 1] = (vs - K.cy) / K.fy * z
+    xyz[:, 2] = z
     fit = fit_plane(xyz, cfg.plane_inlier_m)
     if fit is None or fit[2] * step**2 < cfg.min_depth_points:
         return None
