@@ -7,6 +7,7 @@ valid depth inside the tracked template and each feature's viewing ray is inters
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Mapping
 from typing import Any
@@ -96,10 +97,10 @@ def fit_plane(points: FloatArray, inlier_m: float, *, seed: int = 0) -> tuple[Fl
         return None
     normals = normals[ok] / norm[ok, None]
     d = -np.einsum("ij,ij->i", normals, p0[ok])
-    dist = np.abs(points @ normals.T + d)  # (N, hypotheses)
-    counts = (dist < inlier_m).sum(axis=0)
+    dist = np.abs(normals @ points.T + d[:, None])  # (hypotheses, N): each row contiguous
+    counts = np.count_nonzero(dist < inlier_m, axis=1)
     best = int(np.argmax(counts))
-    inliers = dist[:, best] < inlier_m
+    inliers = dist[best] < inlier_m
     n_vec, d0 = normals[best], float(d[best])
     for _ in range(2):
         if inliers.sum() < 3:
@@ -191,12 +192,14 @@ def _plane_in_region(
 ) -> tuple[FloatArray, float] | None:
     h, w = depth.shape
     poly = _shrink(polygon, 0.9)
-    lo = np.clip(np.floor(poly.min(axis=0)), 0, [w - 1, h - 1]).astype(int)
-    hi = np.clip(np.ceil(poly.max(axis=0)), 0, [w - 1, h - 1]).astype(int)
-    if np.any(hi <= lo):
+    (x0, y0), (x1, y1) = poly.min(axis=0).tolist(), poly.max(axis=0).tolist()
+    # the pixel box (integer corners, clipped to the image), on Python ints
+    lo = (min(max(math.floor(x0), 0), w - 1), min(max(math.floor(y0), 0), h - 1))
+    hi = (min(max(math.ceil(x1), 0), w - 1), min(max(math.ceil(y1), 0), h - 1))
+    if hi[0] <= lo[0] or hi[1] <= lo[1]:
         return None
     mask = np.zeros((hi[1] - lo[1] + 1, hi[0] - lo[0] + 1), np.uint8)
-    pts = np.round((poly - lo) * 16.0).astype(np.int32).reshape(-1, 1, 2)
+    pts = np.round((poly - np.array(lo, float)) * 16.0).astype(np.int32).reshape(-1, 1, 2)
     cv2.fillPoly(mask, [pts], 1, shift=4)
     # a regular sub-grid of about max_depth_points pixels: plenty for 3 plane parameters
     step = max(1, int(np.sqrt(mask.size / (1.5 * cfg.max_depth_points))))
