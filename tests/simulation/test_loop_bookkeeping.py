@@ -40,3 +40,19 @@ def test_all_finite_matches_isfinite() -> None:
         a[2, 1] = bad
         assert not _all_finite(a)
     assert _all_finite(rng.normal(size=6))
+
+
+def test_ideal_features_from_exact_is_measure() -> None:
+    from vscli.geometry import se3_exp
+    from vscli.simulation.loop import IdealFeatures, _relative
+
+    rng = np.random.default_rng(2)
+    pts = rng.uniform(-0.1, 0.1, (4, 3))
+    cam = se3_exp(rng.normal(size=6), 1.0)
+    obj = se3_exp(rng.normal(size=6), 1.0)
+    rel = _relative(cam, obj)
+    for noise in (0.0, 1e-3):
+        a = IdealFeatures(pts, noise, np.random.default_rng(9)).measure(0, 0.0, cam, obj, np.zeros(6))
+        b = IdealFeatures(pts, noise, np.random.default_rng(9)).from_exact(pts @ rel[:3, :3].T + rel[:3, 3])
+        np.testing.assert_array_equal(a[0], b[0])
+        assert a[1] == b[1] == ""

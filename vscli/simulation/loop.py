@@ -77,7 +77,11 @@ class IdealFeatures:
         twist: FloatArray,
     ) -> tuple[FloatArray, str]:
         rel = _relative(world_from_camera, world_from_object)
-        s = self.points_object @ rel[:3, :3].T + rel[:3, 3]
+        return self.from_exact(self.points_object @ rel[:3, :3].T + rel[:3, 3])
+
+    def from_exact(self, s: FloatArray) -> tuple[FloatArray, str]:
+        """The measurement of the exact features ``s`` (n, 3) m (what :meth:`measure` returns for
+        the poses that give ``s``; the loop has them already)."""
         if self.noise_m > 0:
             s = s + self.rng.normal(0.0, self.noise_m, size=s.shape)
         return s, ""
@@ -275,6 +279,7 @@ def simulate_loop(
     sqrt_n = math.sqrt(n)
     rows = 0
     intrinsics = scenario.intrinsics
+    ideal = features if isinstance(features, IdealFeatures) else None
     lim_prev = lim0
     clock = time.perf_counter
     spent = dict.fromkeys(("features", "ekf", "limits", "control", "robot"), 0.0)
@@ -296,7 +301,10 @@ def simulate_loop(
             reason = f"target out of view at t = {t:.3f} s ({int((~visible).sum())} of {n} features)"
             break
         t0 = clock()
-        y, note = features.measure(k, t, world_from_camera, world_from_object, vc_prev)
+        if ideal is not None:  # the exact projection is s_true, computed just above
+            y, note = ideal.from_exact(s_true.copy())
+        else:
+            y, note = features.measure(k, t, world_from_camera, world_from_object, vc_prev)
         t1 = clock()
         est = ekf.step(None if note == "lost" else y, vc_prev, T)
         t2 = clock()
