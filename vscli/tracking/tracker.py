@@ -61,9 +61,7 @@ def _gray(image: NDArray[Any]) -> NDArray[Any]:
     return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
 
 
-def template_aligner(
-    gray: NDArray[Any], polygon: NDArray[np.float64], cfg: TrackConfig
-) -> TemplateAligner:
+def template_aligner(gray: NDArray[Any], polygon: NDArray[np.float64], cfg: TrackConfig) -> TemplateAligner:
     """The ZNCC (``zncc-ic``) or SSD (``ssd-ic``) inverse-compositional aligner ``cfg`` describes,
     for the grey target image (H, W) and the template polygon (M, 2) in target pixels."""
     return TemplateAligner(
@@ -114,7 +112,7 @@ def check_target(target: Target) -> None:
             or cv2.pointPolygonTest(contour, (float(u), float(v)), False) < 0
         ):
             raise TargetError(f"{where}: features[{i}]: expected a pixel inside the template, got [{u}, {v}]")
-    gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+    gray = _gray(image)
     mask = polygon_mask(poly, (h, w))
     std = float(np.std(gray[mask])) if mask.any() else 0.0
     if std < _MIN_TEXTURE_STD:
@@ -139,7 +137,7 @@ class Tracker:
         self.polygon = np.asarray(target.template_px, dtype=float)
         self.features = np.asarray(target.features_px, dtype=float).reshape(-1, 2)
         image = np.asarray(target.image)
-        gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+        gray = _gray(image)
         self._mask = polygon_mask(self.polygon, gray.shape[:2])
         self.matcher = KeypointMatcher(gray, self._mask, cfg.keypoints, self.polygon)
         self.aligner: _Aligner | None = None
