@@ -115,12 +115,7 @@ def _log_small(rel: FloatArray) -> FloatArray:
 
 def _twist_between(a_from_b0: FloatArray, a_from_b1: FloatArray, T: float) -> FloatArray:
     """Constant body twist (6,) moving pose ``a_from_b0`` to ``a_from_b1`` (4, 4) in ``T`` s."""
-    rel = np.empty((4, 4))
-    r0t = a_from_b0[:3, :3].T
-    rel[:3, :3] = r0t @ a_from_b1[:3, :3]
-    rel[:3, 3] = r0t @ (a_from_b1[:3, 3] - a_from_b0[:3, 3])
-    rel[3] = (0.0, 0.0, 0.0, 1.0)
-    return _log_small(rel) / T
+    return _log_small(_relative(a_from_b0, a_from_b1)) / T
 
 
 def _reference_batch(reference: ReferenceTrajectory, times: FloatArray) -> FloatArray:
