@@ -26,6 +26,9 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
+#: Suffixes of twist columns in every table and file, in twist order (m/s, then rad/s).
+TWIST_COMPONENTS = ("vx", "vy", "vz", "wx", "wy", "wz")
+
 
 def check_pose(pose: ArrayLike, name: str = "pose", atol: float = 1e-6) -> FloatArray:
     """Return ``pose`` as a (4, 4) float array, or raise ``ValueError`` if it is not rigid."""

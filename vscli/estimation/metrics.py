@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.stats import chi2
 
 from vscli.evaluation.stats import stats_block
+from vscli.geometry import TWIST_COMPONENTS
 
 __all__ = [
     "COMPONENTS",
@@ -26,7 +27,7 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-COMPONENTS = ("vx", "vy", "vz", "wx", "wy", "wz")
+COMPONENTS = TWIST_COMPONENTS
 #: Below this peak cross-correlation the lag of a component is reported as NaN (no clear relation).
 MIN_LAG_CORRELATION = 0.5
 

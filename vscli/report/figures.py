@@ -21,6 +21,7 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from vscli.evaluation.stats import stats_block
+from vscli.geometry import TWIST_COMPONENTS
 from vscli.report.runs import Run, config_differences, flatten, get_path
 
 __all__ = [
@@ -38,7 +39,7 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-TWIST = ("vx", "vy", "vz", "wx", "wy", "wz")
+TWIST = TWIST_COMPONENTS
 TWIST_UNITS = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 PRECISION_THRESHOLDS_PX = np.linspace(0.0, 20.0, 81)
 

@@ -27,7 +27,7 @@ from vscli.control import (
     VelocityLimits,
 )
 from vscli.estimation.ekf import VelocityEKF
-from vscli.geometry import se3_log
+from vscli.geometry import TWIST_COMPONENTS, se3_log
 from vscli.recordings.sequence import CameraIntrinsics
 from vscli.reference import ReferenceTrajectory
 from vscli.robot.kinematics import CameraLimits
@@ -40,7 +40,7 @@ from vscli.simulation.scenario import Scenario, build_scenario, check_feasible, 
 __all__ = ["FeatureSource", "IdealFeatures", "SimulationResult", "simulate_loop"]
 
 FloatArray = NDArray[np.float64]
-TWIST = ("vx", "vy", "vz", "wx", "wy", "wz")
+TWIST = TWIST_COMPONENTS
 Progress = Callable[[int, int], None]
 
 

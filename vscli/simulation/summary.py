@@ -7,12 +7,13 @@ from typing import Any
 
 import numpy as np
 
+from vscli.geometry import TWIST_COMPONENTS
 from vscli.simulation.config import SimulationConfig
 from vscli.simulation.loop import SimulationResult
 
 __all__ = ["summarise"]
 
-TW = ("vx", "vy", "vz", "wx", "wy", "wz")
+TW = TWIST_COMPONENTS
 
 
 def _max(values: np.ndarray) -> float:
