@@ -345,16 +345,7 @@ def _sequence_input(
 ) -> EstimationInput:
     stamps = np.asarray(sequence.stamps_ns, dtype=np.int64)
     frame_ok = np.ones(len(stamps), bool) if ok is None else ok
-    v_c = _twist_rows(sequence, stamps)
-    return EstimationInput(
-        stamps_ns=stamps,
-        features=features,
-        frame_ok=frame_ok,
-        v_c=v_c,
-        vd_true=ground_truth_rows(sequence, stamps, v_c),
-        description={"source": origin, "features": "ideal", "open_loop": sequence.camera_twist is None},
-        inputs=inputs,
-    )
+    return _table_input(stamps, features, frame_ok, sequence, origin, inputs, features_kind="ideal")
 
 
 def _table_input(
@@ -364,6 +355,7 @@ def _table_input(
     sequence: Sequence,
     origin: str,
     inputs: list[Path],
+    features_kind: str = "tracked",
 ) -> EstimationInput:
     v_c = _twist_rows(sequence, stamps)
     return EstimationInput(
@@ -372,7 +364,11 @@ def _table_input(
         frame_ok=ok,
         v_c=v_c,
         vd_true=ground_truth_rows(sequence, stamps, v_c),
-        description={"source": origin, "features": "tracked", "open_loop": sequence.camera_twist is None},
+        description={
+            "source": origin,
+            "features": features_kind,
+            "open_loop": sequence.camera_twist is None,
+        },
         inputs=inputs,
     )
 
