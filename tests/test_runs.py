@@ -40,7 +40,7 @@ def test_failed_run_leaves_nothing_and_keeps_the_earlier_run(tmp_path: Path) -> 
     out = tmp_path / "run"
     with run_folder(out, command="first", config={}) as run:
         write_json(run.file("summary.json"), {"v": 1})
-    with pytest.raises(RuntimeError), run_folder(out, command="second", config={}) as run:
+    with pytest.raises(RuntimeError), run_folder(out, command="first", config={}) as run:
         write_json(run.file("summary.json"), {"v": 2})
         raise RuntimeError("interrupted")
     assert json.loads((out / "summary.json").read_text()) == {"v": 1}

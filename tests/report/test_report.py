@@ -182,7 +182,7 @@ def test_report_opens_in_headless_chromium_with_every_figure(report: Path, tmp_p
 
 
 def test_report_never_replaces_a_run_folder(tmp_path: Path, runs: dict[str, Path]) -> None:
-    with pytest.raises(ReportError, match="is a run folder, not an earlier report"):
+    with pytest.raises(ReportError, match="holds a vscli simulate run, not a report run"):
         make_report([runs["estimate"]], runs["ekf"])
     assert (runs["ekf"] / "timeseries.csv").is_file()
     first = make_report([runs["estimate"]], tmp_path / "rep")

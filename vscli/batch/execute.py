@@ -11,7 +11,6 @@ from __future__ import annotations
 import contextlib
 import json
 import multiprocessing
-import shutil
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
@@ -25,13 +24,14 @@ import yaml
 from vscli.batch.config import SweepConfig
 from vscli.batch.plan import SweepRun, import_object, plan_sweep, run_kind
 from vscli.errors import BatchError
-from vscli.runs import atomic_write_text, write_csv, write_yaml
+from vscli.runs import atomic_write_text, check_out, remove_stale_stages, write_csv, write_json, write_yaml
 
 __all__ = ["RunTask", "execute_run", "flatten", "run_sweep"]
 
 Progress = Callable[[int, int], None]
 SWEEP_FILE = "sweep.resolved.yaml"
 SUMMARY_FILE = "summary.csv"
+BATCH_KIND = "batch"
 
 
 @dataclass(frozen=True)
@@ -104,21 +104,24 @@ def _completed(run_dir: Path, config: dict[str, Any]) -> dict[str, Any] | None:
     return summary if isinstance(summary, dict) else None
 
 
-def _check_dir(out: Path) -> None:
-    if out.exists() and not out.is_dir():
-        raise BatchError(f"{out}: --out: expected a folder, found a file")
-    if out.is_dir() and any(out.iterdir()) and not (out / SWEEP_FILE).exists():
-        raise BatchError(
-            f"{out}: --out: expected an empty folder or an earlier batch folder "
-            f"(with {SWEEP_FILE}); choose another --out"
-        )
+def _run_inputs(config: Any) -> list[Path]:
+    # The files and folders a run reads (a sequence, a target, a tracking run folder).
+    found = []
+    for name in ("sequence", "target", "input"):
+        value = getattr(config, name, None)
+        if isinstance(value, (str, Path)) and str(value):
+            found.append(Path(value))
+    return found
+
+
+def _check_dir(out: Path, inputs: Iterable[Path] = ()) -> Path:
+    """The real sweep folder ``out``; refuses an ``out`` that is or holds anything but a sweep."""
+    return check_out(out, kind=BATCH_KIND, inputs=inputs, error=BatchError)
 
 
 def _remove_stale_partials(out: Path) -> None:
     # Staging folders of runs killed mid-way (vscli.runs.run_folder names them .<name>.partial-*).
-    for stale in out.glob(".*.partial-*"):
-        if stale.is_dir():
-            shutil.rmtree(stale, ignore_errors=True)
+    remove_stale_stages(out)
 
 
 def _row(run: SweepRun, result: Mapping[str, Any]) -> dict[str, Any]:
@@ -209,11 +212,17 @@ def run_sweep(
         raise BatchError(f"--executor {executor}: expected local or dask")
     runs = plan_sweep(sweep, origin)
     kind = run_kind(sweep.kind, origin)
-    out = Path(out).resolve()
-    _check_dir(out)
+    guarded = [Path(origin)] if Path(origin).exists() else []
+    if isinstance(sweep.base, str):
+        guarded.append(Path(sweep.base))
+    for run in runs:
+        guarded.extend(_run_inputs(run.config))
+    out = _check_dir(Path(out), guarded).resolve()
     out.mkdir(parents=True, exist_ok=True)
     _remove_stale_partials(out)
     write_yaml(out / SWEEP_FILE, sweep.model_dump(mode="json"))
+    if not (out / "meta.json").exists():
+        write_json(out / "meta.json", {"command": "batch", "kind": BATCH_KIND, "origin": origin})
 
     results: dict[str, dict[str, Any]] = {}
     tasks: list[RunTask] = []

@@ -33,7 +33,7 @@ def batch(
     from vscli.batch import load_sweep, run_sweep
     from vscli.errors import BatchError
 
-    with user_errors():
+    with user_errors(inputs=[sweep]):
         if executor not in ("local", "dask"):
             raise BatchError(f"--executor {executor}: expected local or dask")
         if scheduler is not None and executor != "dask":

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Annotated
 
@@ -55,10 +55,17 @@ def fail(message: str) -> typer.Exit:
 
 
 @contextlib.contextmanager
-def user_errors() -> Iterator[None]:
-    """Map :class:`VscliError` to one line on stderr and exit code 1; other errors propagate."""
+def user_errors(inputs: Iterable[Path | None] = ()) -> Iterator[None]:
+    """Map :class:`VscliError` to one line on stderr and exit code 1; other errors propagate.
+
+    ``inputs`` are the files and folders the command was given: no run folder written inside the
+    block may be, contain or lie inside one of them (:func:`vscli.runs.declared_inputs`).
+    """
+    from vscli.runs import declared_inputs
+
     try:
-        yield
+        with declared_inputs(inputs):
+            yield
     except VscliError as err:
         raise fail(str(err)) from None
 

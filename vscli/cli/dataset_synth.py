@@ -29,7 +29,7 @@ def synth(
     from vscli.scene.config import SceneConfig
     from vscli.scene.synth import synthesise_to
 
-    with user_errors():
+    with user_errors(inputs=[config]):
         if fmt not in ("tum", "mcap", "rosbag2", "rosbag1"):
             raise ConfigError(f"--format {fmt}: expected one of tum, mcap, rosbag2, rosbag1")
         cfg = load_config(SceneConfig, config, set_ or [])

@@ -34,7 +34,7 @@ def estimate(
     set_: SetOption = None,
 ) -> None:
     """Estimate the object's relative velocity v_d; writes estimate.csv and metrics.json."""
-    with user_errors():
+    with user_errors(inputs=[input_]):
         from vscli.config import load_config
         from vscli.errors import ConfigError
         from vscli.estimation.config import EstimateConfig

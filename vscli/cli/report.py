@@ -17,6 +17,6 @@ def report(
     """Write report.html with figures (PNG, SVG) and tables (CSV, Markdown) from run folders."""
     from vscli.report import make_report
 
-    with user_errors(), progress_bar("report") as progress:
+    with user_errors(inputs=runs), progress_bar("report") as progress:
         page = make_report(runs, out, progress=progress)
     typer.echo(f"report: {page}")

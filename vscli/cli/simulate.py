@@ -20,7 +20,7 @@ def simulate(
     from vscli.config import load_config
     from vscli.simulation import SimulationConfig, run_simulation
 
-    with user_errors():
+    with user_errors(inputs=[config]):
         cfg = load_config(SimulationConfig, config, set_ or [])
         with progress_bar("simulating") as progress:
             summary = run_simulation(cfg, out, progress=progress)

@@ -35,7 +35,7 @@ def track(
     from vscli.tracking.config import TrackConfig
     from vscli.tracking.run import run_tracking
 
-    with user_errors():
+    with user_errors(inputs=[sequence, target, config]):
         if method is not None and method not in _METHODS:
             raise ConfigError(f"--method {method}: expected one of {', '.join(_METHODS)}")
         if not sequence.exists():

@@ -5,7 +5,6 @@ from __future__ import annotations
 import base64
 import html
 import io
-import json
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -27,7 +26,7 @@ from vscli.report.figures import (
     tracking_section,
 )
 from vscli.report.runs import Run, load_run
-from vscli.runs import atomic_write_bytes, atomic_write_text, run_folder, write_csv, write_json
+from vscli.runs import atomic_write_bytes, atomic_write_text, check_out, run_folder, write_csv, write_json
 
 __all__ = ["make_report", "markdown_table"]
 
@@ -238,9 +237,7 @@ def make_report(run_dirs: Sequence[Path], out: Path, *, progress: Progress | Non
     for run in runs:
         if run.path.resolve() == resolved_out:
             raise ReportError(f"--out {out}: is one of the run folders; choose another --out")
-    earlier = out / "meta.json"
-    if earlier.is_file() and json.loads(earlier.read_text(encoding="utf-8")).get("command") != "report":
-        raise ReportError(f"--out {out}: is a run folder, not an earlier report; choose another --out")
+    check_out(out, kind="report", inputs=[r.path for r in runs], error=ReportError)  # before drawing
     config = {"runs": [str(r.path) for r in runs]}
     sections = _sections(runs)
     with run_folder(

@@ -25,13 +25,18 @@ DEMO_STEPS = ("sequence", "track", "estimate", "closed_loop_ekf", "closed_loop_n
 
 
 def _check_out(out: Path) -> None:
-    if out.exists() and not out.is_dir():
-        raise VscliError(f"{out}: --out: expected a folder, found a file")
-    if out.is_dir() and any(out.iterdir()) and not (out / DEMO_FILE).exists():
-        raise VscliError(
-            f"{out}: --out: expected an empty folder or an earlier demo folder (with {DEMO_FILE}); "
-            "choose another --out"
-        )
+    from vscli.runs import check_out
+
+    check_out(out, kind="demo", contents=False)  # a file or a dangling link: refused
+    if out.is_dir() and any(out.iterdir()):
+        known = {DEMO_FILE, *DEMO_STEPS}
+        if not (out / DEMO_FILE).is_file() or any(
+            p.name not in known and not p.name.startswith(".") for p in out.iterdir()
+        ):
+            raise VscliError(
+                f"{out}: --out: expected an empty folder or an earlier demo folder (with {DEMO_FILE} "
+                "and its run folders only); choose another --out"
+            )
 
 
 def _closed_loop_config(use_ekf: bool, duration_s: float) -> Any:
