@@ -88,13 +88,17 @@ def test_an_earlier_run_of_another_kind_or_with_foreign_files_is_kept(tmp_path: 
     before = tree_hash(out)
     from vscli.errors import VscliError
 
-    with pytest.raises(VscliError, match="holds a vscli track run, not a simulate run"):
-        with run_folder(out, command="simulate", config={}):
-            pass
+    with (
+        pytest.raises(VscliError, match="holds a vscli track run, not a simulate run"),
+        run_folder(out, command="simulate", config={}),
+    ):
+        pass
     (out / "notes.txt").write_text("mine")
-    with pytest.raises(VscliError, match="holds notes.txt, which vscli did not write"):
-        with run_folder(out, command="track", config={}):
-            pass
+    with (
+        pytest.raises(VscliError, match=r"holds notes\.txt, which vscli did not write"),
+        run_folder(out, command="track", config={}),
+    ):
+        pass
     assert (out / "notes.txt").read_text() == "mine"
     (out / "notes.txt").unlink()
     assert tree_hash(out) == before

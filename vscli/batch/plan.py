@@ -6,6 +6,7 @@ import copy
 import hashlib
 import itertools
 import json
+import math
 import re
 import types
 import typing
@@ -20,6 +21,7 @@ from pydantic import BaseModel, ValidationError
 from vscli.batch.config import SweepConfig
 from vscli.config.base import ConfigModel, load_config, set_dotted
 from vscli.errors import BatchError, ConfigError
+from vscli.limits import check_count
 
 __all__ = ["KINDS", "RunKind", "SweepRun", "plan_sweep", "register_kind", "run_kind"]
 
@@ -126,9 +128,13 @@ _MAX_ID = 120
 
 
 def _format_value(value: Any) -> str:
+    if isinstance(value, (list, tuple)) and value:
+        return "-".join(_format_value(v) for v in value)
     text = yaml.safe_dump(value, default_flow_style=True, width=1_000).strip()
     text = text.removesuffix("...").strip()
-    return _UNSAFE.sub("-", text).strip("-") or "empty"
+    # keep the minus sign of a negative number (``seeds: [-1]`` -> ``seed=-1``)
+    text = re.sub(r"^-+(?![0-9.])", "", _UNSAFE.sub("-", text)).rstrip("-")
+    return text or "empty"
 
 
 def run_id(index: int, width: int, overrides: Mapping[str, Any]) -> str:
@@ -177,9 +183,21 @@ def _combinations(sweep: SweepConfig, origin: str) -> list[dict[str, Any]]:
     if len(lengths) > 1:
         shown = ", ".join(f"{k}: {len(v)}" for k, v in sweep.zip.items())
         raise BatchError(f"{origin}: zip: expected lists of the same length, got {shown}")
+    zip_len = max(lengths) if lengths else 0
+    runs = math.prod(len(v) for v in sweep.grid.values()) * max(1, zip_len) * max(1, len(sweep.seeds))
+    shape = []
+    if sweep.grid:
+        shape.append(f"grid {' x '.join(str(len(v)) for v in sweep.grid.values())}")
+    if zip_len:
+        shape.append(f"zip {zip_len}")
+    if sweep.seeds:
+        shape.append(f"seeds {len(sweep.seeds)}")
+    try:
+        check_count("runs per sweep", runs, " x ".join(shape), "runs", origin)
+    except ConfigError as err:
+        raise BatchError(str(err)) from None
     grid_keys = list(sweep.grid)
     grid = [dict(zip(grid_keys, combo, strict=True)) for combo in itertools.product(*sweep.grid.values())]
-    zip_len = lengths.pop() if lengths else 0
     zipped = [{k: v[i] for k, v in sweep.zip.items()} for i in range(zip_len)] or [{}]
     seeds: list[dict[str, Any]] = [{"seed": s} for s in sweep.seeds] or [{}]
     return [{**g, **z, **s} for g in grid for z in zipped for s in seeds]

@@ -50,7 +50,7 @@ ConfigArg = Annotated[
 
 def fail(message: str) -> typer.Exit:
     """Print a one-line user error and return the exit to raise."""
-    typer.echo(f"error: {message}", err=True)
+    typer.echo(f"error: {' '.join(message.split())}", err=True)  # one line, whatever the message
     return typer.Exit(1)
 
 

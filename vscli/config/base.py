@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import copy
+import math
+import reprlib
 import types
 import typing
 from collections.abc import Iterable, Mapping
@@ -10,22 +12,172 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import yaml
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError, ValidationInfo, field_validator, model_validator
 
 from vscli.errors import ConfigError
 
-__all__ = ["ConfigModel", "dump_defaults", "load_config", "parse_overrides", "set_dotted", "to_yaml"]
+__all__ = [
+    "MAX_MAGNITUDE",
+    "MAX_PIXELS_VALUE",
+    "MAX_YAML_BYTES",
+    "MAX_YAML_VALUES",
+    "ConfigModel",
+    "dump_defaults",
+    "load_config",
+    "load_yaml",
+    "parse_overrides",
+    "set_dotted",
+    "to_yaml",
+]
 
 M = TypeVar("M", bound="ConfigModel")
+
+# Every number of every config is finite and at most this large in magnitude: a time in seconds
+# that large still fits int64 nanoseconds (9.2e18 ns), which is how stamps are kept.
+MAX_MAGNITUDE = 9.0e9
+# A length in pixels (a key ending in ``_px``): larger than any image a camera makes.
+MAX_PIXELS_VALUE = 1.0e5
+# A YAML config file or ``--set`` value: at most this many bytes, and this many values once its
+# aliases are expanded (a few hundred bytes of nested aliases otherwise expand to billions).
+MAX_YAML_BYTES = 16 << 20
+MAX_YAML_VALUES = 1_000_000
+_INT64 = 2**63 - 1
+
+
+def _check_number(value: Any, name: str, depth: int = 0) -> None:
+    if isinstance(value, bool) or depth > 50:
+        return
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise ValueError("expected a finite number (not NaN or infinity)")
+        limit = MAX_PIXELS_VALUE if name.endswith("_px") else MAX_MAGNITUDE
+        if abs(value) > limit:
+            raise ValueError(f"expected a number of magnitude at most {limit:,.0f}")
+    elif isinstance(value, int):
+        if abs(value) > _INT64:
+            raise ValueError("expected an integer that fits 64 bits")
+        if name.endswith("_px") and abs(value) > MAX_PIXELS_VALUE:
+            raise ValueError(f"expected a number of magnitude at most {MAX_PIXELS_VALUE:,.0f}")
+    elif isinstance(value, (list, tuple)):
+        for item in value:
+            _check_number(item, name, depth + 1)
+    elif isinstance(value, dict):
+        for item in value.values():
+            _check_number(item, name, depth + 1)
 
 
 class ConfigModel(BaseModel):
     """Base of every config section: unknown keys are refused, values are frozen.
 
-    Give every field a ``description``: it becomes the comment in ``vscli config dump``.
+    Every number (also inside lists and mappings) must be finite and of magnitude at most
+    :data:`MAX_MAGNITUDE` (:data:`MAX_PIXELS_VALUE` for keys ending in ``_px``); domain fields add
+    their own ranges. The workload a section asks for is capped (:mod:`vscli.limits`). Give every
+    field a ``description``: it becomes the comment in ``vscli config dump``.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+    @field_validator("*", mode="after")
+    @classmethod
+    def _finite_and_bounded(cls, value: Any, info: ValidationInfo) -> Any:
+        _check_number(value, info.field_name or "")
+        return value
+
+    @model_validator(mode="after")
+    def _bounded_workload(self) -> ConfigModel:
+        from vscli.limits import workload_problem
+
+        problem = workload_problem(self)
+        if problem is not None:
+            raise ValueError(problem)
+        return self
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """PyYAML's safe loader that refuses duplicate keys (it would keep the last one silently)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = self.construct_object(key_node, deep=True)  # type: ignore[no-untyped-call]
+            try:
+                hash(key)
+            except TypeError:
+                continue  # PyYAML reports unhashable keys itself
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None,
+                    None,
+                    f"duplicate key {key!r} (first at line {seen[key] + 1})",
+                    key_node.start_mark,
+                )
+            seen[key] = key_node.start_mark.line
+        return super().construct_mapping(node, deep=deep)
+
+
+def _expanded_size(node: yaml.Node, limit: int) -> int:
+    """Values in ``node`` once every alias is expanded, counted without expanding (memoised)."""
+    sizes: dict[int, int] = {}
+
+    def size(current: yaml.Node, depth: int) -> int:
+        known = sizes.get(id(current))
+        if known is not None:
+            return known
+        if depth > 500:
+            raise ConfigError("nested deeper than 500 levels")
+        total = 1
+        if isinstance(current, yaml.SequenceNode):
+            for child in current.value:
+                total += size(child, depth + 1)
+        elif isinstance(current, yaml.MappingNode):
+            for key, child in current.value:
+                total += size(key, depth + 1) + size(child, depth + 1)
+        total = min(total, limit + 1)
+        sizes[id(current)] = total
+        return total
+
+    return size(node, 0)
+
+
+def load_yaml(text: str, origin: str) -> Any:
+    """Parse YAML safely: no code-execution tags, no duplicate keys, bounded alias expansion.
+
+    Raises :class:`ConfigError` naming ``origin`` (and the line) for text that is too large, not
+    valid YAML, holds a duplicate key or expands (through aliases) to more than
+    :data:`MAX_YAML_VALUES` values.
+    """
+    if len(text) > MAX_YAML_BYTES:
+        raise ConfigError(
+            f"{origin}: expected a YAML file of at most {MAX_YAML_BYTES >> 20} MiB, got "
+            f"{len(text) / (1 << 20):.1f} MiB"
+        )
+    loader = _StrictLoader(text)
+    try:
+        node = loader.get_single_node()  # type: ignore[no-untyped-call]
+        if node is None:
+            return None
+        try:
+            values = _expanded_size(node, MAX_YAML_VALUES)
+        except ConfigError as err:
+            raise ConfigError(f"{origin}: {err}") from None
+        if values > MAX_YAML_VALUES:
+            raise ConfigError(
+                f"{origin}: expands to more than {MAX_YAML_VALUES:,} values through its aliases "
+                "(&name / *name); expected a config of plain values"
+            )
+        return loader.construct_document(node)  # type: ignore[no-untyped-call]
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        line = f" (line {mark.line + 1})" if mark is not None else ""
+        problem = getattr(err, "problem", None) or ""
+        why = f": {problem}" if str(problem).startswith("duplicate key") else ""
+        raise ConfigError(f"{origin}: not valid YAML{line}{why}") from err
+    except RecursionError as err:
+        raise ConfigError(f"{origin}: nested too deeply") from err
+    finally:
+        loader.dispose()  # type: ignore[no-untyped-call]
 
 
 def set_dotted(data: dict[str, Any], dotted: str, value: Any, origin: str = "--set") -> None:
@@ -53,11 +205,18 @@ def parse_overrides(overrides: Iterable[str]) -> list[tuple[str, Any]]:
         if not sep or not key or any(not part for part in key.split(".")):
             raise ConfigError(f"--set {item}: expected KEY=VALUE with a dotted key, e.g. controller.t_f=6")
         try:
-            value = yaml.safe_load(raw) if raw.strip() else ""
-        except yaml.YAMLError as err:
-            raise ConfigError(f"--set {item}: the value is not valid YAML") from err
+            value = load_yaml(raw, f"--set {key}") if raw.strip() else ""
+        except ConfigError as err:
+            raise ConfigError(f"--set {reprlib.repr(item)}: the value is not valid YAML") from err
         parsed.append((key, value))
     return parsed
+
+
+def _short_repr(value: Any) -> str:
+    # Bounded: an aliased config may be huge once expanded, and only 60 characters are shown.
+    short = reprlib.Repr()
+    short.maxlevel, short.maxstring, short.maxother = 3, 60, 60
+    return short.repr(value)
 
 
 def _format_validation_error(origin: str, err: ValidationError) -> str:
@@ -71,8 +230,8 @@ def _format_validation_error(origin: str, err: ValidationError) -> str:
         msg = str(first["msg"]).removeprefix("Value error, ")
         msg = msg[:1].lower() + msg[1:]  # only the first letter: keep the case of the names quoted
         what = f"expected {msg.removeprefix('expected ')}"
-        if "input" in first and kind != "missing":
-            shown = repr(first["input"])
+        if "input" in first and kind != "missing" and not isinstance(first["input"], dict):
+            shown = _short_repr(first["input"])
             what += f", got {shown if len(shown) < 60 else shown[:57] + '...'}"
     more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
     return f"{origin}: {key}: {what}{more}"
@@ -97,11 +256,10 @@ def load_config(
         if not path.is_file():
             raise ConfigError(f"{path}: config file not found")
         try:
-            loaded = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except yaml.YAMLError as err:
-            mark = getattr(err, "problem_mark", None)
-            line = f" (line {mark.line + 1})" if mark is not None else ""
-            raise ConfigError(f"{path}: not valid YAML{line}") from err
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as err:
+            raise ConfigError(f"{path}: cannot read the config file as UTF-8 text ({err})") from err
+        loaded = load_yaml(text, str(path))
         if loaded is None:
             loaded = {}
         if not isinstance(loaded, dict):
@@ -121,6 +279,9 @@ def load_config(
             if loc == key or loc.startswith(key + ".") or key.startswith(loc + "."):
                 origin = f"--set {key}"
                 break
+        else:
+            if overridden and not loc:  # a whole-config check (e.g. a workload cap)
+                origin = f"{origin} with --set {', '.join(overridden)}"
         raise ConfigError(_format_validation_error(origin, err)) from err
 
 

@@ -84,10 +84,13 @@ def load_target(path: Path) -> Target:
         path = path / "target.yaml"
     if not path.is_file():
         raise TargetError(f"{path}: target file not found")
+    from vscli.config.base import load_yaml
+    from vscli.errors import ConfigError
+
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as err:
-        raise TargetError(f"{path}: not valid YAML") from err
+        data = load_yaml(path.read_text(encoding="utf-8"), str(path))
+    except (ConfigError, UnicodeDecodeError) as err:
+        raise TargetError(str(err) if isinstance(err, ConfigError) else f"{path}: not valid YAML") from err
     if not isinstance(data, dict):
         raise TargetError(f"{path}: expected a mapping with keys image, template, features")
     unknown = set(data) - {"image", "template", "features", "size_m"}

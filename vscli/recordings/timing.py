@@ -16,21 +16,35 @@ def parse_stamp(text: str) -> int:
     """Seconds written as a decimal number (``1305031102.175304``) to integer ns, exactly.
 
     Split on the point rather than going through a float, so that 9 decimals round-trip.
-    Raises ValueError on anything that is not a plain decimal number.
+    Raises ValueError on anything that is not a plain decimal number, or does not fit int64 ns.
     """
     text = text.strip()
     negative = text.startswith("-")
     body = text[1:] if negative or text.startswith("+") else text
     whole, _, frac = body.partition(".")
-    if "e" in body.lower():
-        return round(float(text) * 1e9)
+    if "e" in body.lower() or body.lower() in ("inf", "infinity", "nan"):
+        try:
+            value = round(float(text) * 1e9)
+        except (OverflowError, ValueError) as err:  # inf, nan
+            raise ValueError(f"not a finite time stamp: {text!r}") from err
+        return _fits_int64(value, text)
     if not (whole.isdigit() or (whole == "" and frac)) or (frac and not frac.isdigit()):
         raise ValueError(f"not a time stamp: {text!r}")
     frac_ns = int((frac + "000000000")[:9]) if frac else 0
     if len(frac) > 9 and int(frac[9]) >= 5:
         frac_ns += 1
     value = int(whole or "0") * 1_000_000_000 + frac_ns
-    return -value if negative else value
+    return _fits_int64(-value if negative else value, text)
+
+
+_INT64_MAX = 2**63 - 1
+
+
+def _fits_int64(value: int, text: str) -> int:
+    # Stamps are kept as int64 ns: about ±292 years around 1970.
+    if not -_INT64_MAX <= value <= _INT64_MAX:
+        raise ValueError(f"time stamp {text!r} does not fit int64 nanoseconds (|t| <= 9223372036 s)")
+    return value
 
 
 def format_stamp(stamp_ns: int) -> str:

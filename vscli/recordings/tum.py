@@ -71,7 +71,8 @@ def _read_table(
             stamps.append(parse_stamp(parts[0]))
         except ValueError as err:
             raise RecordingError(
-                f"{path}: line {lineno}: expected a time stamp in seconds, got {parts[0]!r}"
+                f"{path}: line {lineno}: expected a time stamp in seconds (|t| <= 9223372036 s, "
+                f"int64 nanoseconds), got {parts[0][:40]!r}"
             ) from err
         rows.append(parts[1:])
     arr = np.asarray(stamps, dtype=np.int64)
@@ -134,10 +135,15 @@ def _write_rows(path: Path, stamps: NDArray[np.int64], values: FloatArray, heade
 
 def read_intrinsics(path: Path) -> CameraIntrinsics:
     """``camera.yaml``: fx fy cx cy width height, optional distortion (5 values) and depth_scale."""
+    from vscli.config.base import load_yaml
+    from vscli.errors import ConfigError
+
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as err:
+        data = load_yaml(path.read_text(encoding="utf-8"), str(path))
+    except (OSError, UnicodeDecodeError) as err:
         raise RecordingError(f"{path}: cannot read as YAML: {err}") from err
+    except ConfigError as err:
+        raise RecordingError(str(err)) from err
     if not isinstance(data, dict):
         raise RecordingError(f"{path}: expected a mapping with fx, fy, cx, cy, width, height")
     for key in ("fx", "fy", "cx", "cy", "width", "height"):
