@@ -339,17 +339,26 @@ def _owner_gone(path: Path) -> bool:
     pid_text, _, rest = tail.partition("@")
     host = rest.partition("-")[0]
     if pid_text.isdigit() and host == _HOST:
-        try:
-            os.kill(int(pid_text), 0)
-        except ProcessLookupError:
-            return True
-        except OSError:
-            return False
-        return False
+        return not _alive(int(pid_text))
     try:
         return time.time() - path.lstat().st_mtime > _STALE_AGE_S
     except OSError:
         return False
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie, killed but not yet reaped, does not)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text(encoding="ascii", errors="replace")
+    except OSError:
+        return True
+    return stat.rpartition(")")[2].split()[:1] != ["Z"]
 
 
 def remove_stale_stages(parent: Path, name: str | None = None) -> list[Path]:

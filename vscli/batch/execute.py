@@ -11,6 +11,11 @@ from __future__ import annotations
 import contextlib
 import json
 import multiprocessing
+import os
+import signal
+import sys
+import threading
+import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
@@ -141,13 +146,45 @@ def _write_summary(out: Path, runs: list[SweepRun], results: Mapping[str, Mappin
     return table
 
 
+# How often a worker checks that the sweep that started it still runs (s).
+PARENT_POLL_S = 0.2
+
+
+def _exit_with_parent(parent: int) -> None:
+    """Worker initializer: end this worker as soon as the sweep process ``parent`` is gone.
+
+    A killed sweep (SIGKILL included) leaves its workers orphaned: they are re-parented, which a
+    daemon thread sees within :data:`PARENT_POLL_S`; on Linux the kernel also sends SIGKILL at
+    once (``PR_SET_PDEATHSIG``). A run cut short leaves only its staging folder, removed by the
+    next run.
+    """
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="vscli-parent-watch", daemon=True).start()
+
+
 def _local(tasks: list[RunTask], jobs: int) -> Iterator[dict[str, Any]]:
     if jobs == 1:
         for task in tasks:
             yield execute_run(task)
         return
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+    pool = ProcessPoolExecutor(
+        max_workers=jobs, mp_context=context, initializer=_exit_with_parent, initargs=(os.getpid(),)
+    )
+    try:
         futures: dict[Future[dict[str, Any]], RunTask] = {pool.submit(execute_run, t): t for t in tasks}
         for future in as_completed(futures):
             task = futures[future]
@@ -155,6 +192,19 @@ def _local(tasks: list[RunTask], jobs: int) -> Iterator[dict[str, Any]]:
                 yield future.result()
             except Exception as err:  # the worker process died (killed, out of memory)
                 yield {"run_id": task.run_id, "status": "failed", "error": _one_line(err), "summary": {}}
+    except BaseException:
+        # Interrupted (Ctrl-C, SIGTERM turned into an exception, the consumer gave up): stop the
+        # workers now rather than letting them finish every pending run.
+        workers = list(getattr(pool, "_processes", {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for worker in workers:
+            with contextlib.suppress(Exception):
+                worker.terminate()
+        for worker in workers:
+            with contextlib.suppress(Exception):
+                worker.join(5)
+        raise
+    pool.shutdown(wait=True)
 
 
 def _dask(tasks: list[RunTask], scheduler: str | None, jobs: int) -> Iterator[dict[str, Any]]:
