@@ -30,3 +30,15 @@ def tiny(tmp_path: Path, _tiny_sequence: Path) -> Path:
     root = tmp_path / "tiny"
     shutil.copytree(_tiny_sequence, root, symlinks=True)
     return root
+
+
+@pytest.fixture(scope="session")
+def tiny_mcap(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The tiny sequence as one MCAP file (vscli's writer: LZ4 chunks with CRCs), read-only."""
+    from vscli.config import load_config
+    from vscli.scene.config import SceneConfig
+    from vscli.scene.synth import synthesise_to
+
+    root = tmp_path_factory.mktemp("tinymcap")
+    synthesise_to(load_config(SceneConfig, data=TINY_SCENE), root / "seq", "mcap")
+    return next((root / "seq").glob("*.mcap"))

@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import struct
 import weakref
+import zlib
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any, Protocol
@@ -65,6 +66,8 @@ TWIST_TYPES = (
 HOMOGRAPHY_TYPE = "std_msgs/msg/Float64MultiArray"
 # MCAP metadata record vscli writes: its log times equal the header stamps (no scan on open)
 VSCLI_METADATA = "vscli"
+# Largest decompressed MCAP chunk read (bytes): writers use a few MiB; a larger claim is damage.
+MAX_CHUNK_BYTES = 1 << 30
 
 
 # --- sources: one protocol, two implementations ------------------------------------------------
@@ -172,7 +175,7 @@ class _McapSource:
         self._file = open(path, "rb")  # noqa: SIM115 - kept open for lazy frame reads
         self._finalizer = weakref.finalize(self, self._file.close)
         with _errors(path, "cannot open"):
-            self.reader = make_reader(self._file, decoder_factories=[DecoderFactory()])
+            self.reader = make_reader(self._file, validate_crcs=True, decoder_factories=[DecoderFactory()])
             summary = self.reader.get_summary()
         if summary is None:
             raise RecordingError(f"{path}: no MCAP summary section (truncated or unindexed file?)")
@@ -273,6 +276,11 @@ class _McapSource:
         with _errors(self.path, f"cannot read chunk {chunk_no}"):
             self._file.seek(index.chunk_start_offset + 1 + 8)
             chunk = Chunk.read(ReadDataStream(self._file))
+            if chunk.uncompressed_size > MAX_CHUNK_BYTES:
+                raise RecordingError(
+                    f"{self.path}: chunk {chunk_no}: claims {chunk.uncompressed_size:,} bytes, expected at "
+                    f"most {MAX_CHUNK_BYTES:,} (corrupt recording?)"
+                )
             if chunk.compression == "zstd":
                 import zstandard
 
@@ -285,6 +293,12 @@ class _McapSource:
                 data = bytes(chunk.data)
             else:
                 raise RecordingError(f"{self.path}: unsupported MCAP chunk compression {chunk.compression!r}")
+            # 0 = the writer computed no CRC (allowed by the MCAP spec)
+            if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+                raise RecordingError(
+                    f"{self.path}: chunk {chunk_no} at byte {index.chunk_start_offset}: CRC mismatch, the "
+                    "recording is corrupt"
+                )
         if len(self._cache) >= 2:  # colour and depth of one frame may sit in two chunks
             self._cache.pop(next(iter(self._cache)))
         self._cache[chunk_no] = data

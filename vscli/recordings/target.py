@@ -110,6 +110,9 @@ def load_target(path: Path) -> Target:
     if "template" not in data:
         raise TargetError(f"{path}: template: expected a polygon [[u, v], ...] of at least 3 vertices")
     template = _points(data["template"], "template", path, 3)
+    problem = polygon_problem(template)
+    if problem is not None:
+        raise TargetError(f"{path}: template: {problem}")
     h, w = rgb.shape[:2]
     if np.any(template < -0.5) or np.any(template[:, 0] > w - 0.5) or np.any(template[:, 1] > h - 0.5):
         raise TargetError(f"{path}: template: expected vertices inside the {w}x{h} image")
@@ -132,6 +135,43 @@ def load_target(path: Path) -> Target:
             raise TargetError(f"{path}: size_m: expected [width, height] in metres (> 0), got {size_m!r}")
         size = (float(size_m[0]), float(size_m[1]))
     return Target(image=rgb, template_px=template, features_px=features, source=path, size_m=size)
+
+
+MAX_TEMPLATE_VERTICES = 1000
+
+
+def polygon_problem(points: Any) -> str | None:
+    """Why ``points`` (V, 2) px is not a simple polygon (self-intersecting, zero area, too many
+    vertices), or None. Every pair of non-adjacent edges is tested for contact."""
+    pts = np.asarray(points, dtype=float)
+    n = len(pts)
+    if n > MAX_TEMPLATE_VERTICES:
+        return f"expected at most {MAX_TEMPLATE_VERTICES} vertices, got {n}"
+    a, b = pts, np.roll(pts, -1, axis=0)
+    i, j = np.triu_indices(n, k=2)
+    keep = ~((i == 0) & (j == n - 1))  # the last edge meets the first at vertex 0
+    i, j = i[keep], j[keep]
+
+    def side(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+        return np.sign((q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0]))
+
+    p1, p2, q1, q2 = a[i], b[i], a[j], b[j]
+    d1, d2, d3, d4 = side(q1, q2, p1), side(q1, q2, p2), side(p1, p2, q1), side(p1, p2, q2)
+    crossing = (d1 * d2 < 0) & (d3 * d4 < 0)
+
+    def on(p: np.ndarray, q: np.ndarray, r: np.ndarray, d: np.ndarray) -> np.ndarray:
+        inside = (np.minimum(p, q) <= r) & (r <= np.maximum(p, q))
+        return (d == 0) & inside.all(axis=1)
+
+    touching = on(q1, q2, p1, d1) | on(q1, q2, p2, d2) | on(p1, p2, q1, d3) | on(p1, p2, q2, d4)
+    bad = crossing | touching
+    if bad.any():
+        k = int(np.argmax(bad))
+        return f"expected a simple polygon, edges {int(i[k])} and {int(j[k])} intersect"
+    area = 0.5 * abs(float(np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1])))
+    if not area > 1e-9:
+        return "expected a polygon of non-zero area"
+    return None
 
 
 def write_target(target: Target, folder: Path, *, image_name: str = "target.png") -> Path:

@@ -25,7 +25,7 @@ from vscli.report.figures import (
     sweep_section,
     tracking_section,
 )
-from vscli.report.runs import Run, load_run
+from vscli.report.runs import Run, load_run, read_png
 from vscli.runs import atomic_write_bytes, atomic_write_text, check_out, run_folder, write_csv, write_json
 
 __all__ = ["make_report", "markdown_table"]
@@ -179,7 +179,7 @@ def _render(
                     f"<figcaption>{_inline(item.caption)}</figcaption></figure>"
                 )
             elif isinstance(item, ImageItem):
-                data = item.path.read_bytes()
+                data = read_png(item.path)
                 atomic_write_bytes(figures_dir / f"{item.name}.png", data)
                 written["images"].append(item.name)
                 body.append(

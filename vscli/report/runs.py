@@ -13,7 +13,18 @@ import yaml
 
 from vscli.errors import ReportError
 
-__all__ = ["RESULT_FILES", "Run", "RunKindName", "config_differences", "flatten", "get_path", "load_run"]
+__all__ = [
+    "REQUIRED_COLUMNS",
+    "RESULT_FILES",
+    "Run",
+    "RunKindName",
+    "config_differences",
+    "flatten",
+    "get_path",
+    "load_run",
+    "read_png",
+    "read_table",
+]
 
 RunKindName = Literal["simulate", "estimate", "tracking", "sweep"]
 
@@ -71,6 +82,82 @@ def _read_yaml(path: Path) -> dict[str, Any]:
     return data if isinstance(data, dict) else {}
 
 
+# Columns each kind's table must have (the figures and the overview read them).
+REQUIRED_COLUMNS: dict[RunKindName, tuple[str, ...]] = {
+    "tracking": ("stamp_ns", "ok"),
+    "estimate": ("stamp_ns", "vd_hat_vx", "vd_hat_vy", "vd_hat_vz", "vd_hat_wx", "vd_hat_wy", "vd_hat_wz"),
+    "simulate": ("t", "rmse"),
+    "sweep": ("run_id", "status"),
+}
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def read_table(path: Path, kind: RunKindName) -> pd.DataFrame:
+    """Read and check a run's table: complete (ends with a newline, as vscli writes it), the kind's
+    columns present, at least one row, and (except a sweep's mixed summary) every column numeric.
+
+    Raises :class:`ReportError` naming the file, the column and the first bad row.
+    """
+    try:
+        with open(path, "rb") as handle:
+            handle.seek(0, 2)
+            size = handle.tell()
+            handle.seek(max(0, size - 1))
+            last = handle.read(1)
+    except OSError as err:
+        raise ReportError(f"{path}: cannot read: {err.strerror}") from err
+    if size and last != b"\n":
+        raise ReportError(f"{path}: expected a complete CSV table, the file is truncated (no final newline)")
+    try:
+        table = pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+        raise ReportError(f"{path}: expected a CSV table with a header, it does not parse") from err
+    missing = [c for c in REQUIRED_COLUMNS[kind] if c not in table.columns]
+    if missing:
+        raise ReportError(f"{path}: {missing[0]}: expected this column in a {kind} table, it is missing")
+    if table.empty:
+        raise ReportError(f"{path}: expected at least one row, the table has only a header")
+    if kind != "sweep":
+        for column in table.columns:
+            if table[column].dtype.kind not in "biuf":
+                values = pd.to_numeric(table[column], errors="coerce")
+                bad = int(values.isna().to_numpy().nonzero()[0][0]) if values.isna().any() else 0
+                shown = str(table[column].iloc[bad])[:40]
+                raise ReportError(
+                    f"{path}: {column}: expected numbers, got {shown!r} in row {bad + 1}"
+                )
+    return table
+
+
+def read_png(path: Path) -> bytes:
+    """The bytes of a complete PNG file (signature, every chunk's CRC, an IEND chunk), to embed.
+
+    Raises :class:`ReportError` naming the file for a truncated or corrupt image.
+    """
+    import zlib
+
+    try:
+        data = Path(path).read_bytes()
+    except OSError as err:
+        raise ReportError(f"{path}: cannot read: {err.strerror}") from err
+    if not data.startswith(_PNG_SIGNATURE):
+        raise ReportError(f"{path}: expected a PNG image, the file does not start like one")
+    pos = len(_PNG_SIGNATURE)
+    while pos + 12 <= len(data):
+        length = int.from_bytes(data[pos : pos + 4], "big")
+        kind = data[pos + 4 : pos + 8]
+        end = pos + 8 + length
+        if end + 4 > len(data):
+            break
+        crc = int.from_bytes(data[end : end + 4], "big")
+        if zlib.crc32(data[pos + 4 : end]) != crc:
+            raise ReportError(f"{path}: expected a PNG image, chunk {kind!r} is corrupt (CRC mismatch)")
+        if kind == b"IEND":
+            return data
+        pos = end + 4
+    raise ReportError(f"{path}: expected a complete PNG image, the file is truncated")
+
+
 def load_run(path: Path) -> Run:
     """Detect what the run folder at ``path`` holds and read it.
 
@@ -84,10 +171,7 @@ def load_run(path: Path) -> Run:
         expected = ", ".join(RESULT_FILES.values())
         raise ReportError(f"run folder {path} has no results: expected one of {expected}")
     table_path = path / RESULT_FILES[kind]
-    try:
-        table = pd.read_csv(table_path)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-        raise ReportError(f"{table_path}: expected a CSV table with a header, it does not parse") from err
+    table = read_table(table_path, kind)
     config = _read_yaml(path / ("sweep.resolved.yaml" if kind == "sweep" else "config.resolved.yaml"))
     return Run(
         path=path,

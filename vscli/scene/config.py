@@ -86,6 +86,12 @@ class TargetConfig(ConfigModel):
     def _check_polygon(self) -> TargetConfig:
         if self.template is not None and len(self.template) < 3:
             raise ValueError("template: a polygon of at least 3 vertices [[u, v], ...]")
+        if self.template is not None:
+            from vscli.recordings.target import polygon_problem
+
+            problem = polygon_problem(self.template)
+            if problem is not None:
+                raise ValueError(f"template: {problem}")
         return self
 
 

@@ -219,6 +219,13 @@ def read_tum_poses(path: Path) -> PoseTrack:
         ) from err
     if rows.shape[1] != 8 or len(rows) < 2:
         raise ConfigError(f"{path}: camera_motion.trajectory: expected at least 2 rows of 8 numbers")
+    bad = ~np.isfinite(rows).all(axis=1) | (np.abs(rows[:, 0]) > 9.2e9)
+    bad |= np.linalg.norm(np.nan_to_num(rows[:, 4:8]), axis=1) < 1e-9
+    if bad.any():
+        raise ConfigError(
+            f"{path}: camera_motion.trajectory: row {int(np.argmax(bad)) + 1}: expected finite numbers, "
+            "a stamp that fits int64 ns and a non-zero quaternion"
+        )
     stamps = np.round(rows[:, 0] * 1e9).astype(np.int64)
     keep = np.concatenate([[True], np.diff(stamps) > 0])
     return PoseTrack(stamps[keep], rows[keep, 1:4], rows[keep, 4:8])
