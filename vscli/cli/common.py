@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import sys
+import warnings
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Annotated
@@ -63,11 +64,78 @@ def user_errors(inputs: Iterable[Path | None] = ()) -> Iterator[None]:
     """
     from vscli.runs import declared_inputs
 
+    with _library_chatter() as chatter:
+        try:
+            with declared_inputs(inputs):
+                yield
+        except VscliError as err:
+            chatter.drop()
+            raise fail(str(err)) from None
+
+
+class _Chatter:
+    """What C libraries (libpng, urdfdom) and Python warnings (mcap_ros2) wrote while a command ran."""
+
+    def __init__(self) -> None:
+        self.dropped = False
+
+    def drop(self) -> None:
+        """Forget it: the command failed with a user error, whose one line says what matters."""
+        self.dropped = True
+
+
+@contextlib.contextmanager
+def _library_chatter() -> Iterator[_Chatter]:
+    """Hold back what libraries print on the process's stderr (file descriptor 2) and the Python
+    warnings raised while the block runs: shown after the block, unless it ended in a user error,
+    so that a failure is exactly one ``error:`` line. Output through ``sys.stderr`` (progress bars,
+    messages) still goes straight to the terminal. Only when stderr is the real file descriptor 2
+    (not under a test runner that captures it).
+    """
+    import os
+    import tempfile
+
+    chatter = _Chatter()
     try:
-        with declared_inputs(inputs):
-            yield
-    except VscliError as err:
-        raise fail(str(err)) from None
+        real_fd = sys.stderr.fileno() == 2
+    except (AttributeError, OSError, ValueError):
+        real_fd = False
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        if not real_fd:
+            try:
+                yield chatter
+            finally:
+                _replay(chatter, caught, b"")
+            return
+        sys.stderr.flush()
+        with tempfile.TemporaryFile() as held:
+            saved = os.dup(2)
+            original = sys.stderr
+            os.dup2(held.fileno(), 2)
+            sys.stderr = open(  # noqa: SIM115 - closed below, after the block
+                os.dup(saved), "w", buffering=1, encoding=original.encoding, errors="replace"
+            )
+            try:
+                yield chatter
+            finally:
+                sys.stderr.flush()
+                os.dup2(saved, 2)
+                os.close(saved)
+                sys.stderr.close()
+                sys.stderr = original
+                held.seek(0)
+                _replay(chatter, caught, held.read(1 << 20))
+
+
+def _replay(chatter: _Chatter, caught: list[warnings.WarningMessage], data: bytes) -> None:
+    if chatter.dropped:
+        return
+    if data:
+        sys.stderr.write(data.decode("utf-8", errors="replace"))
+        sys.stderr.flush()
+    for item in caught:
+        warnings.showwarning(item.message, item.category, item.filename, item.lineno)
 
 
 @contextlib.contextmanager
