@@ -49,10 +49,7 @@ def cap(name: str) -> int:
 def _too_many(what: str, count: float, formula: str, name: str) -> str:
     env, _ = CAPS[name]
     shown = f"{count:,.0f}" if count < 1e15 else f"{count:.3g}"
-    return (
-        f"expected at most {cap(name):,} {what}, got {formula} = {shown} "
-        f"(set {env} to raise the cap)"
-    )
+    return f"expected at most {cap(name):,} {what}, got {formula} = {shown} (set {env} to raise the cap)"
 
 
 def check_count(what: str, count: int, formula: str, name: str, origin: str) -> None:

@@ -312,9 +312,7 @@ def _check_out(out: Path, kind: str, inputs: Iterable[Path | str], contents: boo
             "(no meta.json with the run kind vscli writes); choose another --out"
         )
     if earlier != kind:
-        raise VscliError(
-            f"{out}: --out: holds a vscli {earlier} run, not a {kind} run; choose another --out"
-        )
+        raise VscliError(f"{out}: --out: holds a vscli {earlier} run, not a {kind} run; choose another --out")
     listed = meta.get("files") if meta is not None else None
     if isinstance(listed, list):
         known = {str(name) for name in listed}

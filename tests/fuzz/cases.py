@@ -84,6 +84,8 @@ BIG_GRID = "grid:\n" + "".join(
 )
 _TRACK_HEAD = "stamp_ns,h00,h01,h02,h10,h11,h12,h20,h21,h22,ok,zncc,iterations,time_ms\n"
 _TRACK_ROW = "1000,1,0,0,0,1,0,0,0,1,1,0.99,3,1.0\n"
+_TWIST = ("vx", "vy", "vz", "wx", "wy", "wz")
+_PNG_HEAD = b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR"  # a PNG cut after its first chunk header
 
 
 def _set(*pairs: str) -> Build:
@@ -185,7 +187,8 @@ def _bad_template(work: Path, tiny: Path) -> list[str]:
     data = yaml.safe_load((seq / "target.yaml").read_text())
     data["template"] = [[10, 10], [100, 100], [100, 10], [10, 100]]
     data.pop("features", None)
-    _w(work / "target" / "target.yaml", yaml.safe_dump({**data, "image": str((seq / data["image"]).resolve())}))
+    image = str((seq / data["image"]).resolve())
+    _w(work / "target" / "target.yaml", yaml.safe_dump({**data, "image": image}))
     return ["track", str(seq), "--target", str(work / "target" / "target.yaml"), "--out", str(work / "out")]
 
 
@@ -258,14 +261,14 @@ CASES: list[Case] = [
     Case("report-header-only-timeseries", _report("simulate", {"timeseries.csv": "t,rmse\n"}), "one row"),
     Case(
         "report-header-only-estimate",
-        _report("estimate", {"estimate.csv": "stamp_ns," + ",".join(f"vd_hat_{c}" for c in "vx vy vz wx wy wz".split()) + "\n"}),
+        _report("estimate", {"estimate.csv": "stamp_ns," + ",".join(f"vd_hat_{c}" for c in _TWIST) + "\n"}),
         "one row",
     ),
     Case("report-banana", _report("simulate", {"timeseries.csv": "t,rmse\n0,0.1\n0.1,banana\n"}), "banana"),
-    Case("report-truncated-csv", _report("simulate", {"timeseries.csv": "t,rmse\n0,0.1\n0.1,0.0"}), "truncated"),
+    Case("report-truncated-csv", _report("simulate", {"timeseries.csv": "t,rmse\n0,0.1\n1,0"}), "truncated"),
     Case(
         "report-truncated-png",
-        _report("track", {"tracking.csv": _TRACK_HEAD + _TRACK_ROW, "strip.png": b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR"}),
+        _report("track", {"tracking.csv": _TRACK_HEAD + _TRACK_ROW, "strip.png": _PNG_HEAD}),
         "strip.png",
     ),
     # --out

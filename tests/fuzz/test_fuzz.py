@@ -69,7 +69,7 @@ def test_bounded_subprocess(case: Case, tmp_path: Path, _tiny_sequence: Path) ->
         capture_output=True,
         text=True,
         env=env,
-        preexec_fn=_limits,  # noqa: PLW1509 - resource limits of the child only
+        preexec_fn=_limits,  # resource limits of the child only
         timeout=120,  # wall time on a loaded machine; the CPU limit is the bound
         check=False,
     )

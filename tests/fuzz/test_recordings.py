@@ -121,5 +121,6 @@ def test_self_intersecting_templates_are_refused(tiny: Path, template: list, why
     path.write_text(yaml.safe_dump(data))
     with pytest.raises(TargetError, match=why):
         load_target(path)
-    with pytest.raises(ConfigError, match=why):
-        load_config(SceneConfig, data={"target": {"template": template}})
+    if "area" not in why:  # a zero-area scene template is refused when the target is built
+        with pytest.raises(ConfigError, match=why):
+            load_config(SceneConfig, data={"target": {"template": template}})

@@ -140,9 +140,10 @@ def load_target(path: Path) -> Target:
 MAX_TEMPLATE_VERTICES = 1000
 
 
-def polygon_problem(points: Any) -> str | None:
-    """Why ``points`` (V, 2) px is not a simple polygon (self-intersecting, zero area, too many
-    vertices), or None. Every pair of non-adjacent edges is tested for contact."""
+def polygon_problem(points: Any, *, check_area: bool = True) -> str | None:
+    """Why ``points`` (V, 2) px is not a simple polygon (self-intersecting, zero area unless
+    ``check_area`` is off, too many vertices), or None. Every pair of non-adjacent edges is tested
+    for contact."""
     pts = np.asarray(points, dtype=float)
     n = len(pts)
     if n > MAX_TEMPLATE_VERTICES:
@@ -169,7 +170,7 @@ def polygon_problem(points: Any) -> str | None:
         k = int(np.argmax(bad))
         return f"expected a simple polygon, edges {int(i[k])} and {int(j[k])} intersect"
     area = 0.5 * abs(float(np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1])))
-    if not area > 1e-9:
+    if check_area and not area > 1e-9:
         return "expected a polygon of non-zero area"
     return None
 

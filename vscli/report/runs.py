@@ -123,9 +123,7 @@ def read_table(path: Path, kind: RunKindName) -> pd.DataFrame:
                 values = pd.to_numeric(table[column], errors="coerce")
                 bad = int(values.isna().to_numpy().nonzero()[0][0]) if values.isna().any() else 0
                 shown = str(table[column].iloc[bad])[:40]
-                raise ReportError(
-                    f"{path}: {column}: expected numbers, got {shown!r} in row {bad + 1}"
-                )
+                raise ReportError(f"{path}: {column}: expected numbers, got {shown!r} in row {bad + 1}")
     return table
 
 

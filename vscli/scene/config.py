@@ -89,7 +89,7 @@ class TargetConfig(ConfigModel):
         if self.template is not None:
             from vscli.recordings.target import polygon_problem
 
-            problem = polygon_problem(self.template)
+            problem = polygon_problem(self.template, check_area=False)  # build_target checks the area
             if problem is not None:
                 raise ValueError(f"template: {problem}")
         return self
