@@ -7,7 +7,7 @@ the environment variable that raises the cap. The caps are generous for the pape
 
 | cap | default | raised by |
 |---|---|---|
-| pixels per frame (``width`` x ``height``) | 16,777,216 (4096 x 4096) | ``VSCLI_MAX_PIXELS`` |
+| pixels per frame (``width`` x ``height``; a search window) | 16,777,216 | ``VSCLI_MAX_PIXELS`` |
 | frames or vision periods (``duration_s`` x ``fps``) | 100,000 | ``VSCLI_MAX_FRAMES`` |
 | low-level steps (``duration_s`` x ``robot.control_rate_hz``) | 20,000,000 | ``VSCLI_MAX_STEPS`` |
 | runs per sweep (grid x zip x seeds) | 10,000 | ``VSCLI_MAX_RUNS`` |
@@ -62,12 +62,19 @@ def workload_problem(config: Any) -> str | None:
     """What is wrong with the workload of one config section, or None.
 
     Read by key names, so every kind gets the same caps: ``width`` and ``height`` (pixels per
-    frame), ``duration_s`` and ``fps`` (frames or vision periods), ``duration_s`` and
+    frame), ``search_radius_px`` (the pixels of an exhaustive search window), ``duration_s`` and
+    ``fps`` (frames or vision periods), ``duration_s`` and
     ``robot.control_rate_hz`` (low-level steps).
     """
     width, height = getattr(config, "width", None), getattr(config, "height", None)
     if isinstance(width, int) and isinstance(height, int) and width * height > cap("pixels"):
         return _too_many("pixels per frame", width * height, f"width {width} x height {height}", "pixels")
+    radius = getattr(config, "search_radius_px", None)
+    if isinstance(radius, (int, float)) and (2 * radius + 1) ** 2 > cap("pixels"):
+        side = 2 * radius + 1
+        return _too_many(
+            "pixels searched per frame", side**2, f"(2 x search_radius_px {radius:g} + 1)^2", "pixels"
+        )
     duration = getattr(config, "duration_s", None)
     if not isinstance(duration, (int, float)) or not math.isfinite(duration):
         return None

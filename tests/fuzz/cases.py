@@ -229,6 +229,7 @@ CASES: list[Case] = [
     Case("set-velocity-lag-1e400", _set("robot.velocity_lag_s=1e400"), "velocity_lag_s"),
     Case("track-tolerance-1e300", _track_set("tolerance_s=1e300"), "tolerance_s"),
     Case("track-search-radius-1e9", _track_set("search_radius_px=1e9"), "search_radius_px"),
+    Case("track-search-radius-99999", _track_set("search_radius_px=99999"), "VSCLI_MAX_PIXELS", bounded=True),
     # workload caps
     Case("set-control-rate-1e9", _set("robot.control_rate_hz=1e9"), "VSCLI_MAX_STEPS", bounded=True),
     Case("set-duration-1e5", _set("duration_s=1e5"), "VSCLI_MAX_FRAMES", bounded=True),

@@ -101,7 +101,7 @@ class _StrictLoader(yaml.SafeLoader):
         for key_node, _ in node.value:
             if key_node.tag == "tag:yaml.org,2002:merge":
                 continue
-            key = self.construct_object(key_node, deep=True)  # type: ignore[no-untyped-call]
+            key = self.construct_object(key_node, deep=True)
             try:
                 hash(key)
             except TypeError:
@@ -155,7 +155,7 @@ def load_yaml(text: str, origin: str) -> Any:
         )
     loader = _StrictLoader(text)
     try:
-        node = loader.get_single_node()  # type: ignore[no-untyped-call]
+        node = loader.get_single_node()
         if node is None:
             return None
         try:
@@ -167,7 +167,7 @@ def load_yaml(text: str, origin: str) -> Any:
                 f"{origin}: expands to more than {MAX_YAML_VALUES:,} values through its aliases "
                 "(&name / *name); expected a config of plain values"
             )
-        return loader.construct_document(node)  # type: ignore[no-untyped-call]
+        return loader.construct_document(node)
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         line = f" (line {mark.line + 1})" if mark is not None else ""
@@ -177,7 +177,7 @@ def load_yaml(text: str, origin: str) -> Any:
     except RecursionError as err:
         raise ConfigError(f"{origin}: nested too deeply") from err
     finally:
-        loader.dispose()  # type: ignore[no-untyped-call]
+        loader.dispose()
 
 
 def set_dotted(data: dict[str, Any], dotted: str, value: Any, origin: str = "--set") -> None:
