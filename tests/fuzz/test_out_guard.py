@@ -198,3 +198,16 @@ def test_full_disk_is_one_line_without_internal_paths(tmp_path: Path) -> None:
     line = assert_one_error(proc.returncode, proc.stderr, "cannot write the run folder", "file too large")
     assert ".partial-" not in line
     assert list(tmp_path.iterdir()) == []
+
+
+def test_full_disk_outside_a_run_folder_is_one_line(tmp_path: Path) -> None:
+    import resource
+
+    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (512, hard))
+    try:
+        code, _, err = invoke("config", "dump", "simulate", "--out", tmp_path / "dump.yaml")
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
+    line = assert_one_error(code, err, "cannot write: file too large")
+    assert ".tmp" not in line and list(tmp_path.iterdir()) == []

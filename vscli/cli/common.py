@@ -7,6 +7,8 @@ Only ``vscli.cli`` imports typer and rich. Library code reports progress through
 from __future__ import annotations
 
 import contextlib
+import errno
+import os
 import sys
 import warnings
 from collections.abc import Callable, Iterable, Iterator
@@ -28,6 +30,9 @@ __all__ = [
 ]
 
 ProgressCallback = Callable[[int, int], None]
+
+# A full disk, a quota, a read-only file system, a file-size limit: the user's to fix.
+_DISK_ERRORS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG}
 
 OutOption = Annotated[
     Path,
@@ -71,6 +76,13 @@ def user_errors(inputs: Iterable[Path | None] = ()) -> Iterator[None]:
         except VscliError as err:
             chatter.drop()
             raise fail(str(err)) from None
+        except OSError as err:
+            if err.errno not in _DISK_ERRORS:
+                raise
+            chatter.drop()
+            where = Path(err.filename).parent if err.filename else None  # not the temporary name
+            place = f"{where}: " if where is not None else ""
+            raise fail(f"{place}cannot write: {os.strerror(err.errno).lower()}") from None
 
 
 class _Chatter:
@@ -92,7 +104,6 @@ def _library_chatter() -> Iterator[_Chatter]:
     messages) still goes straight to the terminal. Only when stderr is the real file descriptor 2
     (not under a test runner that captures it).
     """
-    import os
     import tempfile
 
     chatter = _Chatter()
