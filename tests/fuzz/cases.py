@@ -212,6 +212,16 @@ def _nan_trajectory(work: Path, tiny: Path) -> list[str]:
     return ["dataset", "synth", str(cfg), "--out", str(work / "out")]
 
 
+def _urdf_without_limits(work: Path, tiny: Path) -> list[str]:
+    # urdfdom prints "Error: Joint [j] is of type REVOLUTE but it does not specify limits" on fd 2
+    urdf = _w(
+        work / "robot.urdf",
+        '<robot name="x"><link name="a"/><joint name="j" type="revolute">'
+        '<parent link="a"/><child link="b"/></joint></robot>\n',
+    )
+    return ["simulate", "--out", str(work / "out"), "--set", f"robot.urdf={urdf}", "--set", "duration_s=0.5"]
+
+
 def _binary_config(work: Path, tiny: Path) -> list[str]:
     cfg = work / "cfg.yaml"
     cfg.write_bytes(bytes(range(256)) * 4)
@@ -257,6 +267,7 @@ CASES: list[Case] = [
     Case("groundtruth-nan", _track_table("groundtruth.txt", 1, "nan"), "groundtruth.txt"),
     Case("template-self-intersecting", _bad_template, "simple polygon"),
     Case("target-png-crc-chatter", _corrupt_target_png, "bad.png", bounded=True),
+    Case("urdf-chatter", _urdf_without_limits, "robot.urdf", bounded=True),
     # report inputs
     Case("report-header-only-tracking", _report("track", {"tracking.csv": _TRACK_HEAD}), "one row"),
     Case("report-header-only-timeseries", _report("simulate", {"timeseries.csv": "t,rmse\n"}), "one row"),
