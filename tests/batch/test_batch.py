@@ -121,7 +121,8 @@ def test_twelve_simulations_in_two_processes_with_failures_recorded(tmp_path: Pa
     for _, row in ok.iterrows():
         summary = json.loads((out / row["run_id"] / "summary.json").read_text())
         assert row["rmse"] == pytest.approx(summary["rmse"])
-        assert row["checks.lambda_T_below_max"] == summary["checks"]["lambda_T_below_max"]
+        assert row["checks.applied_gain_below_max"] == summary["checks"]["applied_gain_below_max"]
+        assert row["outcome"] == summary["outcome"]
     on_disk = pd.read_csv(out / "summary.csv")
     assert list(on_disk["run_id"]) == list(table["run_id"])
     assert {"run_id", "status", "error", "controller.use_ekf", "controller.t_f", "seed"} <= set(

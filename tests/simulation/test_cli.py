@@ -131,11 +131,13 @@ def test_a_task_that_becomes_infeasible_mid_run_stops_with_the_reason(tmp_path: 
     for item in sets:
         args += ["--set", item]
     result = runner.invoke(app, args)
-    assert result.exit_code == 0, result.output
+    # a stopped outcome exits 2 (distinct from an input error's 1), the run folder is written
+    assert result.exit_code == 2, result.output
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "stopped" and "out of view" in summary["reason"]
+    assert summary["outcome"] == "stopped" and "out of view" in summary["outcome_cause"]
     assert summary["simulated_s"] < 4
-    assert "stopped" in result.output
+    assert "outcome: stopped (target out of view" in result.output
 
 
 def test_config_resolved_is_plain_yaml(tmp_path: Path) -> None:

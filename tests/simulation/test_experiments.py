@@ -29,7 +29,10 @@ def test_paper_experiment_2_ekf_bounds_the_error_during_the_hand_held_perturbati
     for s in (with_ekf, without):
         assert s["status"] == "completed"
         assert s["rmse_max_after_approach"] < 0.03  # bounded: a few mm, not growing
-        assert all(s["checks"].values())
+        assert s["outcome"] == "bounded" and s["outcome_cause"] is None
+        # the gain law within its bounds at every step, on the gain actually applied
+        assert all(v for k, v in s["checks"].items() if k.startswith("applied_gain_"))
+        assert s["checks"]["executed_twist_within_limits"]
     ratio = without["rmse_max_after_approach"] / with_ekf["rmse_max_after_approach"]
     assert ratio >= 2.0, f"EKF improvement only {ratio:.2f}x"
     # the chosen gain stays lower with the EKF

@@ -123,9 +123,15 @@ def _remove_stale_partials(out: Path) -> None:
 
 def _row(run: SweepRun, result: Mapping[str, Any]) -> dict[str, Any]:
     row: dict[str, Any] = {"run_id": run.run_id, "status": result["status"], "error": result["error"]}
+    # the run's outcome beside its status (empty for a failed run or a kind without one)
+    summary = result.get("summary", {})
+    row["outcome"] = summary.get("outcome", "")
+    row["outcome_cause"] = summary.get("outcome_cause") or ""
     for key, value in run.overrides.items():
         row[key] = json.dumps(value) if isinstance(value, (list, dict)) else value
-    for key, value in flatten(result.get("summary", {})).items():
+    for key, value in flatten(summary).items():
+        if key in ("outcome", "outcome_cause"):
+            continue
         name = key if key not in row else f"summary.{key}"
         row[name] = value
     return row

@@ -14,6 +14,8 @@ def simulate(
 ) -> None:
     """Run the closed-loop visual tracking task; writes timeseries.csv and summary.json.
 
+    Exit code 2 when the outcome is diverged or stopped (the cause is printed), 1 on bad input.
+
     Without CONFIG: the built-in task (iiwa 7, static target, ideal features, proposed controller
     with the EKF, t_f = 6 s); see `vscli config dump simulate`.
     """
@@ -33,3 +35,8 @@ def simulate(
     if summary["reason"]:
         line += f" ({summary['reason']})"
     typer.echo(line)
+    outcome = summary.get("outcome", "")
+    cause = summary.get("outcome_cause")
+    typer.echo(f"outcome: {outcome}" + (f" ({cause})" if cause else ""))
+    if outcome in ("diverged", "stopped"):
+        raise typer.Exit(2)

@@ -27,6 +27,7 @@ __all__ = [
     "FeaturesConfig",
     "GainConfig",
     "ObjectConfig",
+    "OutcomeConfig",
     "PoseConfig",
     "RobotConfig",
     "SimulationConfig",
@@ -92,6 +93,11 @@ class RobotConfig(ConfigModel):
         0.8,
         gt=0,
         description="task cap on the camera's angular speed ‖ω‖ (rad/s), on top of joint limits",
+    )
+    check_path: bool = Field(
+        True,
+        description="before the run, follow the reference's camera path by inverse kinematics from q0 "
+        "and refuse the task at the first point beyond a joint limit or out of reach",
     )
 
     @field_validator("hand_eye")
@@ -194,7 +200,14 @@ class GainConfig(ConfigModel):
     beta: float = Field(0.1, gt=0, le=1, description="landing gain scale β once the RMSE is below e_L")
     e_L: float = Field(0.005, ge=0, description="RMSE below which l = β (m)")  # noqa: N815
     e_H: float = Field(0.05, gt=0, description="RMSE above which l = 1 (m)")  # noqa: N815
-    noise_level: float = Field(0.002, ge=0, description="RMSE below which α = 1 (m)")
+    noise_level: float = Field(
+        0.002, ge=0, description="RMSE below which α = 1 (m), with alpha_one_below_noise"
+    )
+    alpha_one_below_noise: bool = Field(
+        True,
+        description="extension (not in the paper, from the authors' lab library): α = 1 when the RMSE "
+        "is below noise_level; false = the paper's α = ‖e‖/‖e_I‖ at every step",
+    )
 
     @model_validator(mode="after")
     def _check_order(self) -> GainConfig:
@@ -243,6 +256,46 @@ class ControllerConfig(ConfigModel):
     ekf: EkfConfig = Field(default_factory=lambda: EkfConfig.model_validate({}), description="velocity EKF")
 
 
+class OutcomeConfig(ConfigModel):
+    """How a run's outcome (summary.json ``outcome``) and its cause are decided."""
+
+    tolerance_m: float = Field(
+        0.001, gt=0, description="converged: the true feature RMSE ends and stays below this (m)"
+    )
+    settle_s: float = Field(1.0, gt=0, description="converged: for at least this long at the end (s)")
+    envelope_m: float = Field(
+        0.05, gt=0, description="diverged: the true RMSE after the approach leaves this envelope (m)"
+    )
+    growth_factor: float = Field(
+        3.0,
+        gt=1,
+        description="diverged: the true RMSE in the last fifth of the run after the approach exceeds this "
+        "multiple of its maximum before (and the tolerance)",
+    )
+    singularity_shortfall_mps: float = Field(
+        0.02,
+        gt=0,
+        description="singularity: the executed linear twist misses the commanded one by more than this "
+        "(m/s) while the damped least squares are active (σ_min(J) < robot.dls_threshold)",
+    )
+    singularity_shortfall_radps: float = Field(
+        0.1, gt=0, description="singularity: the same for the angular twist (rad/s)"
+    )
+    twist_limit_tolerance: float = Field(
+        0.02,
+        ge=0,
+        description="check executed_twist_within_limits: relative slack on v_M, ω_M for the executed "
+        "twist (the joint velocity lag blends two commands, each within its own limits)",
+    )
+    dv_noise_floor_m: float | None = Field(
+        None,
+        ge=0,
+        description="check dV_within_bound: per-feature noise ε (m) behind the floor 2√n ε (‖e_k‖ + "
+        "‖e_k+1‖) + n ε² on ΔV; null = max(features.noise_m·√3, hidden_oscillation_tol_m) (ideal) or "
+        "controller.gain.noise_level (tracker)",
+    )
+
+
 class SimulationConfig(ConfigModel):
     """A closed-loop visual tracking task on a simulated robot with an eye-in-hand RGB-D camera."""
 
@@ -270,11 +323,16 @@ class SimulationConfig(ConfigModel):
     controller: ControllerConfig = Field(
         default_factory=lambda: ControllerConfig.model_validate({}), description="controller"
     )
+    outcome: OutcomeConfig = Field(
+        default_factory=lambda: OutcomeConfig.model_validate({}),
+        description="how the outcome and its cause are decided",
+    )
     hidden_oscillation_tol_m: float = Field(
         1e-5,
         ge=0,
-        description="a period counts as a hidden oscillation when the continuous error RMSE rises by "
-        "more than this above its running minimum inside the period (m)",
+        description="a period counts as a hidden oscillation when the continuous error RMSE, against "
+        "the reference as the sampled-data model predicts it inside the period, rises by more than "
+        "this above its running minimum inside the period (m)",
     )
 
     @property

@@ -34,8 +34,14 @@ from vscli.robot.kinematics import CameraLimits
 from vscli.scene.motion import ObjectMotion
 from vscli.simulation.config import SimulationConfig
 from vscli.simulation.motion_batch import object_poses_at
-from vscli.simulation.plant import ArmPlant, FreeCameraPlant, Plant
-from vscli.simulation.scenario import Scenario, build_scenario, check_feasible, in_view
+from vscli.simulation.plant import ArmPlant, FreeCameraPlant, Plant, exp_twist_batch
+from vscli.simulation.scenario import (
+    Scenario,
+    build_scenario,
+    check_feasible,
+    check_reference_path,
+    in_view,
+)
 
 __all__ = ["FeatureSource", "IdealFeatures", "SimulationResult", "simulate_loop"]
 
@@ -236,11 +242,14 @@ def simulate_loop(
     plant = _make_plant(cfg, scenario)
     features = _make_features(cfg, scenario, rng)
     gain_cfg = cfg.controller.gain
-    params = GainParams(gain_cfg.beta, gain_cfg.e_L, gain_cfg.e_H, gain_cfg.noise_level)
+    # α = 1 below noise_level is an extension (docs/model.md); noise_level = 0 is the paper's α
+    noise_level = gain_cfg.noise_level if gain_cfg.alpha_one_below_noise else 0.0
+    params = GainParams(gain_cfg.beta, gain_cfg.e_L, gain_cfg.e_H, noise_level)
     lim0 = plant.limits()
     limits0 = VelocityLimits(lim0.v_max, lim0.w_max)
 
     reference: _MemoReference | None = None
+    path_info: dict[str, float] = {}
     controller: ProposedController | ClassicController
     if cfg.controller.kind == "proposed":
         reference = _memo_reference(scenario.s0, scenario.s_goal, cfg.controller.t_f)
@@ -248,10 +257,16 @@ def simulate_loop(
             "the joint speed limits at robot.q0" if scenario.robot is not None else "robot.v_max, robot.w_max"
         )
         check_feasible(reference, lim0, origin)
+        if scenario.robot is not None and cfg.robot.check_path:
+            path = check_reference_path(scenario, reference, np.asarray(cfg.robot.q0, dtype=float))
+            path_info = {
+                "sigma_min": path.sigma_min,
+                "t_sigma_min_s": path.t_sigma_min_s,
+                "joint_margin_min_deg": math.degrees(path.joint_margin_min_rad),
+            }
         controller = ProposedController(reference, T, limits0, params, use_ekf=cfg.controller.use_ekf)
     else:
         controller = ClassicController(scenario.s_goal, cfg.controller.classic_gain, limits0, T)
-    s_goal = scenario.s_goal
     ekf = VelocityEKF(n, cfg.controller.ekf.estimate_config(T))
 
     n_periods = cfg.n_periods
@@ -275,6 +290,8 @@ def simulate_loop(
     rows = 0
     intrinsics = scenario.intrinsics
     ideal = features if isinstance(features, IdealFeatures) else None
+    arm = plant if isinstance(plant, ArmPlant) else None
+    stop_kind = ""
     lim_prev = lim0
     clock = time.perf_counter
     spent = dict.fromkeys(("features", "ekf", "limits", "control", "robot"), 0.0)
@@ -292,7 +309,7 @@ def simulate_loop(
         s_true = pts @ rel[:3, :3].T + rel[:3, 3]
         if not _all_in_view(s_true, intrinsics):
             visible = in_view(s_true, intrinsics)
-            status = "stopped"
+            status, stop_kind = "stopped", "target out of view"
             reason = f"target out of view at t = {t:.3f} s ({int((~visible).sum())} of {n} features)"
             break
         t0 = clock()
@@ -307,17 +324,24 @@ def simulate_loop(
         spent["ekf"] += t2 - t1
         lost_run = lost_run + 1 if note == "lost" else 0
         if lost_run >= cfg.features.max_lost_frames:
-            status, reason = "stopped", f"tracker lost the target for {lost_run} frames at t = {t:.3f} s"
+            status, stop_kind = "stopped", "tracker lost"
+            reason = f"tracker lost the target for {lost_run} frames at t = {t:.3f} s"
             break
         vd_hat = est.vd_hat if _all_finite(est.vd_hat) else np.zeros(6)
         s_meas = y if _all_finite(y) else np.where(np.isfinite(y), y, est.s_hat)
         if s_meas is not y and not _all_finite(s_meas):
             # nothing measured and no estimate yet: the tracker did not find the target at the start
-            status = "stopped"
+            status, stop_kind = "stopped", "tracker lost"
             reason = f"no features measured at t = {t:.3f} s (the tracker did not initialise on the target)"
             break
         t0 = clock()
         lim = plant.limits()
+        # manipulability: the smallest singular value of the camera Jacobian at the period's start
+        sigma_min = (
+            float(np.linalg.svd(arm.robot.camera_jacobian(arm.q), compute_uv=False)[-1])
+            if arm is not None
+            else math.nan
+        )
         t1 = clock()
         spent["limits"] += t1 - t0
         if lim is not lim_prev:  # the free camera returns the same caps every period
@@ -335,7 +359,8 @@ def simulate_loop(
         spent["control"] += t1 - t0
         command = step.command
         if not _all_finite(command):
-            status, reason = "stopped", f"non-finite command at t = {t:.3f} s"
+            status, stop_kind = "stopped", "non-finite command"
+            reason = f"non-finite command at t = {t:.3f} s"
             break
         t0 = clock()
         motion = plant.apply(command, T, m)
@@ -350,12 +375,15 @@ def simulate_loop(
         else:
             rels = _relative_batch(motion.poses, _blend_poses(knot_poses, seg, blend_w))
             s_sub = np.einsum("mij,nj->mni", rels[:, :3, :3], pts) + rels[:, None, :3, 3]
-        if reference is None:
-            s_ref_sub = s_goal[None]
-        elif t > reference.t_f:
-            s_ref_sub = step.s_ref[None]
+        # the reference as the sampled-data model sees it inside the period: s*_k moved rigidly by
+        # the feed-forward twist held over the period, (10) with v_f, which reaches s*_{k+1} at T
+        # (26); constant when v_f = 0 (classic controller, t > t_f)
+        v_f = step.v_f
+        if v_f.any():
+            ff = exp_twist_batch(v_f, sub_t)
+            s_ref_sub = (step.s_ref[None] - ff[:, None, :3, 3]) @ ff[:, :3, :3]
         else:
-            s_ref_sub = reference.batch(t + sub_t)
+            s_ref_sub = step.s_ref[None]
         diff = (s_sub - s_ref_sub).reshape(len(s_sub), 3 * n)
         e_sub = np.sqrt(np.einsum("ij,ij->i", diff, diff)) / sqrt_n
         rise = float(np.max(e_sub - np.minimum.accumulate(e_sub)))
@@ -369,8 +397,15 @@ def simulate_loop(
         rel_twist = vcam if static_object else _twist_between(_inverse(rel), _inverse(rels[-1]), T)
         gain = step.gain
         err_true = s_true - step.s_ref
+        short = vcam - command
+        x_applied = gain.x * gain.scale  # a saturated step scales the whole twist by gain.scale
+        dv_bound = (
+            gain.dV_bound
+            if gain.scale == 1.0
+            else -x_applied * (2.0 - gain.alpha * gain.omega1_norm * x_applied - x_applied) * gain.e_I_norm**2
+        )
         row = log[k]
-        row[:24] = (
+        row[:30] = (
             t,
             math.sqrt(float(np.vdot(step.e, step.e))) / sqrt_n,
             math.sqrt(float(np.vdot(err_true, err_true))) / sqrt_n,
@@ -383,7 +418,7 @@ def simulate_loop(
             gain.saturated,
             gain.x_max - gain.x,
             gain.pi,
-            gain.dV_bound,
+            dv_bound,  # (34) at the gain actually applied
             rise,
             rise > tol,
             math.sqrt(command[0] ** 2 + command[1] ** 2 + command[2] ** 2),
@@ -395,6 +430,12 @@ def simulate_loop(
             motion.damped,
             est.n_measured,
             est.reset,
+            x_applied,
+            sigma_min,
+            math.sqrt(vcam[0] ** 2 + vcam[1] ** 2 + vcam[2] ** 2),
+            math.sqrt(vcam[3] ** 2 + vcam[4] ** 2 + vcam[5] ** 2),
+            math.sqrt(short[0] ** 2 + short[1] ** 2 + short[2] ** 2),
+            math.sqrt(short[3] ** 2 + short[4] ** 2 + short[5] ** 2),
         )
         row[c_vc : c_vc + 6] = command
         row[c_vc + 6 : c_vc + 12] = vcam
@@ -421,7 +462,15 @@ def simulate_loop(
     split = getattr(features, "timing_ms", None)
     if callable(split):
         timing.update({f"features_{k}": v for k, v in split().items()})
-    return SimulationResult(table, status, reason, wall, rows * T, n, {"time_ms_per_period": timing})
+    extra: dict[str, Any] = {
+        "time_ms_per_period": timing,
+        "stop_kind": stop_kind,
+        "stop_t": rows * T if status == "stopped" else math.nan,
+        "reference_path": path_info,
+    }
+    if scenario.robot is not None:
+        extra["joint_limits"] = (scenario.robot.limits.lower, scenario.robot.limits.upper)
+    return SimulationResult(table, status, reason, wall, rows * T, n, extra)
 
 
 _SCALARS = (
@@ -449,6 +498,12 @@ _SCALARS = (
     "dls_damped",
     "n_measured",
     "ekf_reset",
+    "lambda_T_applied",
+    "sigma_min",
+    "exec_v_norm",
+    "exec_w_norm",
+    "shortfall_v",
+    "shortfall_w",
 )
 
 

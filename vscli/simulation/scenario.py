@@ -8,6 +8,7 @@ placed so that the camera sees it as ``task.start`` (``camera_from_object``); th
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,12 +18,21 @@ from vscli.errors import SimulationError
 from vscli.geometry import invert_pose
 from vscli.recordings.sequence import CameraIntrinsics, Target
 from vscli.reference import ReferenceTrajectory
+from vscli.robot.feasibility import PathCheck, follow_camera_path
 from vscli.robot.kinematics import DEFAULT_URDF, CameraLimits, RobotModel
 from vscli.scene.motion import ObjectMotion, make_object_motion
 from vscli.scene.target import build_target, target_points_object
 from vscli.simulation.config import SimulationConfig
 
-__all__ = ["Scenario", "build_scenario", "in_view", "points_in_camera", "reference_peak_twist"]
+__all__ = [
+    "Scenario",
+    "build_scenario",
+    "check_reference_path",
+    "in_view",
+    "points_in_camera",
+    "reference_camera_path",
+    "reference_peak_twist",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -162,3 +172,49 @@ def check_feasible(reference: ReferenceTrajectory, limits: CameraLimits, origin:
             f"{w_peak:.3g} rad/s but {origin} allow {limits.v_max:.3g} m/s and {limits.w_max:.3g} rad/s; "
             "expected a longer controller.t_f or higher limits"
         )
+
+
+def reference_camera_path(
+    scenario: Scenario, reference: ReferenceTrajectory, times: FloatArray
+) -> FloatArray:
+    """``world_from_camera`` (m, 4, 4) that realises the reference (13) exactly at ``times`` (m,) s.
+
+    (13) moves the features rigidly, ``s*(t) = R(t) s0 + p(t)``, so the camera must see the object
+    as ``camera_from_object*(t) = [R(t) R_0, R(t) t_0 + p(t)]`` (``R_0, t_0``: ``task.start``).
+    The object stays where it is at t = 0: its motion is the disturbance the EKF compensates, not
+    part of the reference (the paper's experiment 2 moves the object after the approach).
+    """
+    start = invert_pose(scenario.world_from_camera0) @ scenario.world_from_object0
+    objects = scenario.world_from_object0[None]
+    tau = np.clip(np.asarray(times, dtype=float) / reference.t_f, 0.0, 1.0)
+    sigma = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)  # the quintic of (13)
+    phi = sigma * reference.theta_f
+    a = reference.axis
+    kx = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    rot = np.eye(3) + np.sin(phi)[:, None, None] * kx + (1.0 - np.cos(phi))[:, None, None] * (kx @ kx)
+    camera_from_object = np.zeros((len(tau), 4, 4))
+    camera_from_object[:, :3, :3] = rot @ start[:3, :3]
+    camera_from_object[:, :3, 3] = rot @ start[:3, 3] + sigma[:, None] * reference.p_f
+    camera_from_object[:, 3, 3] = 1.0
+    return np.asarray(objects @ invert_pose(camera_from_object))
+
+
+def check_reference_path(
+    scenario: Scenario, reference: ReferenceTrajectory, q0: FloatArray, step_s: float = 0.1
+) -> PathCheck:
+    """Follow the reference's camera path (:func:`reference_camera_path`, every ``step_s`` over
+    ``[0, t_f]``) with the arm from ``q0`` (:func:`vscli.robot.feasibility.follow_camera_path`);
+    raise :class:`SimulationError` at the first sample beyond a joint limit or out of reach."""
+    if scenario.robot is None:
+        raise ValueError("check_reference_path needs an arm (robot.kind: iiwa7)")
+    n = max(2, math.ceil(reference.t_f / step_s) + 1)
+    times = np.linspace(0.0, reference.t_f, n)
+    check = follow_camera_path(scenario.robot, q0, times, reference_camera_path(scenario, reference, times))
+    if not check.ok:
+        raise SimulationError(
+            f"task: infeasible reference: {check.describe()} along the reference (t_f = "
+            f"{reference.t_f:g} s, resolved-rate IK from robot.q0); expected a task.start, task.goal "
+            "and robot.q0 whose path stays inside the joint limits and the workspace "
+            "(robot.check_path: false runs it anyway)"
+        )
+    return check

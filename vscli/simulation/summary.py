@@ -1,4 +1,13 @@
-"""The run's summary (``summary.json``): the paper's stability margins and the task's outcome."""
+"""The run's summary (``summary.json``): the paper's stability margins and the task's outcome.
+
+The outcome is one of ``converged`` (true error below ``outcome.tolerance_m`` over the last
+``outcome.settle_s`` with a static object), ``bounded`` (not converged, error after the approach
+inside ``outcome.envelope_m`` and not growing; ``outcome_bound_m`` gives the bound), ``diverged``
+(the error leaves the envelope or grows by ``outcome.growth_factor`` at the end) or ``stopped`` (the
+run could not go on). ``outcome_cause`` names what happened first: a joint limit (which joint,
+when), a singularity (the executed twist short of the command while the damped least squares are
+active), the target out of view, the tracker lost; or, with no such event, the error itself.
+"""
 
 from __future__ import annotations
 
@@ -11,13 +20,117 @@ from vscli.geometry import TWIST_COMPONENTS
 from vscli.simulation.config import SimulationConfig
 from vscli.simulation.loop import SimulationResult
 
-__all__ = ["summarise"]
+__all__ = ["classify_outcome", "run_events", "summarise"]
 
 TW = TWIST_COMPONENTS
 
 
 def _max(values: np.ndarray) -> float:
     return float(np.max(values)) if values.size else math.nan
+
+
+def run_events(cfg: SimulationConfig, result: SimulationResult) -> list[dict[str, Any]]:
+    """The first joint-limit contact and the first singularity of a run, as
+    ``{"kind", "t_s", "text"}`` in time order (empty for a free camera or a clean run)."""
+    tab = result.table
+    events: list[dict[str, Any]] = []
+    if tab.empty:
+        return events
+    t = tab["t"].to_numpy()
+    T = cfg.period_s
+    contact = np.flatnonzero(tab["joint_contact"].to_numpy() > 0)
+    limits = result.extra.get("joint_limits")
+    if contact.size and limits is not None:
+        k = int(contact[0])
+        lower, upper = (np.asarray(a, dtype=float) for a in limits)
+        q = tab[[f"q{j + 1}" for j in range(len(lower))]].to_numpy()[k]
+        gap = np.minimum(q - lower, upper - q)
+        j = int(np.argmin(gap))
+        bound = lower[j] if q[j] - lower[j] <= upper[j] - q[j] else upper[j]
+        events.append(
+            {
+                "kind": "joint limit",
+                "t_s": float(t[k] + T),
+                "text": f"joint limit: joint {j + 1} at {t[k] + T:.2f} s "
+                f"({math.degrees(q[j]):.1f} deg, limit {math.degrees(bound):.1f} deg)",
+            }
+        )
+    oc = cfg.outcome
+    sigma = tab["sigma_min"].to_numpy()
+    sv, sw = tab["shortfall_v"].to_numpy(), tab["shortfall_w"].to_numpy()
+    with np.errstate(invalid="ignore"):
+        singular = (sigma < cfg.robot.dls_threshold) & (
+            (sv > oc.singularity_shortfall_mps) | (sw > oc.singularity_shortfall_radps)
+        )
+    hits = np.flatnonzero(singular)
+    if hits.size:
+        k = int(hits[0])
+        events.append(
+            {
+                "kind": "singularity",
+                "t_s": float(t[k]),
+                "text": f"singularity: σ_min(J) = {sigma[k]:.3f} < {cfg.robot.dls_threshold:g}, executed "
+                f"twist short of the command by {sv[k]:.3f} m/s, {sw[k]:.3f} rad/s at {t[k]:.2f} s "
+                f"(levels {oc.singularity_shortfall_mps:g} m/s, {oc.singularity_shortfall_radps:g} rad/s)",
+            }
+        )
+    return sorted(events, key=lambda e: e["t_s"])
+
+
+def classify_outcome(
+    cfg: SimulationConfig, result: SimulationResult, events: list[dict[str, Any]]
+) -> tuple[str, str | None, float]:
+    """``(outcome, outcome_cause, bound_m)`` of a run (module docstring); ``bound_m`` is the max
+    true RMSE after the approach (NaN when the run has no rows after it)."""
+    tab = result.table
+    oc = cfg.outcome
+    if result.status == "stopped":
+        stop_t = float(result.extra.get("stop_t", result.simulated_s))
+        before = [e for e in events if e["t_s"] <= stop_t + 1e-9]
+        cause = before[0]["text"] if before else result.reason
+        if before:
+            cause += f"; then {result.reason}"
+        return "stopped", cause, math.nan
+    if tab.empty:
+        return "stopped", result.reason or "no period simulated", math.nan
+    t = tab["t"].to_numpy()
+    rt = tab["rmse_true"].to_numpy()
+    after = t > cfg.controller.t_f
+    post_t, post = (t[after], rt[after]) if after.any() else (t, rt)
+    bound = float(np.max(post))
+    first = events[0]["text"] if events else None
+    leave = np.flatnonzero(post > oc.envelope_m)
+    if leave.size:
+        k = int(leave[0])
+        cause = first or (
+            f"error left the envelope: true RMSE {1e3 * post[k]:.1f} mm > {1e3 * oc.envelope_m:g} mm "
+            f"at {post_t[k]:.2f} s"
+        )
+        return "diverged", cause, bound
+    tail = post_t >= post_t[0] + 0.8 * (post_t[-1] - post_t[0])
+    if (~tail).any() and tail.any():
+        last, prev = float(np.max(post[tail])), float(np.max(post[~tail]))
+        if last > oc.tolerance_m and last > oc.growth_factor * max(prev, 1e-12):
+            cause = first or (
+                f"error growing: true RMSE {1e3 * last:.2f} mm after {post_t[tail][0]:.2f} s, "
+                f"{last / prev:.1f}x its maximum {1e3 * prev:.2f} mm before"
+            )
+            return "diverged", cause, bound
+    settle = t >= t[-1] - oc.settle_s
+    static = cfg.object.motion == "static" or cfg.object.start_s >= cfg.duration_s
+    if static and t[-1] > cfg.controller.t_f and bool(np.all(rt[settle] <= oc.tolerance_m)):
+        return "converged", None, bound
+    return "bounded", None, bound
+
+
+def _dv_floor_m(cfg: SimulationConfig) -> float:
+    """Per-feature noise ε (m) of the ΔV check's floor (``outcome.dv_noise_floor_m``)."""
+    if cfg.outcome.dv_noise_floor_m is not None:
+        return cfg.outcome.dv_noise_floor_m
+    if cfg.features.source == "ideal":
+        # the arm's velocity lag alone departs from (34) by ~1 µm per feature during the approach
+        return max(cfg.features.noise_m * math.sqrt(3.0), cfg.hidden_oscillation_tol_m)
+    return cfg.controller.gain.noise_level
 
 
 def summarise(cfg: SimulationConfig, result: SimulationResult) -> dict[str, Any]:
@@ -27,7 +140,18 @@ def summarise(cfg: SimulationConfig, result: SimulationResult) -> dict[str, Any]
     tab = result.table
     n = result.n_features
     t_f = cfg.controller.t_f
-    out: dict[str, Any] = {"status": result.status, "reason": result.reason}
+    events = run_events(cfg, result)
+    outcome, cause, bound = classify_outcome(cfg, result, events)
+    out: dict[str, Any] = {
+        "status": result.status,
+        "reason": result.reason,
+        "outcome": outcome,
+        "outcome_cause": cause,
+        "outcome_bound_m": bound,
+        "events": events,
+    }
+    if result.extra.get("reference_path"):
+        out["reference_path"] = result.extra["reference_path"]
     if tab.empty:
         out.update(periods=0, simulated_s=0.0, real_time_factor=math.nan)
         return out
@@ -42,8 +166,20 @@ def summarise(cfg: SimulationConfig, result: SimulationResult) -> dict[str, Any]
     tol = cfg.hidden_oscillation_tol_m
     # ΔV > 0 beyond round-off and the tolerance scale: ‖e‖² changes below n·tol² are not counted
     dv_tol = n * tol * tol
-    v_ratio = tab["v_norm"].to_numpy() / tab["v_max"].to_numpy()
-    w_ratio = tab["w_norm"].to_numpy() / tab["w_max"].to_numpy()
+    x_applied = tab["lambda_T_applied"].to_numpy()
+    slack = 1.0 + cfg.outcome.twist_limit_tolerance
+    exec_ok = (tab["exec_v_norm"].to_numpy() <= slack * tab["v_max"].to_numpy()) & (
+        tab["exec_w_norm"].to_numpy() <= slack * tab["w_max"].to_numpy()
+    )
+    # ΔV_k against the bound (34) of that step, above a floor for the measurement noise ε per
+    # feature: |‖e+ν'‖² - ‖e‖²| <= 2‖e‖‖ν'‖ + ‖ν'‖² with ‖ν‖ = √n ε, at both ends of the step
+    eps = _dv_floor_m(cfg)
+    e_norm = rmse * math.sqrt(n)
+    floor = np.full_like(e_norm, math.nan)
+    floor[:-1] = 2.0 * math.sqrt(n) * eps * (e_norm[:-1] + e_norm[1:]) + n * eps * eps
+    bound34 = tab["dV_bound"].to_numpy()
+    finite = np.isfinite(dv)
+    above = finite & (dv > bound34 + floor + 1e-15)
     vd_err = (
         tab[[f"vd_hat_{c}" for c in ("vx", "vy", "vz")]].to_numpy()
         - tab[[f"vd_true_{c}" for c in ("vx", "vy", "vz")]].to_numpy()
@@ -82,12 +218,21 @@ def summarise(cfg: SimulationConfig, result: SimulationResult) -> dict[str, Any]
         ),
         ekf_resets=int(tab["ekf_reset"].sum()),
         vd_hat_linear_error_rms=float(np.sqrt(np.mean(np.sum(vd_err**2, axis=1)))),
+        lambda_T_applied_min=float(np.min(x_applied)),
+        dV_above_bound_steps=int(np.sum(above)),
+        dV_noise_floor_m=eps,
+        executed_twist_over_limits_steps=int(np.sum(~exec_ok)),
+        sigma_min_min=float(np.nanmin(tab["sigma_min"].to_numpy()))
+        if np.isfinite(tab["sigma_min"].to_numpy()).any()
+        else math.nan,
+        shortfall_v_max=float(tab["shortfall_v"].max()),
+        shortfall_w_max=float(tab["shortfall_w"].max()),
         checks={
-            "lambda_T_below_max": bool(np.all(x < x_max)),
-            "lambda_T_at_most_star": bool(np.all(x <= x_star * (1 + 1e-12))),
-            "limits_respected_or_saturated": bool(
-                np.all(sat | ((v_ratio <= 1 + 1e-9) & (w_ratio <= 1 + 1e-9)))
-            ),
+            "executed_twist_within_limits": bool(np.all(exec_ok)),
+            "dV_within_bound": bool(not above.any()),
+            "applied_gain_positive": bool(np.all(x_applied > 0.0)),
+            "applied_gain_at_most_star": bool(np.all(x_applied <= x_star * (1 + 1e-12))),
+            "applied_gain_below_max": bool(np.all(x_applied < x_max)),
         },
         wall_s=round(result.wall_s, 4),
         time_ms_per_period=result.extra.get("time_ms_per_period", {}),

@@ -1,0 +1,203 @@
+"""Outcomes named by their cause, and checks that fail when what they check does not hold."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from vscli.cli.main import app
+from vscli.config import load_config
+from vscli.errors import SimulationError
+from vscli.simulation import SimulationConfig, simulate_loop, summarise
+from vscli.simulation.loop import SimulationResult
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+FREE = ["robot.kind=free_camera"]
+TILT = [CONFIGS / "classic_large_rotation.yaml", "task.start.rotation_deg=[60,0,0]"]
+runner = CliRunner()
+
+
+def _run(path: Path | None, overrides: list[str]) -> tuple[SimulationConfig, SimulationResult, dict]:
+    cfg = load_config(SimulationConfig, path, overrides)
+    result = simulate_loop(cfg)
+    return cfg, result, summarise(cfg, result)
+
+
+def test_a_nominal_static_task_converges_with_every_check_true() -> None:
+    _, _, s = _run(None, [*FREE, "controller.t_f=2", "duration_s=3.5"])
+    assert s["outcome"] == "converged" and s["outcome_cause"] is None
+    assert all(s["checks"].values()), s["checks"]
+    assert s["dV_above_bound_steps"] == 0 and s["hidden_oscillations"] == 0
+
+
+def test_the_tilted_start_is_refused_before_the_run_naming_joint_4_and_the_time() -> None:
+    cfg = load_config(SimulationConfig, TILT[0], TILT[1:])
+    with pytest.raises(SimulationError, match=r"joint limit: joint 4 .* at t = 3\.\d0 s along the reference"):
+        simulate_loop(cfg)
+
+
+def test_the_tilted_start_run_anyway_stops_naming_the_joint_limit_before_the_view(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    args = ["simulate", str(TILT[0]), "--out", str(out), "--set", TILT[1], "--set", "robot.check_path=false"]
+    result = runner.invoke(app, [*args, "--set", "controller.t_f=4"])
+    assert result.exit_code == 2, result.output
+    s = json.loads((out / "summary.json").read_text())
+    assert s["outcome"] == "stopped" and s["outcome_cause"].startswith("joint limit: joint 4 at 1.")
+    assert "then target out of view" in s["outcome_cause"]
+    assert "outcome: stopped (joint limit: joint 4" in result.output
+    # the arm pinned at a limit moves the camera off the commanded twist: the executed twist check fails
+    assert not s["checks"]["executed_twist_within_limits"]
+    assert s["executed_twist_over_limits_steps"] > 0
+
+
+def test_an_object_running_away_faster_than_the_camera_may_follow_diverges(tmp_path: Path) -> None:
+    sets = [
+        *FREE,
+        "object.motion=conveyor",
+        "object.velocity_mps=[0,0,-0.1]",  # straight away from the camera: stays in view
+        "object.start_s=1.2",
+        "controller.t_f=2",
+        "duration_s=3",
+        "robot.v_max=0.03",
+        "task.start.position_m=[0,0,0.4]",
+        "task.goal.position_m=[0,0,0.38]",
+    ]
+    out = tmp_path / "run"
+    args = ["simulate", "--out", str(out)]
+    for item in sets:
+        args += ["--set", item]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2, result.output
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "completed" and s["outcome"] == "diverged"
+    assert s["outcome_cause"].startswith("error left the envelope")
+    assert not s["checks"]["dV_within_bound"] and s["dV_above_bound_steps"] > 0
+
+
+@pytest.mark.slow
+def test_the_conveyor_into_the_stretched_arm_diverges_with_the_singularity_named(tmp_path: Path) -> None:
+    # the issue's case: the EKF reads the arm's shortfall as object motion, the error grows
+    out = tmp_path / "run"
+    sets = ["features.source=ideal", "object.motion=conveyor", "object.velocity_mps=[0.04,0,0]"]
+    args = ["simulate", str(CONFIGS / "paper_exp2.yaml"), "--out", str(out)]
+    for item in sets:
+        args += ["--set", item]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2, result.output
+    s = json.loads((out / "summary.json").read_text())
+    assert s["outcome"] == "diverged" and s["outcome_cause"].startswith("singularity: σ_min(J)")
+    assert "outcome: diverged (singularity" in result.output
+    assert s["shortfall_v_max"] > 0.2 and not s["checks"]["dV_within_bound"]
+
+
+def test_hidden_oscillations_zero_at_5_fps_nominal_and_counted_for_an_overshooting_gain() -> None:
+    common = [*FREE, "fps=5", "duration_s=8"]
+    _, _, nominal = _run(None, common)
+    assert nominal["hidden_oscillations"] == 0 and nominal["hidden_rise_max"] < 1e-9
+    # classic λ = 8/s at 5 fps: λT = 1.6 > 1, the error passes zero inside the period and grows back
+    _, _, high = _run(None, [*common, "controller.kind=classic", "controller.classic_gain=8"])
+    assert high["hidden_oscillations"] > 0
+    assert not high["checks"]["applied_gain_at_most_star"]
+    # and a moderate classic gain (λT = 0.2) does not overshoot
+    _, _, low = _run(None, [*common, "controller.kind=classic", "controller.classic_gain=1"])
+    assert low["hidden_oscillations"] == 0
+
+
+def test_applied_gain_checks_fail_for_a_classic_gain_beyond_x_max() -> None:
+    _, result, s = _run(
+        None, [*FREE, "fps=5", "duration_s=4", "controller.kind=classic", "controller.classic_gain=12"]
+    )
+    tab = result.table
+    assert (tab["lambda_T_applied"] > tab["lambda_T_max"]).any()
+    assert not s["checks"]["applied_gain_below_max"] and not s["checks"]["applied_gain_at_most_star"]
+
+
+def test_saturated_steps_log_the_gain_actually_applied() -> None:
+    _, result, s = _run(None, ["controller.kind=classic", "robot.v_max=0.03", "duration_s=1"])
+    tab = result.table
+    sat = tab["saturated"].to_numpy() > 0
+    assert sat.any() and s["saturated_steps"] == int(sat.sum())
+    applied, nominal = tab["lambda_T_applied"].to_numpy(), tab["lambda_T"].to_numpy()
+    assert np.all(applied[sat] < nominal[sat]) and np.all(applied[~sat] == nominal[~sat])
+    # the command's speed equals the applied gain times ‖L^† e‖ / T (the classic law, scaled)
+    v = np.linalg.norm(tab[["vc_vx", "vc_vy", "vc_vz"]].to_numpy(), axis=1)
+    assert np.allclose(v[sat], tab["v_max"].to_numpy()[sat], rtol=1e-9) or np.all(
+        tab["w_norm"].to_numpy()[sat] <= tab["w_max"].to_numpy()[sat] * (1 + 1e-9)
+    )
+
+
+def test_the_arm_lag_from_rest_breaks_the_dv_bound_on_the_first_step_only() -> None:
+    _, _, s = _run(None, ["controller.kind=classic", "robot.v_max=0.03", "duration_s=1.5"])
+    assert s["dV_above_bound_steps"] == 1 and not s["checks"]["dV_within_bound"]
+    # with a perfect velocity generator the same task meets (34) at every step
+    _, _, free = _run(None, [*FREE, "controller.kind=classic", "robot.v_max=0.03", "duration_s=1.5"])
+    assert free["dV_above_bound_steps"] == 0 and free["checks"]["dV_within_bound"]
+
+
+def test_applied_gain_positive_fails_when_a_step_applies_no_gain() -> None:
+    # λT = 0 comes from a limit that leaves no room for the closed loop; take a real run and zero
+    # one step's applied gain as that step would log it
+    cfg, result, s = _run(None, [*FREE, "duration_s=0.5"])
+    assert s["checks"]["applied_gain_positive"]
+    table = result.table.copy()
+    table.loc[5, "lambda_T_applied"] = 0.0
+    changed = SimulationResult(
+        table,
+        result.status,
+        result.reason,
+        result.wall_s,
+        result.simulated_s,
+        result.n_features,
+        result.extra,
+    )
+    assert not summarise(cfg, changed)["checks"]["applied_gain_positive"]
+
+
+def test_the_paper_alpha_is_available_without_the_noise_rule() -> None:
+    common = [*FREE, "features.noise_m=0.0005", "controller.t_f=2", "duration_s=2.5"]
+    _, with_rule, _ = _run(None, common)
+    _, paper, _ = _run(None, [*common, "controller.gain.alpha_one_below_noise=false"])
+    small = with_rule.table["rmse"].to_numpy() < 0.002
+    assert small.any() and np.all(with_rule.table["alpha"].to_numpy()[small] == 1.0)
+    assert np.any(paper.table["alpha"].to_numpy() > 1.0 + 1e-6)
+
+
+def test_reference_path_check_follows_the_camera_poses_exactly() -> None:
+    from vscli.reference import ReferenceTrajectory
+    from vscli.simulation.scenario import build_scenario, check_reference_path, reference_camera_path
+
+    cfg = load_config(SimulationConfig, CONFIGS / "paper_exp2.yaml", [])
+    scenario = build_scenario(cfg)
+    reference = ReferenceTrajectory.from_features(scenario.s0, scenario.s_goal, cfg.controller.t_f)
+    times = np.linspace(0.0, reference.t_f, 5)
+    poses = reference_camera_path(scenario, reference, times)
+    # the reference's features are the target points seen from these poses (exact rigid motion)
+    for pose, t in zip(poses, times, strict=True):
+        rel = np.linalg.inv(pose) @ scenario.world_from_object0
+        seen = scenario.points_object @ rel[:3, :3].T + rel[:3, 3]
+        np.testing.assert_allclose(seen, reference.at(float(t)), atol=1e-12)
+    check = check_reference_path(scenario, reference, np.asarray(cfg.robot.q0))
+    assert check.ok and check.sigma_min > cfg.robot.dls_threshold
+    assert math.degrees(check.joint_margin_min_rad) > 5.0
+
+
+def test_an_unreachable_camera_path_is_refused_by_reach() -> None:
+    from vscli.robot.feasibility import follow_camera_path
+    from vscli.simulation.scenario import build_scenario
+
+    cfg = load_config(SimulationConfig, None, [])
+    scenario = build_scenario(cfg)
+    assert scenario.robot is not None
+    start = scenario.world_from_camera0
+    # the camera asked to go 2 m sideways in 2 s: beyond the iiwa's 0.8 m reach
+    times = np.linspace(0.0, 2.0, 41)
+    poses = np.repeat(start[None], len(times), axis=0)
+    poses[:, 0, 3] += times
+    check = follow_camera_path(scenario.robot, cfg.robot.q0, times, poses)
+    assert not check.ok and check.kind in ("workspace reach", "joint limit")
+    assert 0.0 < check.t_s < 2.0 and check.describe()
