@@ -999,9 +999,15 @@ def sweep_section(run: Run) -> Section:
         )
     else:
         section.notes.append("No sweep keys or numeric results to group.")
+    from vscli.evaluation import ekf_ratio_per_seed
+
+    ratio = ekf_ratio_per_seed(ok)  # an EKF on/off sweep over seeds: the paper's ratio per seed
+    if ratio is not None:
+        section.items.append(TableItem(f"sweep__{slug}__ekf_ratio", ratio.table, ratio.describe() + "."))
     curves = _sweep_curves(run, ok, keys, slug)
     if curves is not None:
         section.items.append(curves)
-    shown = [c for c in ["run_id", "status", *keys, "seed", *main] if c in table.columns]
+    first = ["run_id", "status", "outcome", "outcome_cause"]
+    shown = [c for c in [*first, *keys, "seed", *main] if c in table.columns]
     section.items.append(TableItem(f"sweep__{slug}__runs", table[list(dict.fromkeys(shown))], "Every run."))
     return section

@@ -19,6 +19,7 @@ import numpy as np
 from vscli.geometry import TWIST_COMPONENTS
 from vscli.simulation.config import SimulationConfig
 from vscli.simulation.loop import SimulationResult
+from vscli.simulation.plant import exp_twist_batch
 
 __all__ = ["classify_outcome", "run_events", "summarise"]
 
@@ -123,6 +124,26 @@ def classify_outcome(
     return "bounded", None, bound
 
 
+def eq10_residual_m(cfg: SimulationConfig, result: SimulationResult) -> float:
+    """Largest departure (m, any coordinate) of the true features from the sampled-data model (10)
+    driven by the twist that actually moved them: ``s_{k+1} = exp(T (v_c + v_d))·s_k`` with
+    ``v_c + v_d`` the camera's twist relative to the object over the period (``vc_* + vd_true_*``).
+    Round-off for a rigid target; NaN with fewer than two rows."""
+    tab = result.table
+    n = result.n_features
+    if len(tab) < 2:
+        return math.nan
+    s = tab[[f"strue{i + 1}_{a}" for i in range(n) for a in "xyz"]].to_numpy().reshape(len(tab), n, 3)
+    twist = tab[[f"vc_{c}" for c in TW]].to_numpy() + tab[[f"vd_true_{c}" for c in TW]].to_numpy()
+    T = cfg.period_s
+    worst = 0.0
+    for k in range(len(tab) - 1):
+        g = exp_twist_batch(twist[k], [T])[0]
+        model = (s[k] - g[:3, 3]) @ g[:3, :3]
+        worst = max(worst, float(np.max(np.abs(model - s[k + 1]))))
+    return worst
+
+
 def _dv_floor_m(cfg: SimulationConfig) -> float:
     """Per-feature noise ε (m) of the ΔV check's floor (``outcome.dv_noise_floor_m``)."""
     if cfg.outcome.dv_noise_floor_m is not None:
@@ -217,6 +238,7 @@ def summarise(cfg: SimulationConfig, result: SimulationResult) -> dict[str, Any]
             )
         ),
         ekf_resets=int(tab["ekf_reset"].sum()),
+        eq10_residual_m=eq10_residual_m(cfg, result),
         vd_hat_linear_error_rms=float(np.sqrt(np.mean(np.sum(vd_err**2, axis=1)))),
         lambda_T_applied_min=float(np.min(x_applied)),
         dV_above_bound_steps=int(np.sum(above)),
