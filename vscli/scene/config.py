@@ -92,10 +92,11 @@ class TargetConfig(ConfigModel):
 class CameraMotionConfig(ConfigModel):
     """How the camera moves in the world (``world_from_camera(t)``)."""
 
-    kind: Literal["static", "scripted", "replay"] = Field(
+    kind: Literal["static", "scripted", "replay", "pendant"] = Field(
         default="scripted",
         description="static; scripted (smooth seeded sinusoids around the start pose, looking at the "
-        "target); replay (a TUM pose file, re-centred on the start pose)",
+        "target); replay (a TUM pose file, re-centred on the start pose); pendant (teach-pendant "
+        "jogging: piecewise-constant twists along one camera axis at a time, each jog undone later)",
     )
     distance_m: float = Field(
         default=0.5, gt=0, description="start distance from the camera to the target centre"
@@ -132,6 +133,10 @@ class CameraMotionConfig(ConfigModel):
     time_offset_s: float = Field(
         default=0.0, ge=0, description="replay: seconds skipped at the start of the file"
     )
+    pendant_speed_mps: float = Field(default=0.03, gt=0, description="pendant: linear jog speed (m/s)")
+    pendant_rate_deg_s: float = Field(default=5.0, gt=0, description="pendant: angular jog rate (deg/s)")
+    pendant_jog_s: float = Field(default=1.5, gt=0, description="pendant: duration of one jog (s)")
+    pendant_pause_s: float = Field(default=0.5, ge=0, description="pendant: rest after each jog (s)")
     commanded: bool = Field(
         default=False,
         description="write camera_twist.txt: the camera's per-period body twist as if commanded "

@@ -25,6 +25,7 @@ __all__ = [
     "ConveyorMotion",
     "HandheldMotion",
     "ObjectMotion",
+    "PendantCameraMotion",
     "ReplayCameraMotion",
     "ScriptedCameraMotion",
     "StaticMotion",
@@ -206,6 +207,62 @@ class ReplayCameraMotion:
         return out
 
 
+@dataclass(frozen=True)
+class PendantCameraMotion:
+    """Teach-pendant jogging (the paper's experiment 1): the camera body twist is piecewise constant,
+    ``twists[i]`` (6,) ``[v; ω]`` (m/s, rad/s, camera frame) over ``[starts[i], starts[i+1])`` s, from
+    ``start`` (4, 4) at t = 0; constant (rest) after the last segment."""
+
+    start: FloatArray
+    starts: FloatArray  # (m + 1,) segment boundaries, s
+    twists: FloatArray  # (m, 6)
+    knots: FloatArray  # (m + 1, 4, 4) world_from_camera at the boundaries
+
+    @classmethod
+    def jogs(
+        cls,
+        start: FloatArray,
+        rng: np.random.Generator,
+        speed_mps: float,
+        rate_rad_s: float,
+        jog_s: float,
+        pause_s: float,
+        duration_s: float = 600.0,
+    ) -> PendantCameraMotion:
+        """Seeded jogs along one camera axis at a time (3 linear, 3 angular), each followed by a
+        pause; every jog is undone by the next one along the same axis (so the target stays near the
+        middle of the view), until ``duration_s``."""
+        from vscli.geometry import se3_exp
+
+        bounds, twists = [0.0], []
+        t = 0.0
+        while t < duration_s:
+            axis = int(rng.integers(6))
+            sign = 1.0 if rng.random() < 0.5 else -1.0
+            for direction in (sign, -sign):
+                twist = np.zeros(6)
+                twist[axis] = direction * (speed_mps if axis < 3 else rate_rad_s)
+                for seg_twist, seg_s in ((twist, jog_s), (np.zeros(6), pause_s)):
+                    if seg_s > 0:
+                        twists.append(seg_twist)
+                        t += seg_s
+                        bounds.append(t)
+        knots = [np.asarray(start, dtype=float)]
+        for i, twist in enumerate(twists):
+            knots.append(knots[-1] @ se3_exp(twist, bounds[i + 1] - bounds[i]))
+        return cls(np.asarray(start, float), np.array(bounds), np.array(twists), np.array(knots))
+
+    def pose(self, t: float) -> FloatArray:
+        from vscli.geometry import se3_exp
+
+        i = int(np.searchsorted(self.starts, t, side="right")) - 1
+        if i < 0:
+            return np.array(self.start, dtype=float)
+        if i >= len(self.twists):
+            return np.array(self.knots[-1], dtype=float)
+        return np.asarray(self.knots[i] @ se3_exp(self.twists[i], t - self.starts[i]))
+
+
 def read_tum_poses(path: Path) -> PoseTrack:
     """A TUM pose file ``t tx ty tz qx qy qz qw`` (``#`` comments, t in s) as a :class:`PoseTrack`."""
     path = Path(path)
@@ -262,6 +319,15 @@ def make_camera_motion(
         )
         return ScriptedCameraMotion(
             start[:3, 3].copy(), np.asarray(look_at_point, float), translation, rotation
+        )
+    if cfg.kind == "pendant":
+        return PendantCameraMotion.jogs(
+            start,
+            rng,
+            cfg.pendant_speed_mps,
+            np.deg2rad(cfg.pendant_rate_deg_s),
+            cfg.pendant_jog_s,
+            cfg.pendant_pause_s,
         )
     track = read_tum_poses(Path(cfg.trajectory))
     t0 = int(track.stamps_ns[0] + round(cfg.time_offset_s * 1e9))
