@@ -1,6 +1,9 @@
 """The closed loop: features → EKF → controller → robot, one vision period at a time.
 
-Per period k (t = kT): measure the features ``s_k`` (ideal projection or the tracker on a rendered
+:class:`ClosedLoop` holds the paper's algorithm as named stages, per period k (t = kT):
+``measure`` → ``estimate`` → ``control`` → ``apply`` → ``log`` (a :class:`TimeseriesLog` that
+records named fields); :func:`simulate_loop` runs them and stops cleanly when a stage says so.
+In words: measure the features ``s_k`` (ideal projection or the tracker on a rendered
 RGB-D frame), update the EKF with the twist commanded over the previous period, compute the command
 (24) with the limits ``v_M``, ``ω_M`` of the current configuration, and hold it over the period
 through the carrier (free camera or robot arm with its low-level loop). Between samples the true
@@ -26,7 +29,7 @@ from vscli.control import (
     ProposedController,
     VelocityLimits,
 )
-from vscli.estimation.ekf import VelocityEKF
+from vscli.estimation.ekf import EkfStep, VelocityEKF
 from vscli.geometry import TWIST_COMPONENTS, se3_log
 from vscli.recordings.sequence import CameraIntrinsics
 from vscli.reference import ReferenceTrajectory
@@ -34,7 +37,7 @@ from vscli.robot.kinematics import CameraLimits
 from vscli.scene.motion import ObjectMotion
 from vscli.simulation.config import SimulationConfig
 from vscli.simulation.motion_batch import object_poses_at
-from vscli.simulation.plant import ArmPlant, FreeCameraPlant, Plant, exp_twist_batch
+from vscli.simulation.plant import ArmPlant, FreeCameraPlant, PeriodMotion, Plant, exp_twist_batch
 from vscli.simulation.scenario import (
     Scenario,
     build_scenario,
@@ -43,7 +46,18 @@ from vscli.simulation.scenario import (
     in_view,
 )
 
-__all__ = ["FeatureSource", "IdealFeatures", "SimulationResult", "simulate_loop"]
+__all__ = [
+    "Applied",
+    "ClosedLoop",
+    "Command",
+    "Estimate",
+    "FeatureSource",
+    "IdealFeatures",
+    "Measurement",
+    "SimulationResult",
+    "TimeseriesLog",
+    "simulate_loop",
+]
 
 FloatArray = NDArray[np.float64]
 TWIST = TWIST_COMPONENTS
@@ -230,173 +244,297 @@ def _make_features(cfg: SimulationConfig, scenario: Scenario, rng: np.random.Gen
     return TrackedFeatures.create(cfg, scenario, rng)
 
 
-def simulate_loop(
-    cfg: SimulationConfig, *, progress: Progress | None = None, scenario: Scenario | None = None
-) -> SimulationResult:
-    """Run the closed loop of ``cfg`` and return its time series (see the module docstring)."""
-    scenario = build_scenario(cfg) if scenario is None else scenario
-    T = cfg.period_s
-    m = cfg.substeps
-    n = scenario.s0.shape[0]
-    rng = np.random.default_rng(cfg.seed + 1)
-    plant = _make_plant(cfg, scenario)
-    features = _make_features(cfg, scenario, rng)
-    gain_cfg = cfg.controller.gain
-    # α = 1 below noise_level is an extension (docs/model.md); noise_level = 0 is the paper's α
-    noise_level = gain_cfg.noise_level if gain_cfg.alpha_one_below_noise else 0.0
-    params = GainParams(gain_cfg.beta, gain_cfg.e_L, gain_cfg.e_H, noise_level)
-    lim0 = plant.limits()
-    limits0 = VelocityLimits(lim0.v_max, lim0.w_max)
+class _Stop(Exception):  # noqa: N818 (control flow of the loop, not an error)
+    """A stage ends the run: ``kind`` names the cause (``target out of view``, ``tracker lost``,
+    ``non-finite command``), ``reason`` is the line for summary.json."""
 
-    reference: _MemoReference | None = None
-    path_info: dict[str, float] = {}
-    controller: ProposedController | ClassicController
-    if cfg.controller.kind == "proposed":
-        reference = _memo_reference(scenario.s0, scenario.s_goal, cfg.controller.t_f)
-        origin = (
-            "the joint speed limits at robot.q0" if scenario.robot is not None else "robot.v_max, robot.w_max"
-        )
-        check_feasible(reference, lim0, origin)
-        if scenario.robot is not None and cfg.robot.check_path:
-            path = check_reference_path(scenario, reference, np.asarray(cfg.robot.q0, dtype=float))
-            path_info = {
-                "sigma_min": path.sigma_min,
-                "t_sigma_min_s": path.t_sigma_min_s,
-                "joint_margin_min_deg": math.degrees(path.joint_margin_min_rad),
-            }
-        controller = ProposedController(reference, T, limits0, params, use_ekf=cfg.controller.use_ekf)
-    else:
-        controller = ClassicController(scenario.s_goal, cfg.controller.classic_gain, limits0, T)
-    ekf = VelocityEKF(n, cfg.controller.ekf.estimate_config(T))
+    def __init__(self, kind: str, reason: str) -> None:
+        super().__init__(reason)
+        self.kind = kind
+        self.reason = reason
 
-    n_periods = cfg.n_periods
-    n_joints = scenario.robot.n_joints if scenario.robot is not None else 7
-    columns = _columns(n, n_joints)
-    col = {name: i for i, name in enumerate(columns)}
-    log = np.full((n_periods, len(columns)), np.nan)
-    c_vc, c_s, c_q = col["vc_vx"], col["s1_x"], col["q1"]
-    status, reason = "completed", ""
-    vc_prev = np.zeros(6)
-    lost_run = 0
-    sub_t = np.linspace(0.0, T, m + 1)
-    static_object = cfg.object.motion == "static"
-    knots, seg, blend_w = _blend_plan(m + 1)
-    sub_knots = sub_t[knots]
-    world_from_object0 = scenario.world_from_object0
-    pts = scenario.points_object
-    pts_world = pts @ world_from_object0[:3, :3].T + world_from_object0[:3, 3]  # static object only
-    tol = cfg.hidden_oscillation_tol_m
-    sqrt_n = math.sqrt(n)
-    rows = 0
-    intrinsics = scenario.intrinsics
-    ideal = features if isinstance(features, IdealFeatures) else None
-    arm = plant if isinstance(plant, ArmPlant) else None
-    stop_kind = ""
-    lim_prev = lim0
-    clock = time.perf_counter
-    spent = dict.fromkeys(("features", "ekf", "limits", "control", "robot"), 0.0)
-    started = clock()
-    for k in range(n_periods):
-        t = k * T
-        world_from_camera = plant.camera_pose()
-        if static_object:
-            world_from_object = world_from_object0
+
+@dataclass(eq=False)
+class Measurement:
+    """Stage *measure* of period k (t = kT): the true poses ``world_from_camera``,
+    ``world_from_object`` (4, 4) and ``camera_from_object`` ``rel``; the object at the knots of the
+    check between samples ``knot_poses`` (k, 4, 4) (None for a static object); the true features
+    ``s_true`` (n, 3) m and the measured ``y`` (n, 3) m (NaN rows: not measured), ``note``."""
+
+    t: float
+    world_from_camera: FloatArray
+    world_from_object: FloatArray
+    knot_poses: FloatArray | None
+    rel: FloatArray
+    s_true: FloatArray
+    y: FloatArray
+    note: str
+
+
+@dataclass(eq=False)
+class Estimate:
+    """Stage *estimate*: the EKF step (19)-(22) and what the controller uses from it, ``vd_hat`` (6,)
+    (0 before the filter has one) and ``s_meas`` (n, 3) m (missing rows from the filter)."""
+
+    ekf: EkfStep
+    vd_hat: FloatArray
+    s_meas: FloatArray
+
+
+@dataclass(eq=False)
+class Command:
+    """Stage *control*: the controller's step (24)-(31) with the limits ``v_M``, ``ω_M`` it used and
+    the smallest singular value ``sigma_min`` of the camera Jacobian (NaN for a free camera)."""
+
+    step: ControlStep
+    limits: CameraLimits
+    sigma_min: float
+
+
+@dataclass(eq=False)
+class Applied:
+    """Stage *apply*: the carrier's period ``motion``, the executed camera twist ``vcam`` (6,), the
+    camera's twist relative to the object ``rel_twist`` (6,), and the rise of the continuous error
+    above its running minimum inside the period ``hidden_rise`` (m)."""
+
+    motion: PeriodMotion
+    vcam: FloatArray
+    rel_twist: FloatArray
+    hidden_rise: float
+
+
+class TimeseriesLog:
+    """The rows of ``timeseries.csv``, recorded by field name (columns: :func:`_columns`)."""
+
+    def __init__(self, n_periods: int, n: int, n_joints: int) -> None:
+        self.columns = _columns(n, n_joints)
+        self.index = {name: i for i, name in enumerate(self.columns)}
+        self.data = np.full((n_periods, len(self.columns)), np.nan)
+        self.n, self.n_joints = n, n_joints
+        self.rows = 0
+
+    def scalars(self, k: int, fields: dict[str, float]) -> None:
+        """Named scalar fields of row k."""
+        row, index = self.data[k], self.index
+        for name, value in fields.items():
+            row[index[name]] = value
+        self.rows = max(self.rows, k + 1)
+
+    def twist(self, k: int, name: str, twist: FloatArray) -> None:
+        """``{name}_vx … {name}_wz`` of row k from a twist (6,)."""
+        first = self.index[f"{name}_vx"]
+        self.data[k, first : first + 6] = twist
+
+    def points(self, k: int, name: str, points: FloatArray) -> None:
+        """``{name}{i}_x, _y, _z`` of row k from points (n, 3)."""
+        first = self.index[f"{name}1_x"]
+        self.data[k, first : first + 3 * self.n] = points.ravel()
+
+    def joints(self, k: int, q: FloatArray, qd: FloatArray) -> None:
+        """``q{j}``, ``qd{j}`` of row k (left empty for a free camera)."""
+        if q.size:
+            first = self.index["q1"]
+            self.data[k, first : first + self.n_joints] = q
+            first = self.index["qd1"]
+            self.data[k, first : first + self.n_joints] = qd
+
+    def table(self) -> pd.DataFrame:
+        """The rows written, with ``dV`` (‖e_{k+1}‖² − ‖e_k‖², from ``rmse``) filled in."""
+        data = self.data[: self.rows]
+        if self.rows > 1:
+            e2 = data[:, self.index["rmse"]] ** 2 * self.n
+            data[:-1, self.index["dV"]] = e2[1:] - e2[:-1]
+        return pd.DataFrame(data, columns=self.columns)[_ordered(self.columns)]
+
+
+class ClosedLoop:
+    """The paper's closed loop, one vision period at a time: :meth:`measure` the features,
+    :meth:`estimate` ``v_d`` with the EKF, :meth:`control` (24)-(31) within the limits of the
+    current configuration, :meth:`apply` the command over the period (checking the error between
+    samples), :meth:`log` the period. Built once per run, with the pre-flight checks."""
+
+    def __init__(self, cfg: SimulationConfig, scenario: Scenario) -> None:
+        self.cfg, self.scenario = cfg, scenario
+        self.T = T = cfg.period_s
+        self.m = cfg.substeps
+        self.n = n = scenario.s0.shape[0]
+        rng = np.random.default_rng(cfg.seed + 1)
+        self.plant = plant = _make_plant(cfg, scenario)
+        self.features = _make_features(cfg, scenario, rng)
+        gain_cfg = cfg.controller.gain
+        # α = 1 below noise_level is an extension (docs/model.md); noise_level = 0 is the paper's α
+        noise_level = gain_cfg.noise_level if gain_cfg.alpha_one_below_noise else 0.0
+        self.params = GainParams(gain_cfg.beta, gain_cfg.e_L, gain_cfg.e_H, noise_level)
+        lim0 = plant.limits()
+        limits0 = VelocityLimits(lim0.v_max, lim0.w_max)
+        self.reference: _MemoReference | None = None
+        self.path_info: dict[str, float] = {}
+        self.controller: ProposedController | ClassicController
+        if cfg.controller.kind == "proposed":
+            self.reference = _memo_reference(scenario.s0, scenario.s_goal, cfg.controller.t_f)
+            origin = (
+                "the joint speed limits at robot.q0"
+                if scenario.robot is not None
+                else "robot.v_max, robot.w_max"
+            )
+            check_feasible(self.reference, lim0, origin)
+            if scenario.robot is not None and cfg.robot.check_path:
+                path = check_reference_path(scenario, self.reference, np.asarray(cfg.robot.q0, dtype=float))
+                self.path_info = {
+                    "sigma_min": path.sigma_min,
+                    "t_sigma_min_s": path.t_sigma_min_s,
+                    "joint_margin_min_deg": math.degrees(path.joint_margin_min_rad),
+                }
+            self.controller = ProposedController(
+                self.reference, T, limits0, self.params, use_ekf=cfg.controller.use_ekf
+            )
+        else:
+            self.controller = ClassicController(scenario.s_goal, cfg.controller.classic_gain, limits0, T)
+        self.ekf = VelocityEKF(n, cfg.controller.ekf.estimate_config(T))
+        n_joints = scenario.robot.n_joints if scenario.robot is not None else 7
+        self.log_table = TimeseriesLog(cfg.n_periods, n, n_joints)
+        self.vc_prev = np.zeros(6)
+        self.lost_run = 0
+        self.sub_t = np.linspace(0.0, T, self.m + 1)
+        self.static_object = cfg.object.motion == "static"
+        self.knots, self.seg, self.blend_w = _blend_plan(self.m + 1)
+        self.sub_knots = self.sub_t[self.knots]
+        w0 = scenario.world_from_object0
+        self.pts = scenario.points_object
+        self.pts_world = self.pts @ w0[:3, :3].T + w0[:3, 3]  # static object only
+        self.sqrt_n = math.sqrt(n)
+        self.ideal = self.features if isinstance(self.features, IdealFeatures) else None
+        self.arm = plant if isinstance(plant, ArmPlant) else None
+        self.lim_prev = lim0
+        self.spent = dict.fromkeys(("features", "ekf", "limits", "control", "robot"), 0.0)
+
+    def measure(self, k: int) -> Measurement:
+        """Stage 1: the true poses and features at t = kT, then the measured features (ideal
+        projection or the tracker); stops when the target leaves the view."""
+        t = k * self.T
+        world_from_camera = self.plant.camera_pose()
+        knot_poses: FloatArray | None = None
+        if self.static_object:
+            world_from_object = self.scenario.world_from_object0
         else:
             # the object at the period's start and at the knots of the check between samples
-            knot_poses = object_poses_at(scenario.motion, t + sub_knots)
+            knot_poses = object_poses_at(self.scenario.motion, t + self.sub_knots)
             world_from_object = knot_poses[0]
         rel = _relative(world_from_camera, world_from_object)
-        s_true = pts @ rel[:3, :3].T + rel[:3, 3]
+        s_true = self.pts @ rel[:3, :3].T + rel[:3, 3]
+        intrinsics = self.scenario.intrinsics
         if not _all_in_view(s_true, intrinsics):
             visible = in_view(s_true, intrinsics)
-            status, stop_kind = "stopped", "target out of view"
-            reason = f"target out of view at t = {t:.3f} s ({int((~visible).sum())} of {n} features)"
-            break
-        t0 = clock()
-        if ideal is not None:  # the exact projection is s_true, computed just above
-            y, note = ideal.from_exact(s_true.copy())
+            raise _Stop(
+                "target out of view",
+                f"target out of view at t = {t:.3f} s ({int((~visible).sum())} of {self.n} features)",
+            )
+        t0 = time.perf_counter()
+        if self.ideal is not None:  # the exact projection is s_true, computed just above
+            y, note = self.ideal.from_exact(s_true.copy())
         else:
-            y, note = features.measure(k, t, world_from_camera, world_from_object, vc_prev)
-        t1 = clock()
-        est = ekf.step(None if note == "lost" else y, vc_prev, T)
-        t2 = clock()
-        spent["features"] += t1 - t0
-        spent["ekf"] += t2 - t1
-        lost_run = lost_run + 1 if note == "lost" else 0
-        if lost_run >= cfg.features.max_lost_frames:
-            status, stop_kind = "stopped", "tracker lost"
-            reason = f"tracker lost the target for {lost_run} frames at t = {t:.3f} s"
-            break
+            y, note = self.features.measure(k, t, world_from_camera, world_from_object, self.vc_prev)
+        self.spent["features"] += time.perf_counter() - t0
+        return Measurement(t, world_from_camera, world_from_object, knot_poses, rel, s_true, y, note)
+
+    def estimate(self, meas: Measurement) -> Estimate:
+        """Stage 2: the EKF update with the twist commanded over the previous period; stops when the
+        tracker has lost the target for ``features.max_lost_frames`` frames or never found it."""
+        t0 = time.perf_counter()
+        lost = meas.note == "lost"
+        est = self.ekf.step(None if lost else meas.y, self.vc_prev, self.T)
+        self.spent["ekf"] += time.perf_counter() - t0
+        self.lost_run = self.lost_run + 1 if lost else 0
+        t = meas.t
+        if self.lost_run >= self.cfg.features.max_lost_frames:
+            raise _Stop(
+                "tracker lost", f"tracker lost the target for {self.lost_run} frames at t = {t:.3f} s"
+            )
+        y = meas.y
         vd_hat = est.vd_hat if _all_finite(est.vd_hat) else np.zeros(6)
         s_meas = y if _all_finite(y) else np.where(np.isfinite(y), y, est.s_hat)
         if s_meas is not y and not _all_finite(s_meas):
             # nothing measured and no estimate yet: the tracker did not find the target at the start
-            status, stop_kind = "stopped", "tracker lost"
-            reason = f"no features measured at t = {t:.3f} s (the tracker did not initialise on the target)"
-            break
-        t0 = clock()
-        lim = plant.limits()
+            raise _Stop(
+                "tracker lost",
+                f"no features measured at t = {t:.3f} s (the tracker did not initialise on the target)",
+            )
+        return Estimate(est, vd_hat, s_meas)
+
+    def control(self, k: int, est: Estimate) -> Command:
+        """Stage 3: the limits ``v_M``, ``ω_M`` at the current configuration, then the command (24)
+        with the gain law (31) (the reference (13) starts at the first measured features)."""
+        t0 = time.perf_counter()
+        lim = self.plant.limits()
+        arm = self.arm
         # manipulability: the smallest singular value of the camera Jacobian at the period's start
         sigma_min = (
             float(np.linalg.svd(arm.robot.camera_jacobian(arm.q), compute_uv=False)[-1])
             if arm is not None
             else math.nan
         )
-        t1 = clock()
-        spent["limits"] += t1 - t0
-        if lim is not lim_prev:  # the free camera returns the same caps every period
-            controller.limits = VelocityLimits(lim.v_max, lim.w_max)
-            lim_prev = lim
-        if k == 0 and reference is not None:
+        t1 = time.perf_counter()
+        self.spent["limits"] += t1 - t0
+        if lim is not self.lim_prev:  # the free camera returns the same caps every period
+            self.controller.limits = VelocityLimits(lim.v_max, lim.w_max)
+            self.lim_prev = lim
+        if k == 0 and self.reference is not None:
             # the reference starts at the first measured features: s*(0) = s(0) (13)
-            reference = _memo_reference(s_meas, scenario.s_goal, cfg.controller.t_f)
-            controller = ProposedController(
-                reference, T, controller.limits, params, use_ekf=cfg.controller.use_ekf
+            cfg = self.cfg
+            self.reference = _memo_reference(est.s_meas, self.scenario.s_goal, cfg.controller.t_f)
+            self.controller = ProposedController(
+                self.reference, self.T, self.controller.limits, self.params, use_ekf=cfg.controller.use_ekf
             )
-        t0 = clock()
-        step: ControlStep = controller.step(k, s_meas, vd_hat)
-        t1 = clock()
-        spent["control"] += t1 - t0
-        command = step.command
-        if not _all_finite(command):
-            status, stop_kind = "stopped", "non-finite command"
-            reason = f"non-finite command at t = {t:.3f} s"
-            break
-        t0 = clock()
-        motion = plant.apply(command, T, m)
-        spent["robot"] += clock() - t0
+        step: ControlStep = self.controller.step(k, est.s_meas, est.vd_hat)
+        self.spent["control"] += time.perf_counter() - t1
+        if not _all_finite(step.command):
+            raise _Stop("non-finite command", f"non-finite command at t = {k * self.T:.3f} s")
+        return Command(step, lim, sigma_min)
 
-        # the true continuous error inside the period, at the low-level rate
-        if static_object:
+    def apply(self, meas: Measurement, cmd: Command) -> Applied:
+        """Stage 4: the carrier holds the command over the period; the true continuous error inside
+        the period, at the low-level rate, against the model's in-period reference."""
+        step, T, n = cmd.step, self.T, self.n
+        t0 = time.perf_counter()
+        motion = self.plant.apply(step.command, T, self.m)
+        self.spent["robot"] += time.perf_counter() - t0
+        rels: FloatArray | None = None
+        if meas.knot_poses is None:
             # s_i(τ) = R_c(τ)ᵀ (p_i,world - t_c(τ)) with the target points fixed in the world:
             # (offsets (m, n, 3) @ R_c (m, 3, 3))[m, n, i] = Σ_j offset_j R_c[j, i]
             poses = motion.poses
-            s_sub = (pts_world[None] - poses[:, None, :3, 3]) @ poses[:, :3, :3]
+            s_sub = (self.pts_world[None] - poses[:, None, :3, 3]) @ poses[:, :3, :3]
         else:
-            rels = _relative_batch(motion.poses, _blend_poses(knot_poses, seg, blend_w))
-            s_sub = np.einsum("mij,nj->mni", rels[:, :3, :3], pts) + rels[:, None, :3, 3]
+            rels = _relative_batch(motion.poses, _blend_poses(meas.knot_poses, self.seg, self.blend_w))
+            s_sub = np.einsum("mij,nj->mni", rels[:, :3, :3], self.pts) + rels[:, None, :3, 3]
         # the reference as the sampled-data model sees it inside the period: s*_k moved rigidly by
         # the feed-forward twist held over the period, (10) with v_f, which reaches s*_{k+1} at T
         # (26); constant when v_f = 0 (classic controller, t > t_f)
         v_f = step.v_f
         if v_f.any():
-            ff = exp_twist_batch(v_f, sub_t)
+            ff = exp_twist_batch(v_f, self.sub_t)
             s_ref_sub = (step.s_ref[None] - ff[:, None, :3, 3]) @ ff[:, :3, :3]
         else:
             s_ref_sub = step.s_ref[None]
         diff = (s_sub - s_ref_sub).reshape(len(s_sub), 3 * n)
-        e_sub = np.sqrt(np.einsum("ij,ij->i", diff, diff)) / sqrt_n
+        e_sub = np.sqrt(np.einsum("ij,ij->i", diff, diff)) / self.sqrt_n
         rise = float(np.max(e_sub - np.minimum.accumulate(e_sub)))
-
         vcam = (
             motion.twist
             if motion.twist is not None
-            else _twist_between(world_from_camera, motion.poses[-1], T)
+            else _twist_between(meas.world_from_camera, motion.poses[-1], T)
         )
         # the camera's twist relative to the object; a static object leaves the body twist unchanged
-        rel_twist = vcam if static_object else _twist_between(_inverse(rel), _inverse(rels[-1]), T)
-        gain = step.gain
-        err_true = s_true - step.s_ref
+        rel_twist = vcam if rels is None else _twist_between(_inverse(meas.rel), _inverse(rels[-1]), T)
+        self.vc_prev = step.command
+        return Applied(motion, vcam, rel_twist, rise)
+
+    def log(self, k: int, meas: Measurement, est: Estimate, cmd: Command, applied: Applied) -> None:
+        """Stage 5: row k of ``timeseries.csv`` (columns in docs/simulation.md)."""
+        step, lim, motion = cmd.step, cmd.limits, applied.motion
+        gain, command, vcam = step.gain, step.command, applied.vcam
+        sqrt_n = self.sqrt_n
+        err_true = meas.s_true - step.s_ref
         short = vcam - command
         x_applied = gain.x * gain.scale  # a saturated step scales the whole twist by gain.scale
         dv_bound = (
@@ -404,73 +542,91 @@ def simulate_loop(
             if gain.scale == 1.0
             else -x_applied * (2.0 - gain.alpha * gain.omega1_norm * x_applied - x_applied) * gain.e_I_norm**2
         )
-        row = log[k]
-        row[:30] = (
-            t,
-            math.sqrt(float(np.vdot(step.e, step.e))) / sqrt_n,
-            math.sqrt(float(np.vdot(err_true, err_true))) / sqrt_n,
-            gain.x,
-            gain.x_star,
-            gain.x_max,
-            gain.alpha,
-            gain.landing,
-            math.nan,
-            gain.saturated,
-            gain.x_max - gain.x,
-            gain.pi,
-            dv_bound,  # (34) at the gain actually applied
-            rise,
-            rise > tol,
-            math.sqrt(command[0] ** 2 + command[1] ** 2 + command[2] ** 2),
-            math.sqrt(command[3] ** 2 + command[4] ** 2 + command[5] ** 2),
-            lim.v_max,
-            lim.w_max,
-            motion.joint_contact,
-            motion.speed_clipped,
-            motion.damped,
-            est.n_measured,
-            est.reset,
-            x_applied,
-            sigma_min,
-            math.sqrt(vcam[0] ** 2 + vcam[1] ** 2 + vcam[2] ** 2),
-            math.sqrt(vcam[3] ** 2 + vcam[4] ** 2 + vcam[5] ** 2),
-            math.sqrt(short[0] ** 2 + short[1] ** 2 + short[2] ** 2),
-            math.sqrt(short[3] ** 2 + short[4] ** 2 + short[5] ** 2),
+        log = self.log_table
+        log.scalars(
+            k,
+            {
+                "t": meas.t,
+                "rmse": math.sqrt(float(np.vdot(step.e, step.e))) / sqrt_n,
+                "rmse_true": math.sqrt(float(np.vdot(err_true, err_true))) / sqrt_n,
+                "lambda_T": gain.x,
+                "lambda_T_star": gain.x_star,
+                "lambda_T_max": gain.x_max,
+                "alpha": gain.alpha,
+                "landing": gain.landing,
+                "saturated": gain.saturated,
+                "margin": gain.x_max - gain.x,
+                "pi": gain.pi,
+                "dV_bound": dv_bound,  # (34) at the gain actually applied
+                "hidden_rise": applied.hidden_rise,
+                "hidden_osc": applied.hidden_rise > self.cfg.hidden_oscillation_tol_m,
+                "v_norm": math.sqrt(command[0] ** 2 + command[1] ** 2 + command[2] ** 2),
+                "w_norm": math.sqrt(command[3] ** 2 + command[4] ** 2 + command[5] ** 2),
+                "v_max": lim.v_max,
+                "w_max": lim.w_max,
+                "joint_contact": motion.joint_contact,
+                "speed_clipped": motion.speed_clipped,
+                "dls_damped": motion.damped,
+                "n_measured": est.ekf.n_measured,
+                "ekf_reset": est.ekf.reset,
+                "lambda_T_applied": x_applied,
+                "sigma_min": cmd.sigma_min,
+                "exec_v_norm": math.sqrt(vcam[0] ** 2 + vcam[1] ** 2 + vcam[2] ** 2),
+                "exec_w_norm": math.sqrt(vcam[3] ** 2 + vcam[4] ** 2 + vcam[5] ** 2),
+                "shortfall_v": math.sqrt(short[0] ** 2 + short[1] ** 2 + short[2] ** 2),
+                "shortfall_w": math.sqrt(short[3] ** 2 + short[4] ** 2 + short[5] ** 2),
+            },
         )
-        row[c_vc : c_vc + 6] = command
-        row[c_vc + 6 : c_vc + 12] = vcam
-        row[c_vc + 12 : c_vc + 18] = rel_twist - command
-        row[c_vc + 18 : c_vc + 24] = vd_hat
-        row[c_s : c_s + 3 * n] = s_meas.ravel()
-        row[c_s + 3 * n : c_s + 6 * n] = step.s_ref.ravel()
-        row[c_s + 6 * n : c_s + 9 * n] = s_true.ravel()
-        if motion.q.size:
-            row[c_q : c_q + n_joints] = motion.q
-            row[c_q + n_joints : c_q + 2 * n_joints] = motion.qd
-        rows = k + 1
-        vc_prev = command
+        log.twist(k, "vc", command)
+        log.twist(k, "vcam", vcam)
+        log.twist(k, "vd_true", applied.rel_twist - command)
+        log.twist(k, "vd_hat", est.vd_hat)
+        log.points(k, "s", est.s_meas)
+        log.points(k, "sref", step.s_ref)
+        log.points(k, "strue", meas.s_true)
+        log.joints(k, motion.q, motion.qd)
+
+
+def simulate_loop(
+    cfg: SimulationConfig, *, progress: Progress | None = None, scenario: Scenario | None = None
+) -> SimulationResult:
+    """Run the closed loop of ``cfg`` (:class:`ClosedLoop`: measure, estimate, control, apply, log
+    per vision period) and return its time series (see the module docstring)."""
+    scenario = build_scenario(cfg) if scenario is None else scenario
+    loop = ClosedLoop(cfg, scenario)
+    n_periods = cfg.n_periods
+    status, reason, stop_kind = "completed", "", ""
+    started = time.perf_counter()
+    for k in range(n_periods):
+        try:
+            meas = loop.measure(k)
+            est = loop.estimate(meas)
+            cmd = loop.control(k, est)
+            applied = loop.apply(meas, cmd)
+        except _Stop as stop:
+            status, reason, stop_kind = "stopped", stop.reason, stop.kind
+            break
+        loop.log(k, meas, est, cmd, applied)
         if progress is not None and (k % 30 == 0 or k == n_periods - 1):
             progress(k + 1, n_periods)
     wall = time.perf_counter() - started
-    data = log[:rows]
-    if rows > 1:
-        e2 = data[:, col["rmse"]] ** 2 * n
-        data[:-1, col["dV"]] = e2[1:] - e2[:-1]
-    table = pd.DataFrame(data, columns=columns)[_ordered(columns)]
-    timing = {name: round(1e3 * value / max(rows, 1), 4) for name, value in spent.items()}
+    rows = loop.log_table.rows
+    table = loop.log_table.table()
+    T = cfg.period_s
+    timing = {name: round(1e3 * value / max(rows, 1), 4) for name, value in loop.spent.items()}
     timing["other"] = round(1e3 * wall / max(rows, 1) - sum(timing.values()), 4)
-    split = getattr(features, "timing_ms", None)
+    split = getattr(loop.features, "timing_ms", None)
     if callable(split):
         timing.update({f"features_{k}": v for k, v in split().items()})
     extra: dict[str, Any] = {
         "time_ms_per_period": timing,
         "stop_kind": stop_kind,
         "stop_t": rows * T if status == "stopped" else math.nan,
-        "reference_path": path_info,
+        "reference_path": loop.path_info,
     }
     if scenario.robot is not None:
         extra["joint_limits"] = (scenario.robot.limits.lower, scenario.robot.limits.upper)
-    return SimulationResult(table, status, reason, wall, rows * T, n, extra)
+    return SimulationResult(table, status, reason, wall, rows * T, loop.n, extra)
 
 
 _SCALARS = (
