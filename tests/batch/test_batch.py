@@ -148,6 +148,18 @@ def test_rerun_skips_completed_runs_and_redoes_changed_ones(tmp_path: Path) -> N
     assert len(changed.attrs["executed"]) == 2, "a changed base config reruns every run"
 
 
+def test_simulate_sweep_records_each_runs_outcome_beside_its_status(tmp_path: Path) -> None:
+    out = tmp_path / "sweep"
+    base = {"duration_s": 0.3, "robot": {"kind": "free_camera"}}
+    table = run_sweep(_simulate(base=base, grid={"controller.kind": ["proposed", "classic"]}, seeds=[1]), out)
+    on_disk = pd.read_csv(out / "summary.csv")
+    assert list(on_disk.columns[:5]) == ["run_id", "status", "error", "outcome", "outcome_cause"]
+    for _, row in table.iterrows():
+        summary = json.loads((out / row["run_id"] / "summary.json").read_text())
+        assert row["outcome"] == summary["outcome"] and row["outcome"] in ("converged", "bounded")
+        assert row["outcome_cause"] == ""
+
+
 def _completed_runs(out: Path) -> set[str]:
     # Run folders that landed (not the hidden staging folders of runs still being written).
     return {p.name for p in out.iterdir() if not p.name.startswith(".") and (p / "summary.json").is_file()}

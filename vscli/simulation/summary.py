@@ -97,6 +97,10 @@ def classify_outcome(
     t = tab["t"].to_numpy()
     rt = tab["rmse_true"].to_numpy()
     after = t > cfg.controller.t_f
+    if not after.any() and cfg.controller.kind == "classic":
+        # no reference: the classic servo starts at the whole approach error; too short to judge
+        return "bounded", None, float(np.max(rt))
+    # the proposed controller tracks its reference from t = 0: its error is judged throughout
     post_t, post = (t[after], rt[after]) if after.any() else (t, rt)
     bound = float(np.max(post))
     first = events[0]["text"] if events else None
