@@ -95,6 +95,16 @@ def test_the_conveyor_into_the_stretched_arm_diverges_with_the_singularity_named
     assert s["shortfall_v_max"] > 0.2 and not s["checks"]["dV_within_bound"]
 
 
+def test_the_manipulability_level_alone_names_a_singularity() -> None:
+    # σ_min(J) is about 0.21 at the default q0: a level above it flags the first period
+    _, result, s = _run(None, ["duration_s=0.3", "outcome.singularity_sigma_min=0.3"])
+    assert result.table["sigma_min"].iloc[0] == pytest.approx(0.209, abs=0.01)
+    assert s["events"][0]["kind"] == "singularity" and s["events"][0]["t_s"] == 0.0
+    assert "outcome.singularity_sigma_min 0.3" in s["events"][0]["text"]
+    _, _, nominal = _run(None, ["duration_s=0.3"])
+    assert nominal["events"] == []
+
+
 def test_hidden_oscillations_zero_at_5_fps_nominal_and_counted_for_an_overshooting_gain() -> None:
     common = [*FREE, "fps=5", "duration_s=8"]
     _, _, nominal = _run(None, common)

@@ -281,6 +281,12 @@ class OutcomeConfig(ConfigModel):
     singularity_shortfall_radps: float = Field(
         0.1, gt=0, description="singularity: the same for the angular twist (rad/s)"
     )
+    singularity_sigma_min: float = Field(
+        0.01,
+        ge=0,
+        description="singularity: or the manipulability, the smallest singular value of the camera "
+        "Jacobian, falls below this (whatever the shortfall)",
+    )
     twist_limit_tolerance: float = Field(
         0.02,
         ge=0,

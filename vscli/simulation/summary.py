@@ -60,21 +60,25 @@ def run_events(cfg: SimulationConfig, result: SimulationResult) -> list[dict[str
     sigma = tab["sigma_min"].to_numpy()
     sv, sw = tab["shortfall_v"].to_numpy(), tab["shortfall_w"].to_numpy()
     with np.errstate(invalid="ignore"):
-        singular = (sigma < cfg.robot.dls_threshold) & (
+        short = (sigma < cfg.robot.dls_threshold) & (
             (sv > oc.singularity_shortfall_mps) | (sw > oc.singularity_shortfall_radps)
         )
-    hits = np.flatnonzero(singular)
+        low = sigma < oc.singularity_sigma_min
+    hits = np.flatnonzero(short | low)
     if hits.size:
         k = int(hits[0])
-        events.append(
-            {
-                "kind": "singularity",
-                "t_s": float(t[k]),
-                "text": f"singularity: σ_min(J) = {sigma[k]:.3f} < {cfg.robot.dls_threshold:g}, executed "
-                f"twist short of the command by {sv[k]:.3f} m/s, {sw[k]:.3f} rad/s at {t[k]:.2f} s "
-                f"(levels {oc.singularity_shortfall_mps:g} m/s, {oc.singularity_shortfall_radps:g} rad/s)",
-            }
-        )
+        if short[k]:
+            text = (
+                f"singularity: σ_min(J) = {sigma[k]:.3f} < {cfg.robot.dls_threshold:g}, executed twist "
+                f"short of the command by {sv[k]:.3f} m/s, {sw[k]:.3f} rad/s at {t[k]:.2f} s (levels "
+                f"{oc.singularity_shortfall_mps:g} m/s, {oc.singularity_shortfall_radps:g} rad/s)"
+            )
+        else:
+            text = (
+                f"singularity: σ_min(J) = {sigma[k]:.3g} < outcome.singularity_sigma_min "
+                f"{oc.singularity_sigma_min:g} at {t[k]:.2f} s"
+            )
+        events.append({"kind": "singularity", "t_s": float(t[k]), "text": text})
     return sorted(events, key=lambda e: e["t_s"])
 
 
