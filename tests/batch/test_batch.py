@@ -121,7 +121,8 @@ def test_twelve_simulations_in_two_processes_with_failures_recorded(tmp_path: Pa
     for _, row in ok.iterrows():
         summary = json.loads((out / row["run_id"] / "summary.json").read_text())
         assert row["rmse"] == pytest.approx(summary["rmse"])
-        assert row["checks.lambda_T_below_max"] == summary["checks"]["lambda_T_below_max"]
+        assert row["checks.applied_gain_below_max"] == summary["checks"]["applied_gain_below_max"]
+        assert row["outcome"] == summary["outcome"]
     on_disk = pd.read_csv(out / "summary.csv")
     assert list(on_disk["run_id"]) == list(table["run_id"])
     assert {"run_id", "status", "error", "controller.use_ekf", "controller.t_f", "seed"} <= set(
@@ -145,6 +146,18 @@ def test_rerun_skips_completed_runs_and_redoes_changed_ones(tmp_path: Path) -> N
         _sweep(base={"duration_s": 1.5}, grid={"oscillator.omega": [1.0, 2.0]}, seeds=[1]), out
     )
     assert len(changed.attrs["executed"]) == 2, "a changed base config reruns every run"
+
+
+def test_simulate_sweep_records_each_runs_outcome_beside_its_status(tmp_path: Path) -> None:
+    out = tmp_path / "sweep"
+    base = {"duration_s": 0.3, "robot": {"kind": "free_camera"}}
+    table = run_sweep(_simulate(base=base, grid={"controller.kind": ["proposed", "classic"]}, seeds=[1]), out)
+    on_disk = pd.read_csv(out / "summary.csv")
+    assert list(on_disk.columns[:5]) == ["run_id", "status", "error", "outcome", "outcome_cause"]
+    for _, row in table.iterrows():
+        summary = json.loads((out / row["run_id"] / "summary.json").read_text())
+        assert row["outcome"] == summary["outcome"] and row["outcome"] in ("converged", "bounded")
+        assert row["outcome_cause"] == ""
 
 
 def _completed_runs(out: Path) -> set[str]:
