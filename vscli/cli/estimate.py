@@ -31,9 +31,26 @@ def estimate(
         str | None,
         typer.Option("--model", help="Process model: exact (zero-order hold, eq. (20)) or euler."),
     ] = None,
+    tune: Annotated[
+        bool,
+        typer.Option(
+            "--tune",
+            help="Choose Γ (linear, angular) and X from the recording by maximising the innovation "
+            "likelihood (no ground truth needed); writes tuning.json and runs with them.",
+        ),
+    ] = False,
+    smooth: Annotated[
+        bool,
+        typer.Option(
+            "--smooth",
+            help="Also run the offline Rauch-Tung-Striebel smoother (vd_smooth_*, var_smooth_* columns): "
+            "no lag, since the whole recording is there.",
+        ),
+    ] = False,
     set_: SetOption = None,
 ) -> None:
-    """Estimate the object's relative velocity v_d; writes estimate.csv and metrics.json."""
+    """Estimate the object's relative velocity v_d; writes estimate.csv and metrics.json and says
+    whether the filter's covariances match its errors (NIS / NEES)."""
     with user_errors():
         from vscli.config import load_config
         from vscli.errors import ConfigError
@@ -45,6 +62,10 @@ def estimate(
             if model not in ("exact", "euler"):
                 raise ConfigError(f"--model {model}: expected exact or euler")
             overrides.append(f"model={model}")
+        if tune:
+            overrides.append("tune.enabled=true")
+        if smooth:
+            overrides.append("smooth=true")
         is_config = input_.suffix.lower() in (".yaml", ".yml") and input_.is_file()
         if is_config:
             config = load_config(EstimateConfig, input_, overrides)
@@ -56,7 +77,25 @@ def estimate(
         f"{out}: {summary['frames']} frames, {summary['features']} features, model {summary['model']}, "
         f"{summary['resets']} resets"
     )
+    if summary["tuned"]:
+        typer.echo(f"  tuned covariances (see {out / 'tuning.json'})")
+    typer.echo(f"  consistency: {summary['verdict_text']}")
     if summary["ground_truth"]:
+        if "relative_rmse_linear_unshifted" in summary:
+            typer.echo(
+                f"  relative RMSE after {_fmt(summary['rmse_from_s'], unit=' s')}: "
+                f"{_fmt(summary['relative_rmse_linear_unshifted'])} / "
+                f"{_fmt(summary['relative_rmse_angular_unshifted'])} (linear / angular), "
+                f"{_fmt(summary['relative_rmse_linear_shifted'])} / "
+                f"{_fmt(summary['relative_rmse_angular_shifted'])} shifted by the lag"
+            )
+        if "smooth_relative_rmse_linear" in summary:
+            typer.echo(
+                f"  smoothed: relative RMSE {_fmt(summary['smooth_relative_rmse_linear'])} / "
+                f"{_fmt(summary['smooth_relative_rmse_angular'])}, lag "
+                f"{_fmt(summary['smooth_lag_linear_ms'], unit=' ms')} / "
+                f"{_fmt(summary['smooth_lag_angular_ms'], unit=' ms')}"
+            )
         typer.echo(
             f"  RMSE linear {_fmt(summary['rmse_linear_mps'], unit=' m/s')}, "
             f"angular {_fmt(summary['rmse_angular_radps'], unit=' rad/s')}; "

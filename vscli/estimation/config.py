@@ -14,10 +14,12 @@ from vscli.config.base import ConfigModel
 __all__ = [
     "PAPER_CHI",
     "PAPER_GAMMA",
+    "PAPER_PERIOD_S",
     "PAPER_SIGMA",
     "EstimateConfig",
     "ResetConfig",
     "SettlingConfig",
+    "TuneConfig",
     "covariance_block",
 ]
 
@@ -27,6 +29,9 @@ FloatArray = NDArray[np.float64]
 PAPER_GAMMA: tuple[float, ...] = (5e-7, 5e-7, 5e-7, 2e-6, 2e-6, 2e-6)
 PAPER_SIGMA = 1e-9
 PAPER_CHI = 1e-7
+#: The period the paper's Γ and Σ are given for: its 30 Hz camera. Γ and Σ scale linearly with the
+#: actual period (equivalent to a spectral density), so the same values serve 10, 30 and 60 fps.
+PAPER_PERIOD_S = 1.0 / 30.0
 
 Covariance = float | list[float] | list[list[float]]
 
@@ -93,15 +98,60 @@ class ResetConfig(ConfigModel):
 
 class SettlingConfig(ConfigModel):
     """Settling criterion of the metrics: the end of the initial transient, the first time from
-    which the RMS of each error norm over the next ``window_s`` is within its tolerance."""
+    which the RMS of each error norm over every later window of ``window_s`` stays within its
+    tolerance.
 
-    linear_tol: float = Field(
-        default=0.05, gt=0.0, description="tolerance on the RMS of the linear error norm |η̂ - η| (m/s)"
+    The tolerances are relative to the signal's own size by default (``relative`` times the RMS of
+    the true linear / angular norm): a fixed 0.05 m/s is larger than a slow hand-held motion.
+    """
+
+    relative: float = Field(
+        default=0.5,
+        gt=0.0,
+        description="tolerance as a fraction of the RMS of the true linear / angular norm over the run",
     )
-    angular_tol: float = Field(
-        default=0.1, gt=0.0, description="tolerance on the RMS of the angular error norm |ζ̂ - ζ| (rad/s)"
+    linear_floor: float = Field(
+        default=0.005,
+        gt=0.0,
+        description="smallest relative tolerance (m/s), for a truth that barely moves (e.g. v_d = 0)",
+    )
+    angular_floor: float = Field(
+        default=0.01,
+        gt=0.0,
+        description="smallest relative tolerance (rad/s), for a truth that barely moves",
+    )
+    linear_tol: float | None = Field(
+        default=None,
+        gt=0.0,
+        description="absolute tolerance on the RMS of the linear error norm |η̂ - η| (m/s); null: relative",
+    )
+    angular_tol: float | None = Field(
+        default=None,
+        gt=0.0,
+        description="absolute tolerance on the RMS of the angular error norm |ζ̂ - ζ| (rad/s); null: relative",
     )
     window_s: float = Field(default=0.5, gt=0.0, description="length of the window (s) the RMS is taken over")
+
+
+class TuneConfig(ConfigModel):
+    """``--tune``: Γ (linear and angular scales) and X chosen by maximising the innovation likelihood."""
+
+    enabled: bool = Field(default=False, description="tune Γ and X from the recording before the run")
+    bounds: tuple[float, float] = Field(
+        default=(1e-4, 1e6),
+        description="range of each scale factor searched, relative to the starting (config) values",
+    )
+    skip_s: float = Field(
+        default=0.5, ge=0.0, description="seconds at the start left out of the likelihood (initial transient)"
+    )
+
+    @field_validator("bounds")
+    @classmethod
+    def _check_bounds(cls, value: tuple[float, float]) -> tuple[float, float]:
+        lo, hi = value
+        if not (0.0 < lo <= 1.0 <= hi and np.isfinite(hi)):
+            raise ValueError("expected [low, high] with 0 < low <= 1 <= high (scale factors)")
+        return value
 
 
 class EstimateConfig(ConfigModel):
@@ -153,10 +203,11 @@ class EstimateConfig(ConfigModel):
         "a 3x3 block repeated per feature; paper: 1e-7",
     )
     reference_period_s: float | None = Field(
-        default=None,
+        default=PAPER_PERIOD_S,
         gt=0.0,
-        description="period (s) Γ and Σ are given for; a longer period (dropped frames) scales them "
-        "linearly; null: the median frame period of the input",
+        description="period (s) Γ and Σ are given for (X is per measurement); the actual period scales "
+        "them linearly, like a spectral density; default 1/30 s (the paper's 30 Hz); null: the median "
+        "frame period of the input",
     )
     initial_velocity: list[float] = Field(
         default=[0.0] * 6,
@@ -171,6 +222,17 @@ class EstimateConfig(ConfigModel):
     )
     reset: ResetConfig = Field(default=ResetConfig(), description="divergence restarts")
     settling: SettlingConfig = Field(default=SettlingConfig(), description="settling criterion")
+    score_from_s: float = Field(
+        default=2.0,
+        ge=0.0,
+        description="the rmse block of metrics.json (unshifted and lag-shifted, absolute and relative) "
+        "scores the rows from this time on (s)",
+    )
+    tune: TuneConfig = Field(default=TuneConfig(), description="choose Γ and X from the data (--tune)")
+    smooth: bool = Field(
+        default=False,
+        description="also run the Rauch-Tung-Striebel smoother (--smooth): vd_smooth_*, var_smooth_* columns",
+    )
     max_lag_s: float = Field(
         default=1.0, gt=0.0, description="largest lag (s) searched by the cross-correlation metric"
     )

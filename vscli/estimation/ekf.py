@@ -18,7 +18,7 @@ state).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
@@ -32,6 +32,7 @@ from vscli.estimation.config import EstimateConfig
 from vscli.model import p3
 
 __all__ = [
+    "EkfHistory",
     "EkfStep",
     "ProcessModel",
     "VelocityEKF",
@@ -250,6 +251,26 @@ class EkfStep:
     reason: str
 
 
+@dataclass
+class EkfHistory:
+    """What the Rauch-Tung-Striebel smoother needs, one entry per :meth:`VelocityEKF.step`.
+
+    ``F[k]`` (6+3n, 6+3n) is the Jacobian (22) of the prediction into row k (evaluated at the
+    posterior of row k-1), ``x_prior[k]``, ``P_prior[k]`` the predicted state and covariance,
+    ``x_post[k]``, ``P_post[k]`` those after the update (equal to the prior on a predicted-only
+    row). ``start[k]``: the filter (re)started at row k (no prediction into it); ``active[k]``:
+    the filter had started by row k (False while waiting for a first measurement).
+    """
+
+    F: list[FloatArray] = field(default_factory=list)
+    x_prior: list[FloatArray] = field(default_factory=list)
+    P_prior: list[FloatArray] = field(default_factory=list)
+    x_post: list[FloatArray] = field(default_factory=list)
+    P_post: list[FloatArray] = field(default_factory=list)
+    start: list[bool] = field(default_factory=list)
+    active: list[bool] = field(default_factory=list)
+
+
 class _SampledDataEKF(ExtendedKalmanFilter):
     """filterpy's EKF whose prediction is the nonlinear model (20) with its Jacobian (22).
 
@@ -342,6 +363,7 @@ class VelocityEKF:
         config: EstimateConfig | None = None,
         *,
         reference_period_s: float | None = None,
+        record: bool = False,
     ) -> None:
         if n_features < 1:
             raise ValueError(f"n_features: expected >= 1, got {n_features}")
@@ -368,6 +390,8 @@ class VelocityEKF:
         self._last_seen = np.full((n_features, 3), np.nan)
         self.kf = _SampledDataEKF(self.dim, 3 * n_features, self.model)
         self.initialised = False
+        #: per-step priors, posteriors and Jacobians for the smoother (``record=True``), else None
+        self.history: EkfHistory | None = EkfHistory() if record else None
 
     # -- state access ------------------------------------------------------------------------
     @property
@@ -422,6 +446,25 @@ class VelocityEKF:
         non-positive depth are not measured; ``None`` is a lost frame (predict only). ``v_c`` is
         the camera twist held over the period that ended with this frame (zeros: open loop).
         """
+        out = self._step(y, v_c, T)
+        hist = self.history
+        if hist is not None:
+            kf = self.kf
+            hist.active.append(self.initialised)
+            hist.start.append(out.reset)
+            hist.x_post.append(kf.x.copy())
+            hist.P_post.append(kf.P.copy())
+            if out.reset or not self.initialised:
+                hist.F.append(hist.x_post[-1][:0])  # no prediction into this row
+                hist.x_prior.append(hist.x_post[-1])
+                hist.P_prior.append(hist.P_post[-1])
+            else:
+                hist.F.append(np.array(kf.F, dtype=float))  # kf.F is a reused buffer
+                hist.x_prior.append(np.array(kf.x_prior, dtype=float))
+                hist.P_prior.append(np.array(kf.P_prior, dtype=float))
+        return out
+
+    def _step(self, y: ArrayLike | None, v_c: ArrayLike, T: float) -> EkfStep:
         meas = None if y is None else np.asarray(y, dtype=float)
         if meas is not None and meas.shape != (self.n, 3):
             raise ValueError(f"y: expected shape ({self.n}, 3), got {meas.shape}")

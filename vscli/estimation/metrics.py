@@ -19,17 +19,27 @@ from vscli.geometry import TWIST_COMPONENTS
 
 __all__ = [
     "COMPONENTS",
+    "CONSISTENT_INSIDE",
     "chi2_fraction_inside",
+    "consistency_verdict",
     "cross_correlation_lag",
     "cross_correlation_peak",
     "estimation_metrics",
+    "rise_times",
+    "rmse_block",
     "settling_index",
+    "velocity_steps",
 ]
 
 FloatArray = NDArray[np.float64]
 COMPONENTS = TWIST_COMPONENTS
 #: Below this peak cross-correlation the lag of a component is reported as NaN (no clear relation).
 MIN_LAG_CORRELATION = 0.5
+#: A statistic is called consistent when at least this fraction of its values lies inside its
+#: two-sided 95% chi-square interval (0.95 expected; the slack covers finite, correlated samples).
+CONSISTENT_INSIDE = 0.8
+#: A lag (ms) above this many frame periods is worth naming in the verdict (``--smooth`` removes it).
+LAG_PERIODS_WORTH_NAMING = 2.0
 
 
 def cross_correlation_lag(estimate: ArrayLike, truth: ArrayLike, period_s: float, max_lag_s: float) -> float:
@@ -94,9 +104,10 @@ def settling_index(
     angular_tol: float,
     window_s: float,
 ) -> int | None:
-    """First row k whose forward window ``[t_k, t_k + window_s]`` has the RMS of both error norms
-    within tolerance (the end of the initial transient); rows without ground truth are skipped.
-    None when no full window qualifies."""
+    """First row k from which the error stays settled: every forward window ``[t_j, t_j +
+    window_s]`` with j >= k has the RMS of both error norms within tolerance (the end of the
+    initial transient, the usual settling time); rows without ground truth are skipped. None
+    when the last full window is not within tolerance."""
     t = np.asarray(t_s, dtype=float)
     el = np.asarray(err_linear, dtype=float)
     ea = np.asarray(err_angular, dtype=float)
@@ -108,14 +119,19 @@ def settling_index(
     count = np.concatenate([[0], np.cumsum(known)])
     ends = np.searchsorted(t, t + window_s - 1e-9, side="right")  # window rows [k, end)
     full = t + window_s <= t[-1] + 0.5 * _median_step(t)  # the window fits in the data
-    for k in np.flatnonzero(known & full):
-        end = ends[k]
-        m = count[end] - count[k]
-        if m == 0:
-            continue
-        if (sq_l[end] - sq_l[k]) / m <= linear_tol**2 and (sq_a[end] - sq_a[k]) / m <= angular_tol**2:
-            return int(k)
-    return None
+    rows = np.flatnonzero(known & full)
+    if rows.size == 0:
+        return None
+    m = (count[ends[rows]] - count[rows]).astype(float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        inside = ((sq_l[ends[rows]] - sq_l[rows]) / m <= linear_tol**2) & (
+            (sq_a[ends[rows]] - sq_a[rows]) / m <= angular_tol**2
+        )
+    inside |= m == 0
+    if not inside[-1]:
+        return None
+    outside = np.flatnonzero(~inside)
+    return int(rows[0] if outside.size == 0 else rows[outside[-1] + 1])
 
 
 def _median_step(t: FloatArray) -> float:
@@ -155,6 +171,199 @@ def _error_block(err: FloatArray) -> dict[str, Any]:
     return out
 
 
+def velocity_steps(
+    t_s: ArrayLike, truth: ArrayLike, *, hold_s: float = 1.0, min_jump: float | None = None
+) -> list[tuple[int, int, int]]:
+    """Steps of a piecewise-constant truth (N, m), as ``(k, start, end)``: the truth holds (within
+    10% of the jump) over the ``hold_s / 2`` up to row k-1, jumps at row k, and holds its new value
+    over rows ``start .. end-1`` for at least ``hold_s`` (``start`` is k, or k+1 when row k is a
+    period straddling the switch). ``min_jump`` (default: 20% of the RMS of the truth norm) is the
+    smallest jump norm counted. Empty for a smooth truth."""
+    t = np.asarray(t_s, dtype=float)
+    v = np.asarray(truth, dtype=float)
+    if v.ndim == 1:
+        v = v[:, None]
+    ok = np.all(np.isfinite(v), axis=1)
+    if ok.sum() < 3:
+        return []
+    size = float(np.sqrt(np.mean(np.sum(v[ok] ** 2, axis=1))))
+    threshold = 0.2 * size if min_jump is None else min_jump
+    if threshold <= 0.0:
+        return []
+    jumps = np.zeros(len(v))
+    jumps[1:] = np.nan_to_num(np.linalg.norm(v[1:] - v[:-1], axis=1), nan=0.0)
+    t_first = float(t[ok][0])
+    out: list[tuple[int, int, int]] = []
+    busy_until: int = 0
+    for k in np.flatnonzero(jumps > threshold):
+        if k < busy_until or not ok[k - 1]:
+            continue
+        before = (t >= t[k - 1] - 0.5 * hold_s) & (t <= t[k - 1])
+        if t[k - 1] - 0.5 * hold_s < t_first - 1e-9 or not np.all(ok[before]):
+            continue
+        for start in (k, k + 1):  # row k may straddle the switch
+            if start >= len(v) or not ok[start]:
+                break
+            jump = float(np.linalg.norm(v[start] - v[k - 1]))
+            if jump <= threshold or np.any(np.linalg.norm(v[before] - v[k - 1], axis=1) > 0.1 * jump):
+                continue
+            end = start
+            while end < len(v) and ok[end] and np.linalg.norm(v[end] - v[start]) <= 0.1 * jump:
+                end += 1
+            if t[end - 1] - t[start] >= hold_s - 1e-9:
+                out.append((int(k), int(start), int(end)))
+                busy_until = int(end)
+                break
+    return out
+
+
+def rise_times(
+    t_s: ArrayLike, estimate: ArrayLike, truth: ArrayLike, *, hold_s: float = 1.0, level: float = 0.9
+) -> list[float]:
+    """The ``level`` (90%) rise time (s) of the estimate after each step of the truth
+    (:func:`velocity_steps`): from the switch (the start of the first period observing the new
+    value, ``t_{k-1}``) to the first row where the estimate's progress along the step,
+    ``(v̂ - v_before)·d / |d|²`` with ``d = v_after - v_before``, reaches ``level``. NaN for a step
+    it does not reach while the truth holds."""
+    t = np.asarray(t_s, dtype=float)
+    hat = np.asarray(estimate, dtype=float)
+    v = np.asarray(truth, dtype=float)
+    if v.ndim == 1:
+        v, hat = v[:, None], hat[:, None]
+    out: list[float] = []
+    for k, start, end in velocity_steps(t, v, hold_s=hold_s):
+        d = v[start] - v[k - 1]
+        progress = (hat[k:end] - v[k - 1]) @ d / float(d @ d)
+        reached = np.flatnonzero(progress >= level)
+        out.append(float(t[k + reached[0]] - t[k - 1]) if reached.size else math.nan)
+    return out
+
+
+def _norm_rms(values: FloatArray) -> float:
+    ok = np.all(np.isfinite(values), axis=1)
+    return float(np.sqrt(np.mean(np.sum(values[ok] ** 2, axis=1)))) if ok.any() else math.nan
+
+
+def rmse_block(
+    t_s: ArrayLike,
+    estimate: ArrayLike,
+    truth: ArrayLike,
+    period_s: float,
+    lag_s: dict[str, float],
+    from_s: float,
+) -> dict[str, Any]:
+    """RMSE of the linear (m/s) and angular (rad/s) error norms from ``from_s`` on, unshifted and
+    with the estimate shifted back by its best lag (``lag_s['linear']``, ``['angular']``, rounded
+    to whole frames; NaN lag: no shift), absolute and relative to the RMS of the true norm."""
+    t = np.asarray(t_s, dtype=float)
+    hat = np.asarray(estimate, dtype=float)
+    true = np.asarray(truth, dtype=float)
+    rows = t >= from_s
+    out: dict[str, Any] = {"from_s": from_s}
+    for variant in ("unshifted", "shifted"):
+        block: dict[str, float] = {}
+        for name, cols, unit in (("linear", slice(0, 3), "mps"), ("angular", slice(3, 6), "radps")):
+            lag = lag_s.get(name, math.nan) if variant == "shifted" else 0.0
+            shift = round(lag / period_s) if math.isfinite(lag) and period_s > 0 else 0
+            est = np.full_like(hat[:, cols], np.nan)
+            n = len(hat)
+            if shift >= 0:
+                est[: n - shift] = hat[shift:, cols]  # estimate at k + shift scored against truth at k
+            else:
+                est[-shift:] = hat[: n + shift, cols]
+            err = (est - true[:, cols])[rows]
+            ref = true[rows][:, cols]
+            ok = np.all(np.isfinite(err), axis=1)
+            rmse = _norm_rms(err[ok]) if ok.any() else math.nan
+            size = _norm_rms(ref[ok]) if ok.any() else math.nan
+            block[f"{name}_{unit}"] = rmse
+            block[f"relative_{name}"] = rmse / size if size > 0 else math.nan
+            if variant == "shifted":
+                block[f"shift_{name}_frames"] = int(shift)
+        out[variant] = block
+    return out
+
+
+def consistency_verdict(
+    consistency: dict[str, Any], lag_ms: dict[str, float] | None, period_s: float, *, tuned: bool = False
+) -> dict[str, Any]:
+    """One-line judgement of the filter's covariances from its NIS and NEES inside-fractions.
+
+    A statistic is consistent when at least :data:`CONSISTENT_INSIDE` of its values lie inside the
+    two-sided 95% chi-square interval; otherwise the filter is *over-confident* when the values
+    above the interval dominate (errors larger than the covariance claims: Γ or X too small) and
+    *under-confident* when those below dominate (covariance too large). NEES (ground truth) decides
+    when known; NIS alone otherwise. The advice names the option that helps: ``--tune`` for the
+    covariances, ``--smooth`` for a lag of more than two frames.
+    """
+    parts: dict[str, str] = {}
+    for name in ("nis", "nees"):
+        block = consistency.get(name)
+        if not block or not math.isfinite(block.get("inside", math.nan)):
+            continue
+        if block["inside"] >= CONSISTENT_INSIDE:
+            parts[name] = "consistent"
+        else:
+            parts[name] = "over-confident" if block["above"] >= block["below"] else "under-confident"
+    if not parts:
+        status = "unknown"
+    elif len(set(parts.values())) == 1:
+        status = next(iter(parts.values()))
+    elif "consistent" in parts.values():
+        status = next(v for v in parts.values() if v != "consistent")
+    else:
+        status = parts.get("nees", "unknown")  # the truth decides when NIS and NEES disagree
+    lag = {k: (lag_ms or {}).get(k, math.nan) for k in ("linear", "angular")}
+    lag_limit = LAG_PERIODS_WORTH_NAMING * period_s * 1e3 if math.isfinite(period_s) else math.inf
+    lagging = any(math.isfinite(v) and v > lag_limit for v in lag.values())
+    advice: list[str] = []
+    if status == "over-confident":
+        what = "the errors are larger than the covariance claims (Γ or X too small)"
+        advice.append(
+            "the motion is not a random walk at these rates: try a larger gamma or motion_model"
+            if tuned
+            else "--tune (chooses Γ and X from the recording)"
+        )
+    elif status == "under-confident":
+        what = "the errors are smaller than the covariance claims (X or Γ too large)"
+        advice.append("a smaller chi" if tuned else "--tune (chooses Γ and X from the recording)")
+    elif status == "consistent":
+        what = "the covariance matches the errors"
+    else:
+        what = "no NIS or NEES to judge"
+    if lagging:
+        advice.append("--smooth (an offline estimate without the lag)")
+
+    def pct(name: str) -> str:
+        block = consistency.get(name)
+        if not block or not math.isfinite(block.get("inside", math.nan)):
+            return "n/a"
+        return f"{100 * block['inside']:.0f}%"
+
+    def ms(value: float) -> str:
+        return f"{value:.0f}" if math.isfinite(value) else "n/a"
+
+    text = (
+        f"NIS inside 95% {pct('nis')}, NEES inside 95% {pct('nees')}, lag {ms(lag['linear'])} / "
+        f"{ms(lag['angular'])} ms (linear / angular): {status}"
+    )
+    if status != "consistent" and status != "unknown":
+        text += f", {what}"
+    if advice:
+        text += "; try " + " or ".join(advice)
+    return {
+        "status": status,
+        "per_statistic": parts,
+        "inside_required": CONSISTENT_INSIDE,
+        "nis_inside": consistency.get("nis", {}).get("inside", math.nan),
+        "nees_inside": consistency.get("nees", {}).get("inside", math.nan),
+        "lag_ms": lag,
+        "lagging": lagging,
+        "advice": advice,
+        "text": text,
+    }
+
+
 def estimation_metrics(
     stamps_ns: ArrayLike,
     vd_hat: ArrayLike,
@@ -163,16 +372,23 @@ def estimation_metrics(
     n_measured: ArrayLike,
     nees: ArrayLike | None,
     *,
-    linear_tol: float,
-    angular_tol: float,
-    window_s: float,
-    max_lag_s: float,
+    linear_tol: float | None = None,
+    angular_tol: float | None = None,
+    window_s: float = 0.5,
+    max_lag_s: float = 1.0,
+    relative_tol: float = 0.5,
+    tol_floor: tuple[float, float] = (0.005, 0.01),
+    score_from_s: float = 2.0,
+    tuned: bool = False,
 ) -> dict[str, Any]:
     """metrics.json of ``vscli estimate``.
 
-    ``vd_hat``, ``vd_true`` (N, 6) (NaN rows: unknown), ``nis`` (N,) with ``3 n_measured`` dof,
-    ``nees`` (N,) with 6 dof. Errors are ``vd_hat - vd_true`` per component and as linear (m/s)
-    and angular (rad/s) norms, over all rows and after settling.
+    ``vd_hat``, ``vd_true`` (N, 6) (NaN rows: unknown), ``nis`` (N,) with ``3 n_measured`` dof
+    (NaN: predicted only), ``nees`` (N,) with 6 dof. Errors are ``vd_hat - vd_true`` per component
+    and as linear (m/s) and angular (rad/s) norms, over all rows and after settling; ``rmse``
+    unshifted and lag-shifted from ``score_from_s``; ``rise_time_s`` after each step of the truth;
+    ``verdict`` from the consistency (:func:`consistency_verdict`). Settling tolerances default to
+    ``relative_tol`` times the RMS of the true norm, at least ``tol_floor`` (m/s, rad/s).
     """
     stamps = np.asarray(stamps_ns, dtype=np.int64)
     t = (stamps - stamps[0]) / 1e9 if stamps.size else np.zeros(0)
@@ -187,6 +403,7 @@ def estimation_metrics(
     }
     if vd_true is None or not np.isfinite(np.asarray(vd_true, dtype=float)).any():
         out["ground_truth"] = False
+        out["verdict"] = consistency_verdict(out["consistency"], None, period, tuned=tuned)
         return out
     true = np.asarray(vd_true, dtype=float)
     err = hat - true
@@ -194,12 +411,19 @@ def estimation_metrics(
     out["error"] = _error_block(err)
     el = np.linalg.norm(err[:, :3], axis=1)
     ea = np.linalg.norm(err[:, 3:], axis=1)
-    k_settle = settling_index(t, el, ea, linear_tol, angular_tol, window_s)
+    size_l, size_a = _norm_rms(true[:, :3]), _norm_rms(true[:, 3:])
+    # relative to the signal's size, but not below a floor: a truth that does not move (v_d = 0)
+    # has no size, its error only has to be small
+    lin_tol = linear_tol if linear_tol is not None else max(relative_tol * size_l, tol_floor[0])
+    ang_tol = angular_tol if angular_tol is not None else max(relative_tol * size_a, tol_floor[1])
+    k_settle = settling_index(t, el, ea, lin_tol, ang_tol, window_s)
     out["settling"] = {
         "settled": k_settle is not None,
         "time_s": math.nan if k_settle is None else float(t[k_settle]),
-        "linear_tol": linear_tol,
-        "angular_tol": angular_tol,
+        "linear_tol": lin_tol,
+        "angular_tol": ang_tol,
+        "relative": None if linear_tol is not None and angular_tol is not None else relative_tol,
+        "truth_rms": {"linear": size_l, "angular": size_a},
         "window_s": window_s,
     }
     out["error_after_settling"] = _error_block(err[k_settle:]) if k_settle is not None else None
@@ -209,12 +433,27 @@ def estimation_metrics(
         parts = {c: slice(i, i + 1) for i, c in enumerate(COMPONENTS)}
         parts.update(linear=slice(0, 3), angular=slice(3, 6))
         for name, cols in parts.items():
-            lag_s, corr = cross_correlation_peak(hat[:, cols], true[:, cols], period, max_lag_s)
+            lag_c, corr = cross_correlation_peak(hat[:, cols], true[:, cols], period, max_lag_s)
             # a lag means something only where the estimate clearly follows the truth
-            lag[name] = 1e3 * lag_s if corr >= MIN_LAG_CORRELATION else math.nan
+            lag[name] = 1e3 * lag_c if corr >= MIN_LAG_CORRELATION else math.nan
             peak[name] = corr
     out["lag_ms"] = lag
     out["lag_peak_correlation"] = peak
+    if math.isfinite(period) and period > 0:
+        lag_s = {k: lag.get(k, math.nan) / 1e3 for k in ("linear", "angular")}
+        out["rmse"] = rmse_block(t, hat, true, period, lag_s, score_from_s)
+    rise: dict[str, Any] = {}
+    for name, cols in (("linear", slice(0, 3)), ("angular", slice(3, 6))):
+        times = rise_times(t, hat[:, cols], true[:, cols])
+        finite = [x for x in times if math.isfinite(x)]
+        rise[name] = {
+            "steps": len(times),
+            "reached": len(finite),
+            "median": float(np.median(finite)) if finite else math.nan,
+            "times": times,
+        }
+    out["rise_time_s"] = rise
     if nees is not None:
         out["consistency"]["nees"] = chi2_fraction_inside(nees, 6.0)
+    out["verdict"] = consistency_verdict(out["consistency"], lag, period, tuned=tuned)
     return out

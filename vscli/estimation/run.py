@@ -13,6 +13,7 @@ twist of ``object_from_camera`` between the two stamps minus ``v_c``.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -379,7 +380,10 @@ def _table_input(
 def estimate_features(
     data: EstimationInput, config: EstimateConfig, *, progress: ProgressCallback | None = None
 ) -> tuple[pd.DataFrame, list[dict[str, Any]]]:
-    """Run :class:`VelocityEKF` over every row; the estimate table and the reset events."""
+    """Run :class:`VelocityEKF` over every row; the estimate table and the reset events.
+
+    With ``config.smooth`` the filter records its priors, posteriors and Jacobians and the
+    Rauch-Tung-Striebel smoother adds ``vd_smooth_*``, ``var_smooth_*`` (and ``nees_smooth``)."""
     stamps = data.stamps_ns
     n_rows, n_feat = data.features.shape[:2]
     if n_rows < 2:
@@ -394,7 +398,7 @@ def estimate_features(
             "valid 3D features (finite x, y, z with z > 0); a sequence without depth?"
         )
     reference = config.reference_period_s or float(np.median(periods))
-    ekf = VelocityEKF(n_feat, config, reference_period_s=reference)
+    ekf = VelocityEKF(n_feat, config, reference_period_s=reference, record=config.smooth)
     hat = np.full((n_rows, 6), np.nan)
     var = np.full((n_rows, 6), np.nan)
     innov = np.full(n_rows, np.nan)
@@ -435,7 +439,35 @@ def estimate_features(
     if data.vd_true is not None:
         columns["nees"] = nees
     columns.update(reset=reset.astype(np.int64), n_measured=n_meas)
+    if ekf.history is not None:
+        from vscli.estimation.smoother import smooth_history
+
+        xs_state, ps_state = smooth_history(ekf.history)
+        # In the model (19)-(20) the state's v_d,k moves the features from frame k to k+1. The
+        # causal estimate cannot tell v_d,k from v_d,k-1 (random walk), the smoothed one can: row
+        # k (the period (t_{k-1}, t_k]) gets the smoothed v_d,k-1.
+        xs = np.full_like(xs_state, np.nan)
+        ps = np.full_like(ps_state, np.nan)
+        xs[1:], ps[1:] = xs_state[:-1], ps_state[:-1]
+        for i, c in enumerate(COMPONENTS):
+            columns[f"vd_smooth_{c}"] = xs[:, i]
+        for i, c in enumerate(COMPONENTS):
+            columns[f"var_smooth_{c}"] = ps[:, i, i]
+        if data.vd_true is not None:
+            columns["nees_smooth"] = _nees(xs[:, :6], ps[:, :6, :6], data.vd_true)
     return pd.DataFrame(columns), events
+
+
+def _nees(hat: FloatArray, cov: FloatArray, truth: FloatArray) -> FloatArray:
+    """(v̂ - v)ᵀ C⁻¹ (v̂ - v) per row (6 dof); NaN where anything is unknown or C is singular."""
+    out = np.full(len(hat), np.nan)
+    ok = np.all(np.isfinite(hat), axis=1) & np.all(np.isfinite(truth), axis=1)
+    ok &= np.all(np.isfinite(cov), axis=(1, 2))
+    for k in np.flatnonzero(ok):
+        e = hat[k] - truth[k]
+        with contextlib.suppress(np.linalg.LinAlgError):
+            out[k] = float(e @ np.linalg.solve(cov[k], e))
+    return out
 
 
 def run_estimation(
@@ -446,22 +478,24 @@ def run_estimation(
     inputs = [p for p in (config.input, config.sequence) if p is not None]
     with run_folder(out, command="estimate", config=config, inputs=inputs, seed=config.seed) as run:
         data = resolve_input(config, run.path)
+        tuning = None
+        if config.tune.enabled:
+            from vscli.estimation.tuning import tune_covariances
+
+            tuning = tune_covariances(data.features, data.frame_ok, data.v_c, data.stamps_ns, config)
+            config = tuning.config(config)
+            write_json(run.file("tuning.json"), tuning.record)
         table, events = estimate_features(data, config, progress=progress)
-        truth = None
-        if data.vd_true is not None:
-            truth = table[[f"vd_true_{c}" for c in COMPONENTS]].to_numpy(float)
-        metrics = estimation_metrics(
-            table["stamp_ns"].to_numpy(np.int64),
-            table[[f"vd_hat_{c}" for c in COMPONENTS]].to_numpy(float),
-            truth,
-            table["nis"].to_numpy(float),
-            table["n_measured"].to_numpy(float),
-            table["nees"].to_numpy(float) if truth is not None else None,
-            linear_tol=config.settling.linear_tol,
-            angular_tol=config.settling.angular_tol,
-            window_s=config.settling.window_s,
-            max_lag_s=config.max_lag_s,
-        )
+        metrics = _score(table, data, config, "vd_hat", "nees", tuned=tuning is not None)
+        if config.smooth:
+            smooth = _score(table, data, config, "vd_smooth", "nees_smooth", tuned=tuning is not None)
+            metrics["smooth"] = {
+                k: smooth[k]
+                for k in ("error", "rmse", "lag_ms", "lag_peak_correlation", "rise_time_s")
+                if k in smooth
+            }
+            if "nees" in smooth["consistency"]:  # the NIS belongs to the causal filter only
+                metrics["smooth"]["consistency"] = {"nees": smooth["consistency"]["nees"]}
         metrics["model"] = config.model
         metrics["features"] = int(data.features.shape[1])
         metrics["input"] = data.description
@@ -470,12 +504,55 @@ def run_estimation(
         metrics["alignment"] = (
             "row k: estimate after the update with frame k; truth: v_d of the period (t_{k-1}, t_k]"
         )
+        metrics["covariances"] = {
+            "gamma": np.asarray(config.gamma_matrix()).diagonal().tolist(),
+            "sigma": np.asarray(config.sigma_block()).diagonal().tolist(),
+            "chi": np.asarray(config.chi_block()).diagonal().tolist(),
+            "reference_period_s": config.reference_period_s,
+            "tuned": tuning is not None,
+        }
+        if tuning is not None:
+            metrics["tuning"] = {
+                "scales": tuning.record["scales"],
+                "nll_per_coordinate": tuning.record["nll_per_coordinate"],
+                "file": "tuning.json",
+            }
         write_csv(run.file("estimate.csv"), table)
         write_json(run.file("metrics.json"), metrics)
         summary = _summary(metrics)
         write_json(run.file("summary.json"), summary)
         run.meta["sources"] = [str(p) for p in data.inputs]
     return summary
+
+
+def _score(
+    table: pd.DataFrame,
+    data: EstimationInput,
+    config: EstimateConfig,
+    prefix: str,
+    nees_col: str,
+    *,
+    tuned: bool,
+) -> dict[str, Any]:
+    truth = None
+    if data.vd_true is not None:
+        truth = table[[f"vd_true_{c}" for c in COMPONENTS]].to_numpy(float)
+    return estimation_metrics(
+        table["stamp_ns"].to_numpy(np.int64),
+        table[[f"{prefix}_{c}" for c in COMPONENTS]].to_numpy(float),
+        truth,
+        table["nis"].to_numpy(float),
+        table["n_measured"].to_numpy(float),
+        table[nees_col].to_numpy(float) if truth is not None else None,
+        linear_tol=config.settling.linear_tol,
+        angular_tol=config.settling.angular_tol,
+        window_s=config.settling.window_s,
+        max_lag_s=config.max_lag_s,
+        relative_tol=config.settling.relative,
+        tol_floor=(config.settling.linear_floor, config.settling.angular_floor),
+        score_from_s=config.score_from_s,
+        tuned=tuned,
+    )
 
 
 def _summary(metrics: dict[str, Any]) -> dict[str, Any]:
@@ -485,7 +562,7 @@ def _summary(metrics: dict[str, Any]) -> dict[str, Any]:
     err = metrics.get("error")
     settled = metrics.get("error_after_settling")
     cons = metrics["consistency"]
-    return {
+    out: dict[str, Any] = {
         "command": "estimate",
         "model": metrics["model"],
         "frames": metrics["frames"],
@@ -501,5 +578,27 @@ def _summary(metrics: dict[str, Any]) -> dict[str, Any]:
         "lag_angular_ms": metrics.get("lag_ms", {}).get("angular", math.nan),
         "nis_inside_95": cons["nis"]["inside"],
         "nees_inside_95": cons.get("nees", {}).get("inside", math.nan),
+        "nis_mean_per_dof": cons["nis"]["mean_per_dof"],
+        "nees_mean_per_dof": cons.get("nees", {}).get("mean_per_dof", math.nan),
         "resets": metrics["resets"]["count"],
+        "verdict": metrics["verdict"]["status"],
+        "verdict_text": metrics["verdict"]["text"],
+        "tuned": metrics["covariances"]["tuned"],
     }
+    rm = metrics.get("rmse")
+    if rm:
+        out["rmse_from_s"] = rm["from_s"]
+        for variant in ("unshifted", "shifted"):
+            out[f"relative_rmse_linear_{variant}"] = rm[variant]["relative_linear"]
+            out[f"relative_rmse_angular_{variant}"] = rm[variant]["relative_angular"]
+    rise = metrics.get("rise_time_s")
+    if rise:
+        out["rise_time_linear_s"] = rise["linear"]["median"]
+        out["rise_time_angular_s"] = rise["angular"]["median"]
+    sm = metrics.get("smooth")
+    if sm and sm.get("rmse"):
+        out["smooth_relative_rmse_linear"] = sm["rmse"]["unshifted"]["relative_linear"]
+        out["smooth_relative_rmse_angular"] = sm["rmse"]["unshifted"]["relative_angular"]
+        out["smooth_lag_linear_ms"] = sm["lag_ms"].get("linear", math.nan)
+        out["smooth_lag_angular_ms"] = sm["lag_ms"].get("angular", math.nan)
+    return out

@@ -8,16 +8,25 @@ suffix says otherwise (``_deg``, ``_hz``, ``_px``).
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field, field_validator, model_validator
 
 from vscli.config.base import ConfigModel
-from vscli.estimation.config import PAPER_CHI, PAPER_GAMMA, PAPER_SIGMA, Covariance, EstimateConfig
+from vscli.estimation.config import (
+    PAPER_CHI,
+    PAPER_GAMMA,
+    PAPER_PERIOD_S,
+    PAPER_SIGMA,
+    Covariance,
+    EstimateConfig,
+    covariance_block,
+)
 from vscli.scene.config import CameraConfig, DefectsConfig, ObjectMotionConfig, TargetConfig
 from vscli.tracking.config import TrackConfig
 
@@ -204,26 +213,82 @@ class GainConfig(ConfigModel):
 
 
 class EkfConfig(ConfigModel):
-    """Covariances of the velocity EKF (19)-(22), per vision period."""
+    """Covariances of the velocity EKF (19)-(22): Γ and Σ per ``reference_period_s`` (scaled
+    linearly with the vision period, so the same values serve every frame rate), X per measurement."""
 
-    gamma: Covariance = Field(list(PAPER_GAMMA), description="Γ: v_d random walk, 6 variances (paper)")
-    sigma: Covariance = Field(PAPER_SIGMA, description="Σ: feature process noise (m²) (paper: 1e-9)")
+    gamma: Covariance = Field(
+        list(PAPER_GAMMA), description="Γ: v_d random walk per reference period, 6 variances (paper)"
+    )
+    sigma: Covariance = Field(
+        PAPER_SIGMA, description="Σ: feature process noise per reference period (m²) (paper: 1e-9)"
+    )
     chi: Covariance = Field(PAPER_CHI, description="X: feature measurement noise (m²) (paper: 1e-7)")
     model: Literal["exact", "euler"] = Field("exact", description="process model: exact (20) or euler")
     initial_velocity_std: tuple[float, float] = Field(
         (0.01, 0.03), description="initial std of the v_d estimate: linear (m/s), angular (rad/s)"
     )
+    reference_period_s: float = Field(
+        PAPER_PERIOD_S,
+        gt=0,
+        description="period (s) Γ and Σ are given for; default 1/30 s (the paper's 30 Hz)",
+    )
+    tuned_from: Path | None = Field(
+        None,
+        description="tuning.json of a `vscli estimate --tune` run: its chosen gamma, sigma, chi and "
+        "reference period replace the values above; null: use them",
+    )
 
-    def estimate_config(self, period_s: float) -> EstimateConfig:
-        """This EKF as the estimation package's :class:`EstimateConfig`."""
-        return EstimateConfig(
-            gamma=self.gamma,
-            sigma=self.sigma,
-            chi=self.chi,
-            model=self.model,
-            initial_velocity_std=self.initial_velocity_std,
-            reference_period_s=period_s,
+    @field_validator("tuned_from")
+    @classmethod
+    def _check_tuned_from(cls, value: Path | None) -> Path | None:
+        if value is not None:
+            read_tuned_covariances(value)
+        return value
+
+    def estimate_config(self, period_s: float | None = None) -> EstimateConfig:
+        """This EKF as the estimation package's :class:`EstimateConfig`. ``period_s`` (the vision
+        period) is not needed: Γ and Σ are per ``reference_period_s`` and scaled per step."""
+        values: dict[str, Any] = {
+            "gamma": self.gamma,
+            "sigma": self.sigma,
+            "chi": self.chi,
+            "reference_period_s": self.reference_period_s,
+        }
+        if self.tuned_from is not None:
+            values.update(read_tuned_covariances(self.tuned_from))
+        return EstimateConfig(model=self.model, initial_velocity_std=self.initial_velocity_std, **values)
+
+
+def read_tuned_covariances(path: Path) -> dict[str, Any]:
+    """``gamma``, ``sigma``, ``chi`` and ``reference_period_s`` chosen by ``vscli estimate --tune``
+    (its ``tuning.json``); ``ValueError`` naming the file and the key when it is not one."""
+    path = Path(path)
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(
+            f"{path}: expected the tuning.json of `vscli estimate --tune` ({type(err).__name__})"
+        ) from None
+    chosen = record.get("chosen") if isinstance(record, dict) else None
+    if not isinstance(chosen, dict) or not all(k in chosen for k in ("gamma", "sigma", "chi")):
+        raise ValueError(
+            f"{path}: chosen: expected gamma, sigma and chi (a tuning.json of `vscli estimate --tune`)"
         )
+    period = record.get("reference_period_s")
+    if not isinstance(period, int | float) or not period > 0:
+        raise ValueError(f"{path}: reference_period_s: expected a positive period in seconds")
+    try:
+        covariance_block(chosen["gamma"], 6, "gamma")
+        covariance_block(chosen["sigma"], 3, "sigma")
+        covariance_block(chosen["chi"], 3, "chi")
+    except ValueError as err:
+        raise ValueError(f"{path}: chosen: {err}") from None
+    return {
+        "gamma": chosen["gamma"],
+        "sigma": chosen["sigma"],
+        "chi": chosen["chi"],
+        "reference_period_s": float(period),
+    }
 
 
 class ControllerConfig(ConfigModel):
