@@ -6,6 +6,9 @@
    interaction matrix every step), in the same run, as a ratio.
 2. Accuracy, exact versus forward-Euler model, under fast rotation (1.4 rad/s orbit about the
    target) at 30 Hz and 10 Hz: velocity RMSE after 2 s, ideal features with the paper's noise.
+3. Offline (``--offline-only`` runs just this): ``--tune`` on a 600-frame, 6-feature sequence
+   drawn from the filter's own model, and the RTS smoother's cost against the filter pass it
+   smooths (the filter with and without recording its history, in the same run).
 """
 
 from __future__ import annotations
@@ -26,8 +29,10 @@ import numpy as np  # noqa: E402
 from filterpy.kalman import ExtendedKalmanFilter  # noqa: E402
 
 from vscli.estimation.config import EstimateConfig  # noqa: E402
-from vscli.estimation.ekf import VelocityEKF  # noqa: E402
+from vscli.estimation.ekf import VelocityEKF, process_model  # noqa: E402
+from vscli.estimation.smoother import smooth_history  # noqa: E402
 from vscli.estimation.synthetic import orbit_twist, rigid_motion_features, square_target  # noqa: E402
+from vscli.estimation.tuning import tune_covariances  # noqa: E402
 from vscli.model import interaction_matrix, skew, step_euler  # noqa: E402
 
 X_STD = float(np.sqrt(1e-7))
@@ -119,6 +124,68 @@ def _accuracy(
     )
 
 
+def _model_sequence(n: int, k_max: int, seed: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Features (k_max, n, 3) from the model (19)-(21) with Γ = paper x (40, 25), X = paper / 10."""
+    rng = np.random.default_rng(seed)
+    T = 1 / 30
+    gamma = np.array([2e-5] * 3 + [5e-5] * 3)
+    vd = np.array([0.02, -0.01, 0.0, 0.05, 0.0, -0.03])
+    s = square_target(n) + np.array([0.0, 0.0, 0.6])
+    ys = []
+    for k in range(k_max):
+        if k:
+            x = process_model(np.concatenate([vd, s.ravel()]), np.zeros(6), T)
+            s = x[6:].reshape(n, 3) + rng.normal(0.0, np.sqrt(1e-9), (n, 3))
+            vd = vd + rng.normal(0.0, np.sqrt(gamma))
+        ys.append(s + rng.normal(0.0, 1e-4, (n, 3)))
+    stamps = np.round(np.arange(k_max) * T * 1e9).astype(np.int64)
+    return np.array(ys), stamps, gamma
+
+
+def _offline(repeats: int) -> None:
+    y, stamps, gamma = _model_sequence(6, 600)
+    k_max = len(y)
+    zero = np.zeros((k_max, 6))
+    print("## Offline: --tune and --smooth (600 frames, 6 features, CPU time of this process)")
+    print()
+    tune_s, result = [], None
+    for _ in range(repeats):
+        t0 = time.process_time()
+        result = tune_covariances(y, np.ones(k_max, bool), zero, stamps, EstimateConfig())
+        tune_s.append(time.process_time() - t0)
+    assert result is not None
+    ratio = np.diagonal(result.gamma) / gamma
+    print(
+        f"- tuning: best {min(tune_s):.2f} s, worst {max(tune_s):.2f} s of {repeats} "
+        f"({result.record['search']['evaluations']} batched likelihood passes, "
+        f"{len(result.record['search']['rounds'])} linearisation rounds); chosen/true "
+        f"Γ linear {ratio[0]:.3f}, angular {ratio[3]:.3f}, X {result.chi[0, 0] / 1e-8:.3f}"
+    )
+    plain_s, filt_s, smooth_s = [], [], []
+    cfg = result.config(EstimateConfig())
+    for _ in range(repeats):
+        t0 = time.process_time()
+        ekf = VelocityEKF(6, cfg)
+        for k in range(k_max):
+            ekf.step(y[k], zero[k], 1 / 30)
+        t1 = time.process_time()
+        ekf = VelocityEKF(6, cfg, record=True)
+        for k in range(k_max):
+            ekf.step(y[k], zero[k], 1 / 30)
+        t2 = time.process_time()
+        assert ekf.history is not None
+        smooth_history(ekf.history)
+        t3 = time.process_time()
+        plain_s.append(t1 - t0)
+        filt_s.append(t2 - t1)
+        smooth_s.append(t3 - t2)
+    print(
+        f"- filter pass: {1e3 * min(plain_s):.1f} ms, recording its history {1e3 * min(filt_s):.1f} ms; "
+        f"smoother {1e3 * min(smooth_s):.1f} ms = {min(smooth_s) / min(filt_s):.3f} of the recording "
+        f"filter ({min(smooth_s) / min(plain_s):.3f} of the plain one); best of {repeats}"
+    )
+
+
 def _cpu() -> str:
     try:
         with open("/proc/cpuinfo", encoding="utf-8") as fh:
@@ -136,11 +203,16 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="timing runs (the best is kept)")
     parser.add_argument("--seeds", type=int, default=3, help="noise seeds of the accuracy table")
     parser.add_argument("--speed-only", action="store_true", help="skip the accuracy table")
+    parser.add_argument("--offline-only", action="store_true", help="only the --tune / --smooth timings")
     args = parser.parse_args()
 
     now = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
     print(f"# bench_ekf  {now}  nproc={os.cpu_count()}  cpu={_cpu()}  python={platform.python_version()}")
+    print(f"# load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}")
     print()
+    if args.offline_only:
+        _offline(args.repeats)
+        return
     print("## Filter steps per second (predict + update, CPU time of this one process, best of runs)")
     print()
     print("| features | vscli exact | vscli euler | plain filterpy Euler EKF | ratio exact/plain |")
@@ -153,6 +225,8 @@ def main() -> None:
         print(f"| {n} | {exact:,.0f} | {euler:,.0f} | {plain:,.0f} | {exact / plain:.2f} |")
     if args.speed_only:
         return
+    print()
+    _offline(args.repeats)
     print()
     print("## Exact vs forward-Euler model: velocity RMSE after 2 s (orbit at 1.4 rad/s, 6 features)")
     print()

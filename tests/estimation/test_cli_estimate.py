@@ -151,3 +151,33 @@ def test_tracking_table_without_any_3d_feature_is_one_line(tmp_path: Path) -> No
     )
     assert result.exit_code == 1
     assert "no frame has 3 valid 3D features" in _error_line(result)
+
+
+def test_verdict_line_and_smooth_columns(tmp_path: Path) -> None:
+    """The paper's covariances on a lagging hand-held-like motion: the one verdict line says
+    over-confident and names --tune; --smooth adds its columns and its scores."""
+    out = tmp_path / "run"
+    config = tmp_path / "est.yaml"
+    camera = "{fx: 307.5, fy: 307.5, cx: 160, cy: 120, width: 320, height: 240}"
+    config.write_text(f"features: ideal\nscene:\n  duration_s: 2.5\n  camera: {camera}\n", encoding="utf-8")
+    result = runner.invoke(app, ["estimate", str(config), "--smooth", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    lines = [line for line in result.output.splitlines() if "consistency:" in line]
+    assert len(lines) == 1 and "over-confident" in lines[0] and "--tune" in lines[0], result.output
+    assert "NIS inside 95%" in lines[0] and "NEES inside 95%" in lines[0] and "lag" in lines[0]
+    assert "smoothed: relative RMSE" in result.output
+    table = pd.read_csv(out / "estimate.csv")
+    for c in ("vx", "vy", "vz", "wx", "wy", "wz"):
+        assert f"vd_smooth_{c}" in table.columns and f"var_smooth_{c}" in table.columns
+    assert "nees_smooth" in table.columns
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["verdict"]["status"] == "over-confident"
+    assert {"error", "rmse", "lag_ms", "rise_time_s", "consistency"} <= set(metrics["smooth"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["verdict"] == "over-confident" and "smooth_relative_rmse_linear" in summary
+    # the report shows the same verdict next to the velocity plots, and the smoother's panels
+    from vscli.report import make_report
+
+    html = make_report([out], tmp_path / "report").read_text(encoding="utf-8")
+    assert "Consistency verdict: NIS inside 95%" in html and "over-confident" in html
+    assert list((tmp_path / "report" / "figures").glob("estimate__*__smooth.png"))

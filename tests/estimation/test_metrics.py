@@ -121,3 +121,69 @@ def test_lag_is_not_reported_when_the_estimate_does_not_follow() -> None:
         linear_tol=0.05, angular_tol=0.1, window_s=0.5, max_lag_s=1.0,
     )  # fmt: skip
     assert np.isnan(m["lag_ms"]["vx"]) and m["lag_peak_correlation"]["vx"] < 0.5
+
+
+def test_rise_time_of_a_first_order_response_to_a_step() -> None:
+    """A step at 2 s followed by a first-order response with time constant 0.2 s: 90% after
+    0.2 ln 10 = 0.46 s (interpolated between frames)."""
+    from vscli.estimation.metrics import rise_times, velocity_steps
+
+    T = 1 / 30
+    t = np.arange(150) * T
+    truth = np.zeros((150, 3))
+    truth[61:, 0] = 0.05  # row 61 observes the period (t_60, t_61]: the switch is at t_60 = 2 s
+    hat = np.zeros((150, 3))
+    hat[61:, 0] = 0.05 * (1.0 - np.exp(-(t[61:] - t[60]) / 0.2))
+    assert velocity_steps(t, truth) == [(61, 61, 150)]
+    (rise,) = rise_times(t, hat, truth)
+    assert rise == pytest.approx(0.2 * np.log(10.0), abs=0.01)
+    smooth = np.stack([np.sin(t), np.cos(t), 0 * t], axis=1)
+    assert velocity_steps(t, smooth) == [] and rise_times(t, smooth, smooth) == []
+
+
+def test_rmse_shifted_by_the_lag_removes_a_pure_delay() -> None:
+    from vscli.estimation.metrics import rmse_block
+
+    T = 1 / 30
+    t = np.arange(300) * T
+    truth = np.zeros((300, 6))
+    truth[:, 0] = 0.1 * np.sin(2 * np.pi * 0.5 * t)
+    truth[:, 3] = 0.2 * np.cos(2 * np.pi * 0.3 * t)
+    hat = np.full_like(truth, np.nan)
+    hat[5:] = truth[:-5]  # five frames late
+    out = rmse_block(t, hat, truth, T, {"linear": 5 * T, "angular": 5 * T}, 2.0)
+    assert out["unshifted"]["relative_linear"] > 0.3
+    assert out["shifted"]["linear_mps"] == pytest.approx(0.0, abs=1e-12)
+    assert out["shifted"]["shift_linear_frames"] == 5 and out["shifted"]["relative_angular"] < 1e-12
+
+
+def _block(inside: float, below: float, above: float) -> dict[str, float]:
+    return {"inside": inside, "below": below, "above": above, "mean_per_dof": 1.0, "count": 100}
+
+
+def test_verdict_names_the_direction_and_the_option_that_helps() -> None:
+    from vscli.estimation.metrics import consistency_verdict
+
+    T = 1 / 30
+    over = consistency_verdict(
+        {"nis": _block(0.01, 0.0, 0.99), "nees": _block(0.002, 0.0, 0.998)},
+        {"linear": 196.0, "angular": 412.0},
+        T,
+    )
+    assert over["status"] == "over-confident" and "--tune" in over["text"] and "--smooth" in over["text"]
+    assert "NIS inside 95% 1%" in over["text"] and "196 / 412 ms" in over["text"]
+    under = consistency_verdict({"nis": _block(0.1, 0.9, 0.0)}, None, T)
+    assert (
+        under["status"] == "under-confident" and "--tune" in under["text"] and "--smooth" not in under["text"]
+    )
+    good = consistency_verdict(
+        {"nis": _block(0.93, 0.03, 0.04), "nees": _block(0.9, 0.05, 0.05)},
+        {"linear": 10.0, "angular": 20.0},
+        T,
+    )
+    assert good["status"] == "consistent" and "try" not in good["text"]
+    # NIS consistent but NEES not: the ground truth decides
+    mixed = consistency_verdict({"nis": _block(0.9, 0.05, 0.05), "nees": _block(0.3, 0.0, 0.7)}, None, T)
+    assert mixed["status"] == "over-confident"
+    tuned = consistency_verdict({"nis": _block(0.3, 0.0, 0.7)}, None, T, tuned=True)
+    assert "--tune" not in tuned["text"] and "already tuned" in tuned["text"]

@@ -18,7 +18,7 @@ state).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
@@ -251,24 +251,81 @@ class EkfStep:
     reason: str
 
 
-@dataclass
 class EkfHistory:
-    """What the Rauch-Tung-Striebel smoother needs, one entry per :meth:`VelocityEKF.step`.
+    """What the Rauch-Tung-Striebel smoother needs, one row per :meth:`VelocityEKF.step`.
 
     ``F[k]`` (6+3n, 6+3n) is the Jacobian (22) of the prediction into row k (evaluated at the
     posterior of row k-1), ``x_prior[k]``, ``P_prior[k]`` the predicted state and covariance,
     ``x_post[k]``, ``P_post[k]`` those after the update (equal to the prior on a predicted-only
-    row). ``start[k]``: the filter (re)started at row k (no prediction into it); ``active[k]``:
-    the filter had started by row k (False while waiting for a first measurement).
+    row). ``start[k]``: the filter (re)started at row k (no prediction into it; ``F`` is the
+    identity and the prior the posterior); ``active[k]``: the filter had started by row k (False
+    while waiting for a first measurement). Stored in arrays grown by doubling, read as views.
     """
 
-    F: list[FloatArray] = field(default_factory=list)
-    x_prior: list[FloatArray] = field(default_factory=list)
-    P_prior: list[FloatArray] = field(default_factory=list)
-    x_post: list[FloatArray] = field(default_factory=list)
-    P_post: list[FloatArray] = field(default_factory=list)
-    start: list[bool] = field(default_factory=list)
-    active: list[bool] = field(default_factory=list)
+    def __init__(self, dim: int) -> None:
+        self.dim = dim
+        self.rows = 0
+        self._F = np.empty((0, dim, dim))
+        self._x_prior = np.empty((0, dim))
+        self._P_prior = np.empty((0, dim, dim))
+        self._x_post = np.empty((0, dim))
+        self._P_post = np.empty((0, dim, dim))
+        self._start = np.empty(0, bool)
+        self._active = np.empty(0, bool)
+
+    def _grow(self) -> None:
+        cap = max(64, 2 * len(self._start))
+        for name in ("_F", "_x_prior", "_P_prior", "_x_post", "_P_post", "_start", "_active"):
+            old = getattr(self, name)
+            new = np.zeros((cap, *old.shape[1:]), dtype=old.dtype)
+            new[: self.rows] = old[: self.rows]
+            setattr(self, name, new)
+
+    def record(self, kf: ExtendedKalmanFilter, active: bool, start: bool) -> None:
+        """Append the filter's state after one step (prior, posterior, Jacobian)."""
+        if self.rows == len(self._start):
+            self._grow()
+        k = self.rows
+        self._active[k], self._start[k] = active, start
+        self._x_post[k] = kf.x
+        self._P_post[k] = kf.P
+        if start or not active:
+            self._F[k] = np.eye(self.dim)
+            self._x_prior[k] = kf.x
+            self._P_prior[k] = kf.P
+        else:
+            self._F[k] = kf.F
+            self._x_prior[k] = kf.x_prior
+            self._P_prior[k] = kf.P_prior
+        self.rows = k + 1
+
+    @property
+    def F(self) -> FloatArray:
+        return self._F[: self.rows]
+
+    @property
+    def x_prior(self) -> FloatArray:
+        return self._x_prior[: self.rows]
+
+    @property
+    def P_prior(self) -> FloatArray:
+        return self._P_prior[: self.rows]
+
+    @property
+    def x_post(self) -> FloatArray:
+        return self._x_post[: self.rows]
+
+    @property
+    def P_post(self) -> FloatArray:
+        return self._P_post[: self.rows]
+
+    @property
+    def start(self) -> NDArray[np.bool_]:
+        return self._start[: self.rows]
+
+    @property
+    def active(self) -> NDArray[np.bool_]:
+        return self._active[: self.rows]
 
 
 class _SampledDataEKF(ExtendedKalmanFilter):
@@ -391,7 +448,7 @@ class VelocityEKF:
         self.kf = _SampledDataEKF(self.dim, 3 * n_features, self.model)
         self.initialised = False
         #: per-step priors, posteriors and Jacobians for the smoother (``record=True``), else None
-        self.history: EkfHistory | None = EkfHistory() if record else None
+        self.history: EkfHistory | None = EkfHistory(self.dim) if record else None
 
     # -- state access ------------------------------------------------------------------------
     @property
@@ -447,21 +504,8 @@ class VelocityEKF:
         the camera twist held over the period that ended with this frame (zeros: open loop).
         """
         out = self._step(y, v_c, T)
-        hist = self.history
-        if hist is not None:
-            kf = self.kf
-            hist.active.append(self.initialised)
-            hist.start.append(out.reset)
-            hist.x_post.append(kf.x.copy())
-            hist.P_post.append(kf.P.copy())
-            if out.reset or not self.initialised:
-                hist.F.append(hist.x_post[-1][:0])  # no prediction into this row
-                hist.x_prior.append(hist.x_post[-1])
-                hist.P_prior.append(hist.P_post[-1])
-            else:
-                hist.F.append(np.array(kf.F, dtype=float))  # kf.F is a reused buffer
-                hist.x_prior.append(np.array(kf.x_prior, dtype=float))
-                hist.P_prior.append(np.array(kf.P_prior, dtype=float))
+        if self.history is not None:
+            self.history.record(self.kf, self.initialised, out.reset)
         return out
 
     def _step(self, y: ArrayLike | None, v_c: ArrayLike, T: float) -> EkfStep:

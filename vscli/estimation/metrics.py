@@ -223,8 +223,9 @@ def rise_times(
     """The ``level`` (90%) rise time (s) of the estimate after each step of the truth
     (:func:`velocity_steps`): from the switch (the start of the first period observing the new
     value, ``t_{k-1}``) to the first row where the estimate's progress along the step,
-    ``(v̂ - v_before)·d / |d|²`` with ``d = v_after - v_before``, reaches ``level``. NaN for a step
-    it does not reach while the truth holds."""
+    ``(v̂ - v_before)·d / |d|²`` with ``d = v_after - v_before``, reaches ``level``, interpolated
+    linearly between the two frames around the crossing. NaN for a step it does not reach while
+    the truth holds."""
     t = np.asarray(t_s, dtype=float)
     hat = np.asarray(estimate, dtype=float)
     v = np.asarray(truth, dtype=float)
@@ -235,7 +236,16 @@ def rise_times(
         d = v[start] - v[k - 1]
         progress = (hat[k:end] - v[k - 1]) @ d / float(d @ d)
         reached = np.flatnonzero(progress >= level)
-        out.append(float(t[k + reached[0]] - t[k - 1]) if reached.size else math.nan)
+        if not reached.size:
+            out.append(math.nan)
+            continue
+        j = int(reached[0])
+        # the crossing interpolated between the frames around it (from the switch, progress 0),
+        # so that the frame spacing does not quantise the figure (0.1 s at 10 fps)
+        t_prev, p_prev = (t[k + j - 1], progress[j - 1]) if j > 0 else (t[k - 1], 0.0)
+        p_now = progress[j]
+        frac = (level - p_prev) / (p_now - p_prev) if p_now > p_prev else 1.0
+        out.append(float(t_prev + min(max(frac, 0.0), 1.0) * (t[k + j] - t_prev) - t[k - 1]))
     return out
 
 
@@ -320,13 +330,17 @@ def consistency_verdict(
     if status == "over-confident":
         what = "the errors are larger than the covariance claims (Γ or X too small)"
         advice.append(
-            "the motion is not a random walk at these rates: try a larger gamma or motion_model"
+            "a larger gamma by hand (already tuned: the motion is not a random walk in v_d)"
             if tuned
             else "--tune (chooses Γ and X from the recording)"
         )
     elif status == "under-confident":
         what = "the errors are smaller than the covariance claims (X or Γ too large)"
-        advice.append("a smaller chi" if tuned else "--tune (chooses Γ and X from the recording)")
+        advice.append(
+            "a smaller chi by hand (already tuned)"
+            if tuned
+            else "--tune (chooses Γ and X from the recording)"
+        )
     elif status == "consistent":
         what = "the covariance matches the errors"
     else:

@@ -39,42 +39,55 @@ def rts_smooth(
     covariances (K, d, d). The gains ``C_k`` do not depend on the smoothed values, so they are
     solved for all rows at once; only the recursion itself is sequential.
     """
-    K = len(x_post)
-    xs = np.array(x_post, dtype=float, copy=True)
-    Ps = np.array(P_post, dtype=float, copy=True)
+    K, d = x_post.shape
     if K < 2:
-        return xs, Ps
-    # C_kᵀ = P_{k+1|k}⁻¹ F_{k+1} P_k|k (covariances symmetric), for k = 0 .. K-2
-    gains_t = np.linalg.solve(P_prior[1:], F[1:] @ P_post[:-1])
-    gains = np.swapaxes(gains_t, 1, 2)
-    dx_prior = x_prior[1:]
+        return np.array(x_post, dtype=float, copy=True), np.array(P_post, dtype=float, copy=True)
+    # The gains do not depend on the smoothed values: solve them for all rows at once, and fold
+    # the terms that do not either, x_k|N = m_k + C_k x_{k+1|N}, P_k|N = M_k + C_k P_{k+1|N} C_kᵀ
+    # with m_k = x_k|k - C_k x_{k+1|k}, M_k = P_k|k - C_k P_{k+1|k} C_kᵀ = P_k|k - C_k F_{k+1} P_k|k.
+    fp = F[1:] @ P_post[:-1]
+    gains_t = np.linalg.solve(P_prior[1:], fp)  # C_kᵀ = P_{k+1|k}⁻¹ F_{k+1} P_k|k (symmetric P)
+    # One recursion for both: Z = [[P, x], [xᵀ, 0]] obeys Z_k = A_k + C'_k Z_{k+1} C'_kᵀ with
+    # C' = diag(C, 1) and A_k = [[M_k, m_k], [m_kᵀ, 0]] (two small products per row).
+    ct = np.zeros((K - 1, d + 1, d + 1))
+    ct[:, :d, :d] = gains_t
+    ct[:, d, d] = 1.0
+    c = np.swapaxes(ct, 1, 2)
+    A = np.zeros((K - 1, d + 1, d + 1))
+    A[:, :d, :d] = P_post[:-1] - c[:, :d, :d] @ fp
+    m = x_post[:-1] - np.einsum("kab,kb->ka", c[:, :d, :d], x_prior[1:])
+    A[:, :d, d] = m
+    A[:, d, :d] = m
+    Z = np.zeros((K, d + 1, d + 1))
+    Z[-1, :d, :d] = P_post[-1]
+    Z[-1, :d, d] = Z[-1, d, :d] = x_post[-1]
+    tmp = np.empty((d + 1, d + 1))
     for k in range(K - 2, -1, -1):
-        c = gains[k]
-        xs[k] += c @ (xs[k + 1] - dx_prior[k])
-        Ps[k] += c @ (Ps[k + 1] - P_prior[k + 1]) @ gains_t[k]
-    Ps = 0.5 * (Ps + np.swapaxes(Ps, 1, 2))
-    return xs, Ps
+        np.matmul(c[k], Z[k + 1], out=tmp)
+        np.matmul(tmp, ct[k], out=Z[k])
+        Z[k] += A[k]
+    Ps = Z[:, :d, :d]
+    return Z[:, :d, d].copy(), 0.5 * (Ps + np.swapaxes(Ps, 1, 2))
 
 
 def smooth_history(history: EkfHistory) -> tuple[FloatArray, FloatArray]:
     """Smoothed states (N, d) and covariances (N, d, d) for every row of a recorded filter run
     (:class:`~vscli.estimation.ekf.EkfHistory`); NaN on rows before the filter started. Each
     segment between restarts is smoothed on its own."""
-    n_rows = len(history.x_post)
-    active = np.asarray(history.active, bool)
-    dim = next((x.size for x, a in zip(history.x_post, active, strict=True) if a), 0)
+    n_rows = history.rows
+    active = history.active
+    start = history.start
+    dim = history.dim
     xs = np.full((n_rows, dim), np.nan)
     Ps = np.full((n_rows, dim, dim), np.nan)
-    if dim == 0:
-        return xs, Ps
-    starts = [k for k in range(n_rows) if active[k] and (history.start[k] or k == 0 or not active[k - 1])]
+    starts = [k for k in range(n_rows) if active[k] and (start[k] or k == 0 or not active[k - 1])]
     for i, a in enumerate(starts):
         b = starts[i + 1] if i + 1 < len(starts) else n_rows
-        rows = range(a, b)
-        x_post = np.stack([history.x_post[k] for k in rows])
-        P_post = np.stack([history.P_post[k] for k in rows])
-        x_prior = np.stack([history.x_prior[k] for k in rows])
-        P_prior = np.stack([history.P_prior[k] for k in rows])
-        F = np.stack([np.eye(dim), *[history.F[k] for k in rows][1:]])
-        xs[a:b], Ps[a:b] = rts_smooth(x_post, P_post, x_prior, P_prior, F)
+        xs[a:b], Ps[a:b] = rts_smooth(
+            history.x_post[a:b],
+            history.P_post[a:b],
+            history.x_prior[a:b],
+            history.P_prior[a:b],
+            history.F[a:b],
+        )
     return xs, Ps

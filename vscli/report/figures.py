@@ -463,6 +463,13 @@ def estimate_section(run: Run) -> Section:
     section.items.append(
         FigureItem(f"estimate__{slug}__components", fig, "v_d per component (resets in red).")
     )
+    section.notes.extend(_estimate_verdict_notes(run))
+    if "vd_smooth_vx" in table.columns:
+        section.items.append(
+            FigureItem(
+                f"estimate__{slug}__smooth", _smooth_panels(t, table), "Offline RTS smoother (--smooth)."
+            )
+        )
     if stats_rows:
         section.items.append(
             TableItem(
@@ -1005,3 +1012,31 @@ def sweep_section(run: Run) -> Section:
     shown = [c for c in ["run_id", "status", *keys, "seed", *main] if c in table.columns]
     section.items.append(TableItem(f"sweep__{slug}__runs", table[list(dict.fromkeys(shown))], "Every run."))
     return section
+
+
+def _estimate_verdict_notes(run: Run) -> list[str]:
+    """The consistency verdict of ``vscli estimate`` (``metrics.json`` ``verdict.text``)."""
+    verdict = run.metrics.get("verdict") if isinstance(run.metrics, dict) else None
+    if isinstance(verdict, dict) and isinstance(verdict.get("text"), str):
+        return [f"Consistency verdict: {verdict['text']}"]
+    return []
+
+
+def _smooth_panels(t: FloatArray, table: pd.DataFrame) -> Figure:
+    """Truth, causal EKF estimate and RTS-smoothed estimate per component."""
+    fig = _figure(3, 2, height=7.6)
+    axes = _axes(fig)
+    for i, (comp, unit) in enumerate(zip(TWIST, TWIST_UNITS, strict=True)):
+        ax = axes[(i % 3) * 2 + i // 3]
+        for name, colour, label in (
+            ("vd_true", "k", "truth"),
+            ("vd_hat", "C0", "causal"),
+            ("vd_smooth", "C2", "smoothed"),
+        ):
+            values = _col(table, f"{name}_{comp}")
+            if values is not None:
+                ax.plot(t, values, color=colour, lw=1.1, label=label)
+        ax.set_title(f"v_d {comp}", fontsize="medium")
+        _finish(ax, unit, legend=i == 0)
+    fig.suptitle("Relative twist v_d: causal EKF and offline smoother against ground truth")
+    return fig
