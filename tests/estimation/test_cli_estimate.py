@@ -175,9 +175,19 @@ def test_verdict_line_and_smooth_columns(tmp_path: Path) -> None:
     assert {"error", "rmse", "lag_ms", "rise_time_s", "consistency"} <= set(metrics["smooth"])
     summary = json.loads((out / "summary.json").read_text())
     assert summary["verdict"] == "over-confident" and "smooth_relative_rmse_linear" in summary
-    # the report shows the same verdict next to the velocity plots, and the smoother's panels
+
+
+@pytest.mark.slow
+def test_report_shows_the_verdict_and_the_smoother(tmp_path: Path) -> None:
+    """The report shows the same verdict next to the velocity plots, and the smoother's panels."""
     from vscli.report import make_report
 
+    out = tmp_path / "run"
+    config = tmp_path / "est.yaml"
+    camera = "{fx: 307.5, fy: 307.5, cx: 160, cy: 120, width: 320, height: 240}"
+    config.write_text(f"features: ideal\nscene:\n  duration_s: 2.5\n  camera: {camera}\n", encoding="utf-8")
+    result = runner.invoke(app, ["estimate", str(config), "--smooth", "--out", str(out)])
+    assert result.exit_code == 0, result.output
     html = make_report([out], tmp_path / "report").read_text(encoding="utf-8")
     assert "Consistency verdict: NIS inside 95%" in html and "over-confident" in html
     assert list((tmp_path / "report" / "figures").glob("estimate__*__smooth.png"))

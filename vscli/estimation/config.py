@@ -187,6 +187,20 @@ class EstimateConfig(ConfigModel):
         description="process model: exact = the zero-order-hold model (20) with P(ω) in closed form "
         "(23); euler = forward Euler s + T L(s) v (the baseline)",
     )
+    motion_model: Literal["random_walk", "constant_acceleration"] = Field(
+        default="random_walk",
+        description="motion of v_d: random_walk = the paper's (19); constant_acceleration = state "
+        "[v_d; a_d; s] with v_d,k+1 = v_d,k + T a_d,k and a white-noise rate of a_d (jerk_density)",
+    )
+    jerk_density: tuple[float, float] = Field(
+        default=(5e-4, 5e-3),
+        description="constant_acceleration: spectral density of the acceleration's rate, linear "
+        "[(m/s²)²/s] and angular [(rad/s²)²/s]",
+    )
+    initial_acceleration_std: tuple[float, float] = Field(
+        default=(0.2, 0.5),
+        description="constant_acceleration: initial std of a_d, linear (m/s²) and angular (rad/s²)",
+    )
     gamma: Covariance = Field(
         default=list(PAPER_GAMMA),
         description="Γ: covariance of the velocity random walk ν_k (19) per reference period, 6 "
@@ -278,11 +292,11 @@ class EstimateConfig(ConfigModel):
             raise ValueError("expected 6 finite numbers [vx, vy, vz, wx, wy, wz]")
         return value
 
-    @field_validator("initial_velocity_std")
+    @field_validator("initial_velocity_std", "initial_acceleration_std", "jerk_density")
     @classmethod
     def _check_initial_std(cls, value: tuple[float, float]) -> tuple[float, float]:
         if not all(v > 0 and np.isfinite(v) for v in value):
-            raise ValueError("expected two positive standard deviations [linear m/s, angular rad/s]")
+            raise ValueError("expected two positive numbers [linear, angular]")
         return value
 
     @model_validator(mode="after")

@@ -34,6 +34,7 @@ from vscli.model import p3
 __all__ = [
     "EkfHistory",
     "EkfStep",
+    "MotionModel",
     "ProcessModel",
     "VelocityEKF",
     "process_jacobian",
@@ -42,6 +43,7 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 ProcessModel = Literal["exact", "euler"]
+MotionModel = Literal["random_walk", "constant_acceleration"]
 
 # Variance (m²) given to a feature never measured yet: its position is effectively unknown.
 _UNKNOWN_FEATURE_VAR = 1.0
@@ -201,22 +203,67 @@ def _propagate(
     return x_next, jac.F
 
 
-def process_model(x: ArrayLike, v_c: ArrayLike, T: float, model: ProcessModel = "exact") -> FloatArray:
+def _propagate_ca(
+    x: FloatArray, v_c: FloatArray, T: float, model: ProcessModel, jac: _Jacobian | None
+) -> tuple[FloatArray, FloatArray | None]:
+    """The constant-acceleration motion model: state ``[v_d; a_d; s]`` (12 + 3n,),
+    ``v_d,k+1 = v_d,k + T a_d,k``, ``a_d,k+1 = a_d,k`` (plus noise), and the features moved by
+    (20) under ``v_c + v_d,k`` as in the random-walk model. Jacobian: ``[[I, T I, 0], [0, I, 0],
+    [∂f/∂v_d, 0, ∂f/∂s]]`` with the blocks of (22)."""
+    sub = np.concatenate([x[:6], x[12:]])
+    sub_next, F_rw = _propagate(sub, v_c, T, model, jac)
+    x_next = np.concatenate([sub_next[:6] + T * x[6:12], x[6:12], sub_next[6:]])
+    if F_rw is None:
+        return x_next, None
+    dim = x.size
+    F = np.eye(dim)
+    F[0:6, 6:12] = T * np.eye(6)
+    F[12:, 0:6] = F_rw[6:, 0:6]
+    F[12:, 12:] = F_rw[6:, 6:]
+    return x_next, F
+
+
+def _motion_offset(motion: MotionModel) -> int:
+    return 12 if motion == "constant_acceleration" else 6
+
+
+def _check_state(x: ArrayLike, motion: MotionModel) -> FloatArray:
+    arr = np.asarray(x, dtype=float)
+    o = _motion_offset(motion)
+    if arr.ndim != 1 or arr.size < o + 3 or (arr.size - o) % 3:
+        raise ValueError(f"x: expected shape ({o} + 3n,) with n >= 1, got {arr.shape}")
+    return arr
+
+
+def process_model(
+    x: ArrayLike, v_c: ArrayLike, T: float, model: ProcessModel = "exact", motion: MotionModel = "random_walk"
+) -> FloatArray:
     """The process model (19)-(20) without noise: ``x`` (6+3n,) -> ``x_{k+1}`` (6+3n,).
 
     ``v_c`` (6,) is the commanded camera twist held over the period ``T`` (s); the features move
     under ``v_c + v_d`` and ``P`` is evaluated at ``ω_c + ζ``. ``model="euler"`` uses ``T I``
-    instead of ``P(ω)`` (forward Euler).
+    instead of ``P(ω)`` (forward Euler). ``motion="constant_acceleration"``: state
+    ``[v_d; a_d; s]`` (12+3n,), see :func:`_propagate_ca`.
     """
-    _split_state(x)
-    x_next, _ = _propagate(np.asarray(x, dtype=float), _twist(v_c), float(T), model, None)
+    arr = _check_state(x, motion)
+    if motion == "constant_acceleration":
+        return _propagate_ca(arr, _twist(v_c), float(T), model, None)[0]
+    _split_state(arr)
+    x_next, _ = _propagate(arr, _twist(v_c), float(T), model, None)
     return x_next
 
 
-def process_jacobian(x: ArrayLike, v_c: ArrayLike, T: float, model: ProcessModel = "exact") -> FloatArray:
-    """Jacobian (22) of :func:`process_model` at ``x``, shape (6+3n, 6+3n)."""
-    _, s = _split_state(x)
-    _, F = _propagate(np.asarray(x, dtype=float), _twist(v_c), float(T), model, _Jacobian(len(s)))
+def process_jacobian(
+    x: ArrayLike, v_c: ArrayLike, T: float, model: ProcessModel = "exact", motion: MotionModel = "random_walk"
+) -> FloatArray:
+    """Jacobian (22) of :func:`process_model` at ``x``, shape (d, d), d = 6+3n (12+3n with
+    ``motion="constant_acceleration"``)."""
+    arr = _check_state(x, motion)
+    n = (arr.size - _motion_offset(motion)) // 3
+    if motion == "constant_acceleration":
+        F = _propagate_ca(arr, _twist(v_c), float(T), model, _Jacobian(n))[1]
+    else:
+        F = _propagate(arr, _twist(v_c), float(T), model, _Jacobian(n))[1]
     assert F is not None
     return F
 
@@ -335,14 +382,17 @@ class _SampledDataEKF(ExtendedKalmanFilter):
     structure: the same equations (Joseph form), the same attributes set, fewer copies.
     """
 
-    def __init__(self, dim_x: int, dim_z: int, model: ProcessModel) -> None:
+    def __init__(
+        self, dim_x: int, dim_z: int, model: ProcessModel, motion: MotionModel = "random_walk"
+    ) -> None:
         self._si: FloatArray | None = None  # S⁻¹ (filterpy's SI), None: not computed yet
         super().__init__(dim_x=dim_x, dim_z=dim_z)
         self.x = np.zeros(dim_x)
         self.P: FloatArray = np.eye(dim_x)  # filterpy's default, typed
         self._chol = np.eye(dim_z)
         self.model: ProcessModel = model
-        self._jacobian = _Jacobian((dim_x - 6) // 3)
+        self.motion: MotionModel = motion
+        self._jacobian = _Jacobian(dim_z // 3)
 
     @property
     def SI(self) -> FloatArray:
@@ -365,7 +415,10 @@ class _SampledDataEKF(ExtendedKalmanFilter):
     def predict_x(self, u: Any = 0) -> None:
         # u = (v_c, T). F is the Jacobian at the state *before* this prediction, as it must be.
         v_c, T = u
-        self.x, self.F = _propagate(self.x, v_c, T, self.model, self._jacobian)
+        if self.motion == "constant_acceleration":
+            self.x, self.F = _propagate_ca(self.x, v_c, T, self.model, self._jacobian)
+        else:
+            self.x, self.F = _propagate(self.x, v_c, T, self.model, self._jacobian)
 
     def update_features(
         self, z: FloatArray, rows: NDArray[np.intp] | slice, R: NDArray[np.floating[Any]]
@@ -426,7 +479,9 @@ class VelocityEKF:
             raise ValueError(f"n_features: expected >= 1, got {n_features}")
         self.config = config if config is not None else EstimateConfig()
         self.n = n_features
-        self.dim = 6 + 3 * n_features
+        self.motion: MotionModel = self.config.motion_model
+        self._o = o = _motion_offset(self.motion)  # first feature coordinate in the state
+        self.dim = o + 3 * n_features
         self.model: ProcessModel = self.config.model
         self._gamma = self.config.gamma_matrix()
         self._sigma = self.config.sigma_block()
@@ -437,15 +492,18 @@ class VelocityEKF:
         eye_n = np.eye(n_features)
         self._q_ref = np.zeros((self.dim, self.dim))
         self._q_ref[:6, :6] = self._gamma
-        self._q_ref[6:, 6:] = np.kron(eye_n, self._sigma)
+        self._q_ref[o:, o:] = np.kron(eye_n, self._sigma)
+        self._jerk = np.diag(
+            [self.config.jerk_density[0]] * 3 + [self.config.jerk_density[1]] * 3
+        )  # constant acceleration: spectral density of the acceleration's white-noise rate
         self._r_full = np.kron(eye_n, self._chi)
-        self._rows_full = slice(6, self.dim)
+        self._rows_full = slice(o, self.dim)
         self._outliers = 0
         self._q_period = math.nan
         self._none_valid = np.zeros(n_features, bool)
         self._all_valid = np.ones(n_features, bool)
         self._last_seen = np.full((n_features, 3), np.nan)
-        self.kf = _SampledDataEKF(self.dim, 3 * n_features, self.model)
+        self.kf = _SampledDataEKF(self.dim, 3 * n_features, self.model, self.motion)
         self.initialised = False
         #: per-step priors, posteriors and Jacobians for the smoother (``record=True``), else None
         self.history: EkfHistory | None = EkfHistory(self.dim) if record else None
@@ -479,11 +537,16 @@ class VelocityEKF:
             else:
                 fallback[unknown] = (0.0, 0.0, 1.0)
             s[~valid] = fallback[~valid]
-        x = np.concatenate([vd, s.ravel()])
+        o = self._o
+        accel = np.zeros(o - 6)  # constant acceleration: a_d starts at 0
+        x = np.concatenate([vd, accel, s.ravel()])
         P = np.zeros((self.dim, self.dim))
         P[:6, :6] = self._p0_v
-        P[6:, 6:] = np.kron(np.eye(self.n), self._chi)
-        idx = 6 + np.flatnonzero((~valid).repeat(3))
+        if o == 12:
+            lin, ang = self.config.initial_acceleration_std
+            P[6:12, 6:12] = np.diag([lin**2] * 3 + [ang**2] * 3)
+        P[o:, o:] = np.kron(np.eye(self.n), self._chi)
+        idx = o + np.flatnonzero((~valid).repeat(3))
         P[idx, :] = 0.0
         P[:, idx] = 0.0
         P[idx, idx] = _UNKNOWN_FEATURE_VAR
@@ -536,7 +599,7 @@ class VelocityEKF:
         if self._t_ref is None:
             self._t_ref = T
         if self._q_period != T:
-            self.kf.Q = self._q_ref * (T / self._t_ref)
+            self.kf.Q = self._process_noise(T)
             self._q_period = T
         self.kf.predict(u=(vc, T))
         if not self._finite():
@@ -552,7 +615,7 @@ class VelocityEKF:
         if n_meas == self.n:
             self.kf.update_features(meas.ravel(), self._rows_full, self._r_full)
         else:
-            rows = 6 + np.flatnonzero(valid.repeat(3))
+            rows = self._o + np.flatnonzero(valid.repeat(3))
             self.kf.update_features(meas[valid].ravel(), rows, np.kron(np.eye(n_meas), self._chi))
         # keep P symmetric over long runs (the Joseph form is symmetric only up to rounding)
         self.kf.P = 0.5 * (self.kf.P + self.kf.P.T)
@@ -581,6 +644,19 @@ class VelocityEKF:
         return self._output(innovation_norm, nis, n_meas, False, "")
 
     # -- helpers -----------------------------------------------------------------------------
+    def _process_noise(self, T: float) -> FloatArray:
+        """Q over a period T: Γ and Σ scaled by T / reference period; with constant acceleration
+        also the white-jerk blocks ``q [[T³/3, T²/2], [T²/2, T]]`` on (v_d, a_d)."""
+        assert self._t_ref is not None
+        Q = self._q_ref * (T / self._t_ref)
+        if self._o == 12:
+            q = self._jerk
+            Q[:6, :6] += q * T**3 / 3.0
+            Q[:6, 6:12] = q * T**2 / 2.0
+            Q[6:12, :6] = q * T**2 / 2.0
+            Q[6:12, 6:12] = q * T
+        return Q
+
     def _finite(self) -> bool:
         # a sum is NaN or infinite as soon as one entry is (or when the filter blew up anyway)
         return math.isfinite(float(self.kf.x.sum())) and math.isfinite(float(self.kf.P.sum()))
@@ -604,7 +680,7 @@ class VelocityEKF:
         if self.initialised:
             x = self.kf.x.copy()  # float64 (6 + 3n,), set by this class
             cov = self.kf.P[:6, :6].copy()
-            vd, s = x[:6], x[6:].reshape(self.n, 3)
+            vd, s = x[:6], x[self._o :].reshape(self.n, 3)
             vd_var = cov.diagonal().copy()
         else:
             vd = np.full(6, np.nan)

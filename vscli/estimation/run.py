@@ -476,6 +476,10 @@ def run_estimation(
     """Run ``vscli estimate``: writes ``estimate.csv``, ``metrics.json``, ``summary.json`` (and a
     ``tracking/`` run folder when the tracker ran) into the run folder ``out``; returns the summary."""
     inputs = [p for p in (config.input, config.sequence) if p is not None]
+    if config.tune.enabled and config.motion_model != "random_walk":
+        raise EstimationError(
+            f"tune: supports motion_model random_walk only (the paper's (19)), got {config.motion_model}"
+        )
     with run_folder(out, command="estimate", config=config, inputs=inputs, seed=config.seed) as run:
         data = resolve_input(config, run.path)
         tuning = None
