@@ -78,10 +78,13 @@ def estimate(
         f"{summary['resets']} resets"
     )
     if summary["tuned"]:
-        typer.echo(f"  tuned covariances (see {out / 'tuning.json'})")
+        bound = summary.get("tuned_at_bound") or []
+        note = f"; at the search bound: {', '.join(bound)}" if bound else ""
+        typer.echo(f"  tuned covariances (see {out / 'tuning.json'}){note}")
     typer.echo(f"  consistency: {summary['verdict_text']}")
     if summary["ground_truth"]:
-        if "relative_rmse_linear_unshifted" in summary:
+        rel = summary.get("relative_rmse_linear_unshifted")
+        if isinstance(rel, float) and math.isfinite(rel):  # n/a when the run is shorter than rmse_from_s
             typer.echo(
                 f"  relative RMSE after {_fmt(summary['rmse_from_s'], unit=' s')}: "
                 f"{_fmt(summary['relative_rmse_linear_unshifted'])} / "
@@ -89,7 +92,7 @@ def estimate(
                 f"{_fmt(summary['relative_rmse_linear_shifted'])} / "
                 f"{_fmt(summary['relative_rmse_angular_shifted'])} shifted by the lag"
             )
-        if "smooth_relative_rmse_linear" in summary:
+        if "smooth_relative_rmse_linear" in summary and isinstance(rel, float) and math.isfinite(rel):
             typer.echo(
                 f"  smoothed: relative RMSE {_fmt(summary['smooth_relative_rmse_linear'])} / "
                 f"{_fmt(summary['smooth_relative_rmse_angular'])}, lag "

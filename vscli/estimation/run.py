@@ -517,6 +517,7 @@ def run_estimation(
         }
         if tuning is not None:
             metrics["tuning"] = {
+                "at_bound": tuning.record["search"]["at_bound"],
                 "scales": tuning.record["scales"],
                 "nll_per_coordinate": tuning.record["nll_per_coordinate"],
                 "file": "tuning.json",
@@ -588,6 +589,7 @@ def _summary(metrics: dict[str, Any]) -> dict[str, Any]:
         "verdict": metrics["verdict"]["status"],
         "verdict_text": metrics["verdict"]["text"],
         "tuned": metrics["covariances"]["tuned"],
+        "tuned_at_bound": metrics.get("tuning", {}).get("at_bound", []),
     }
     rm = metrics.get("rmse")
     if rm:
