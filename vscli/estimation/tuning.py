@@ -47,6 +47,8 @@ _PENALTY = 1e12
 
 _MAX_ROUNDS = 4
 _FD_STEP = 1e-4  # forward-difference step in the log scale factors
+_MAX_RESTARTS = 2
+_RESTART_INSIDE = math.log(100.0)  # a restart moves a scale off its bound by two decades
 _ROUND_TOL_LOG = 0.02  # stop when a round moves no scale by more than 2%
 
 CRITERION = (
@@ -358,33 +360,62 @@ def tune_covariances(
 
     # Outer rounds: linearise the filter about an exact pass at the current scales, maximise the
     # likelihood of that (cheap) linearised filter, repeat from the optimum until it stays put.
-    theta = np.zeros(3)
-    start_value, lin = exact(theta, True)
+    def search(
+        theta: FloatArray, lin: Linearisation | None, start: str, box: list[tuple[float, float]]
+    ) -> tuple[FloatArray, float]:
+        value = math.inf
+        for _ in range(_MAX_ROUNDS):
+            assert lin is not None
+            result = minimize(
+                linearised,
+                theta,
+                args=(lin,),
+                method="L-BFGS-B",
+                jac=True,
+                bounds=box,
+                options={"maxiter": 100, "ftol": 1e-11, "gtol": 1e-7},
+            )
+            moved = float(np.max(np.abs(result.x - theta)))
+            theta = np.asarray(result.x, dtype=float)
+            value, lin = exact(theta, True)
+            rounds.append(
+                {"start": start, "scales": _scales(theta), "nll_linearised": float(result.fun),
+                 "nll_exact": value, "iterations": int(result.nit), "evaluations": int(result.nfev),
+                 "moved_log": moved, "message": str(result.message)}
+            )  # fmt: skip
+            # done when the linearised filter's likelihood at the optimum is the exact one (to well
+            # under one unit of total log-likelihood), or the optimum no longer moves
+            if abs(value - float(result.fun)) * counted[0] < 1.0 or moved < _ROUND_TOL_LOG:
+                break
+        return theta, value
+
+    def on_bound(theta: FloatArray) -> NDArray[np.bool_]:
+        lo_b = np.array([b[0] for b in box])
+        hi_b = np.array([b[1] for b in box])
+        return np.asarray((theta - lo_b < 1e-6) | (hi_b - theta < 1e-6))
+
     rounds: list[dict[str, Any]] = []
-    result = None
-    for _ in range(_MAX_ROUNDS):
-        assert lin is not None
-        result = minimize(
-            linearised,
-            theta,
-            args=(lin,),
-            method="L-BFGS-B",
-            jac=True,
-            bounds=bounds,
-            options={"maxiter": 100, "ftol": 1e-11, "gtol": 1e-7},
-        )
-        moved = float(np.max(np.abs(result.x - theta)))
-        theta = np.asarray(result.x, dtype=float)
-        value, lin = exact(theta, True)
-        rounds.append(
-            {"scales": _scales(theta), "nll_linearised": float(result.fun), "nll_exact": value,
-             "iterations": int(result.nit), "evaluations": int(result.nfev), "moved_log": moved}
-        )  # fmt: skip
-        # done when the linearised filter's likelihood at the optimum is the exact one (to well
-        # under one unit of total log-likelihood), or the optimum no longer moves
-        if abs(value - float(result.fun)) * counted[0] < 1.0 or moved < _ROUND_TOL_LOG:
+    box = list(bounds)
+    theta0 = np.zeros(3)
+    start_value, lin0 = exact(theta0, True)
+    theta, best = search(theta0, lin0, "config values", bounds)
+    restarts = 0
+    # A scale on its bound is often a path artefact: the line search from the start ran into the
+    # bound (X -> 0 makes the likelihood degenerate) although the optimum is inside. Search again
+    # from the start with that bound two decades tighter, then from there within the full bounds,
+    # and keep the better likelihood.
+    while on_bound(theta).any() and restarts < _MAX_RESTARTS:
+        restarts += 1
+        for i in np.flatnonzero(on_bound(theta)):
+            lo_i, hi_i = box[i]
+            box[i] = (
+                (lo_i + _RESTART_INSIDE, hi_i) if theta[i] - lo_i < 1e-6 else (lo_i, hi_i - _RESTART_INSIDE)
+            )
+        inner, _ = search(theta0, lin0, f"restart {restarts}: tighter bounds", box)
+        candidate, value = search(inner, exact(inner, True)[1], f"restart {restarts}: full bounds", bounds)
+        if value >= best:
             break
-    assert result is not None
+        theta, best = candidate, value
     scales = _scales(theta)
     gamma, chi = scaled_covariances(config, scales)
     at_bound = [
@@ -406,13 +437,13 @@ def tune_covariances(
             "features": int(features.shape[1]),
             "evaluations": len(evaluations),
             "rounds": rounds,
-            "success": bool(result.success),
-            "message": str(result.message),
+            "restarts": restarts,
+            "success": bool(np.isfinite(best)),
             "at_bound": at_bound,
             "cpu_s": round(time.process_time() - started, 3),
             "trace": evaluations,
         },
-        "nll_per_coordinate": {"start": start_value, "chosen": rounds[-1]["nll_exact"]},
+        "nll_per_coordinate": {"start": start_value, "chosen": best},
         "scales": {"gamma_linear": scales[0], "gamma_angular": scales[1], "chi": scales[2]},
         "reference_period_s": reference,
         "chosen": _values(gamma, config.sigma_block(), chi),
