@@ -96,6 +96,27 @@ def test_dataset_synth_writes_a_tum_folder_with_every_ground_truth_file(tmp_path
     assert len(open_sequence(out)) == 6
 
 
+def test_dataset_synth_compresses_pngs_losslessly_by_default(tmp_path: Path) -> None:
+    small, stored = tmp_path / "default", tmp_path / "stored"
+    for out, extra in ((small, []), (stored, ["--set", "png_compression=0"])):
+        result = runner.invoke(app, ["dataset", "synth", "--out", str(out), "--set", "duration_s=0.1", *extra])
+        assert result.exit_code == 0, result.output
+
+    def size(folder: Path) -> int:
+        return sum(p.stat().st_size for sub in ("rgb", "depth") for p in (folder / sub).iterdir())
+
+    # the default frames are at least a third smaller than stored PNGs and decode to the same pixels
+    assert size(small) < 0.67 * size(stored)
+    a, b = open_sequence(small), open_sequence(stored)
+    assert len(a) == len(b) == 3
+    for i in range(len(a)):
+        fa, fb = a.frame(i), b.frame(i)
+        np.testing.assert_array_equal(fa.rgb, fb.rgb)
+        np.testing.assert_array_equal(fa.depth_m, fb.depth_m)
+    result = runner.invoke(app, ["dataset", "synth", "--out", str(tmp_path / "bad"), "--set", "png_compression=10"])
+    assert result.exit_code == 1 and "png_compression" in result.stderr
+
+
 def test_dataset_synth_from_a_config_file(tmp_path: Path) -> None:
     config = tmp_path / "scene.yaml"
     config.write_text("duration_s: 0.1\nobject_motion:\n  kind: conveyor\n", encoding="utf-8")

@@ -359,13 +359,18 @@ def _assoc_stats(
 
 
 def png_params(level: int) -> list[int]:
-    """OpenCV PNG options: level 0 stores the pixels unfiltered (fastest to read, about 5x
-    faster than level 1, files about 2x larger); 1-9 are zlib levels with the SUB filter."""
+    """OpenCV PNG options: level 0 stores the pixels unfiltered (fastest to read, files about 1.8x
+    larger); 1-9 are zlib levels with the SUB filter, level 1 with zlib's run-length strategy
+    (on noisy sensor images it gives 9% smaller files than level 1's LZ77 matching and decodes
+    about 1.5x faster; docs/performance.md)."""
     if not 0 <= level <= 9:
         raise RecordingError(f"png_compression: expected 0..9, got {level}")
     if level == 0:
         return [cv2.IMWRITE_PNG_COMPRESSION, 0, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE]
-    return [cv2.IMWRITE_PNG_COMPRESSION, level, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB]
+    params = [cv2.IMWRITE_PNG_COMPRESSION, level, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB]
+    if level == 1:
+        params += [cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
+    return params
 
 
 def write_tum(

@@ -89,7 +89,9 @@ def run_demo(
         action()
         timings[name] = round(time.perf_counter() - started, 3)
 
-    step(0, "sequence", lambda: synthesise_to(SceneConfig(duration_s=sequence_s, seed=0), paths["sequence"]))
+    # stored PNGs: the demo's sequence is read once right away, where compression only costs time
+    scene = SceneConfig(duration_s=sequence_s, seed=0, png_compression=0)
+    step(0, "sequence", lambda: synthesise_to(scene, paths["sequence"]))
     step(1, "track", lambda: run_tracking(TrackConfig(sequence=paths["sequence"]), paths["track"]))
     step(2, "estimate", lambda: run_estimation(EstimateConfig(input=paths["track"]), paths["estimate"]))
     for index, (name, use_ekf) in enumerate((("closed_loop_ekf", True), ("closed_loop_no_ekf", False)), 3):

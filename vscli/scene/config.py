@@ -273,6 +273,14 @@ class SceneConfig(ConfigModel):
     camera_motion: CameraMotionConfig = Field(default=CameraMotionConfig(), description="camera motion")
     object_motion: ObjectMotionConfig = Field(default=ObjectMotionConfig(), description="object motion")
     defects: DefectsConfig = Field(default=DefectsConfig(), description="sensor and scene defects")
+    png_compression: int = Field(
+        default=1,
+        ge=0,
+        le=9,
+        description="PNG compression of a TUM folder's frames: 0 = stored (fastest to read, 1.8x "
+        "larger), 1 = zlib run-length (the default: smallest measured and fastest compressed), "
+        "2-9 = zlib levels (slower, barely smaller); lossless at every level",
+    )
 
     @property
     def n_frames(self) -> int:
