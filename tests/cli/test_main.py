@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
 
 import vscli
-from vscli.cli.main import app
+from vscli.cli.main import THREAD_VARIABLES, app
 
 runner = CliRunner()
 
@@ -76,3 +80,33 @@ def test_library_does_not_import_typer_or_rich() -> None:
         )
     ]
     assert offenders == []
+
+
+_THREADS_PROBE = """
+import json, multiprocessing
+from vscli.cli.main import one_thread_per_process
+
+def threads(_=None):
+    import cv2, numpy, threadpoolctl
+    blas = [lib["num_threads"] for lib in threadpoolctl.threadpool_info() if lib["user_api"] == "blas"]
+    return cv2.getNumThreads(), blas
+
+if __name__ == "__main__":
+    one_thread_per_process()
+    with multiprocessing.get_context("spawn").Pool(1) as pool:  # as batch --jobs starts its jobs
+        child = pool.apply(threads)
+    print(json.dumps([threads(), child]))
+"""
+
+
+@pytest.mark.parametrize(("user_env", "expected"), [({}, 1), ({"OPENCV_FOR_THREADS_NUM": "2"}, 2)])
+def test_commands_run_on_one_thread_unless_the_user_says_otherwise(
+    tmp_path: Path, user_env: dict[str, str], expected: int
+) -> None:
+    probe = tmp_path / "probe.py"
+    probe.write_text(_THREADS_PROBE, encoding="utf-8")
+    env = {k: v for k, v in os.environ.items() if k not in THREAD_VARIABLES} | user_env
+    out = subprocess.run([sys.executable, str(probe)], env=env, capture_output=True, text=True, check=True)
+    for cv_threads, blas in json.loads(out.stdout):  # this process, then its spawned child
+        assert cv_threads == expected
+        assert blas and all(n == 1 for n in blas)

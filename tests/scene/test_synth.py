@@ -99,7 +99,9 @@ def test_dataset_synth_writes_a_tum_folder_with_every_ground_truth_file(tmp_path
 def test_dataset_synth_compresses_pngs_losslessly_by_default(tmp_path: Path) -> None:
     small, stored = tmp_path / "default", tmp_path / "stored"
     for out, extra in ((small, []), (stored, ["--set", "png_compression=0"])):
-        result = runner.invoke(app, ["dataset", "synth", "--out", str(out), "--set", "duration_s=0.1", *extra])
+        result = runner.invoke(
+            app, ["dataset", "synth", "--out", str(out), "--set", "duration_s=0.1", *extra]
+        )
         assert result.exit_code == 0, result.output
 
     def size(folder: Path) -> int:
@@ -113,7 +115,9 @@ def test_dataset_synth_compresses_pngs_losslessly_by_default(tmp_path: Path) -> 
         fa, fb = a.frame(i), b.frame(i)
         np.testing.assert_array_equal(fa.rgb, fb.rgb)
         np.testing.assert_array_equal(fa.depth_m, fb.depth_m)
-    result = runner.invoke(app, ["dataset", "synth", "--out", str(tmp_path / "bad"), "--set", "png_compression=10"])
+    result = runner.invoke(
+        app, ["dataset", "synth", "--out", str(tmp_path / "bad"), "--set", "png_compression=10"]
+    )
     assert result.exit_code == 1 and "png_compression" in result.stderr
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import sys
 from typing import Annotated
 
 import typer
@@ -21,6 +23,29 @@ app = typer.Typer(
 )
 
 
+# BLAS (OpenBLAS, MKL, OpenMP) and OpenCV thread counts, read when the libraries load
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OPENCV_FOR_THREADS_NUM")
+
+
+def one_thread_per_process() -> None:
+    """Run BLAS and OpenCV on one thread in this process and in every process it starts (batch jobs
+    inherit the environment: one thread per job), unless the user set the variable.
+
+    The work is many small products and warps per vision period: on the 2-core machine class a
+    second thread only adds hand-offs, and with several processes the threads fight for the cores
+    (docs/performance.md). Libraries already loaded (a caller importing the app) are set directly.
+    """
+    chosen = {var: os.environ.get(var) for var in THREAD_VARIABLES}
+    for var in THREAD_VARIABLES:
+        os.environ.setdefault(var, "1")
+    if "cv2" in sys.modules and chosen["OPENCV_FOR_THREADS_NUM"] is None:
+        sys.modules["cv2"].setNumThreads(1)
+    if "numpy" in sys.modules and all(chosen[v] is None for v in THREAD_VARIABLES[:3]):
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1, user_api="blas")
+
+
 def _version(value: bool) -> None:
     if value:
         typer.echo(f"vscli {vscli.__version__}")
@@ -34,6 +59,7 @@ def _root(
     ] = False,
 ) -> None:
     """vscli: sampled-data visual tracking for RGB-D sequences."""
+    one_thread_per_process()
 
 
 app.add_typer(dataset.app, name="dataset")
@@ -48,4 +74,5 @@ app.command("demo")(demo.demo)
 
 def main() -> None:
     """Console-script entry point."""
+    one_thread_per_process()  # before the commands import numpy and OpenCV
     app()
