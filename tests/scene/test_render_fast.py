@@ -173,3 +173,46 @@ def test_roi_mode_renders_the_whole_frames_pixels_around_the_target_only() -> No
 def test_roi_margin_must_not_be_negative() -> None:
     with pytest.raises(ValueError, match="roi_margin_px"):
         Renderer(CameraIntrinsics.d435i(), build_target(TargetConfig()), roi_margin_px=-1)
+
+
+def test_template_samples_match_matplotlibs_point_in_polygon() -> None:
+    from matplotlib.path import Path as MplPath
+
+    from vscli.scene.render import _inside_polygon
+
+    rng = np.random.default_rng(4)
+    # a concave (L-shaped) polygon and a rotated quadrilateral, points spread around both
+    shapes = [
+        np.array([[10.0, 10.0], [90.0, 10.0], [90.0, 40.0], [40.0, 40.0], [40.0, 90.0], [10.0, 90.0]]),
+        np.array([[50.0, 5.0], [95.0, 50.0], [50.0, 95.0], [5.0, 50.0]]),
+    ]
+    for poly in shapes:
+        pts = rng.uniform(0.0, 100.0, (5000, 2))
+        np.testing.assert_array_equal(_inside_polygon(poly, pts), MplPath(poly).contains_points(pts))
+        samples = Renderer._sample_template(poly)
+        assert len(samples) > 3000 and np.all(MplPath(poly).contains_points(samples))
+
+
+def test_pyramid_levels_are_built_when_first_used_and_are_the_same_in_any_order() -> None:
+    from vscli.scene.render import _Pyramid
+
+    target = build_target(TargetConfig())
+    renderer = Renderer(CameraIntrinsics.d435i(), target, DefectsConfig.off())
+    assert len(renderer._tex_levels._levels) == 1, "only level 0 before the first frame"
+    fine_first, coarse_first = _Pyramid(target.image), _Pyramid(target.image)
+    order = list(range(len(fine_first)))
+    forward = [fine_first.level(i) for i in order]
+    backward = [coarse_first.level(i) for i in reversed(order)][::-1]
+    assert len(forward) >= 8
+    for (a, to_a), (b, to_b) in zip(forward, backward, strict=True):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(to_a, to_b)
+    # a distant target is drawn from a coarse level, as a renderer that built every level draws it
+    far = camera_looking_at_target(2.5)
+    eager = Renderer(CameraIntrinsics.d435i(), target, DefectsConfig.off())
+    for i in order:
+        eager._tex_levels.level(i)
+        eager._tex_levels.rgba(i)
+    lazy_frame = renderer.render(far, np.eye(4))
+    np.testing.assert_array_equal(lazy_frame.rgb, eager.render(far, np.eye(4)).rgb)
+    assert len(renderer._tex_levels._levels) == 2

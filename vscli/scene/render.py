@@ -83,16 +83,36 @@ def noise_texture(width: int, height: int, rng: np.random.Generator) -> NDArray[
     return np.clip((acc - lo) / (hi - lo) * 215.0 + 20.0, 0, 255).astype(np.uint8)
 
 
-def _pyramid(image: NDArray[np.uint8]) -> list[tuple[NDArray[np.uint8], FloatArray]]:
-    """Half-octave Gaussian-filtered levels, each with the 3x3 map from its pixels to level-0 pixels."""
-    h, w = image.shape[:2]
-    out = [(image, np.eye(3))]
-    level = 1
-    while True:
-        r = 2.0 ** (-level / _LEVELS_PER_OCTAVE)
-        wl, hl = round(w * r), round(h * r)
-        if min(wl, hl) < 8:
-            return out
+class _Pyramid:
+    """Half-octave Gaussian-filtered levels of a texture, each with the 3x3 map from its pixels to
+    level-0 pixels, and (for RGB) an opaque RGBA copy. Each level is filtered from level 0 when it
+    is first asked for: a near target never needs the coarse levels, whose wide Gaussians (σ up to
+    16 px) made the renderer's set-up the slowest part of a short run."""
+
+    def __init__(self, image: NDArray[np.uint8]) -> None:
+        self._image = image
+        h, w = image.shape[:2]
+        self._sizes: list[tuple[int, int]] = [(w, h)]
+        while True:
+            r = 2.0 ** (-len(self._sizes) / _LEVELS_PER_OCTAVE)
+            wl, hl = round(w * r), round(h * r)
+            if min(wl, hl) < 8:
+                break
+            self._sizes.append((wl, hl))
+        self._levels: dict[int, tuple[NDArray[np.uint8], FloatArray]] = {0: (image, np.eye(3))}
+        self._rgba: dict[int, NDArray[np.uint8] | None] = {}
+
+    def __len__(self) -> int:
+        return len(self._sizes)
+
+    def level(self, index: int) -> tuple[NDArray[np.uint8], FloatArray]:
+        """Level ``index``: the image and the map from its pixels to level-0 pixels."""
+        kept = self._levels.get(index)
+        if kept is not None:
+            return kept
+        image = self._image
+        h, w = image.shape[:2]
+        wl, hl = self._sizes[index]
         sx, sy = w / wl, h / hl
         # Gaussian anti-alias filter (σ = half the step, as the 5-tap pyramid kernel at 2x), then
         # bilinear decimation: a box filter (INTER_AREA) aliases visibly more at fractional steps
@@ -102,8 +122,21 @@ def _pyramid(image: NDArray[np.uint8]) -> list[tuple[NDArray[np.uint8], FloatArr
         img = np.asarray(cv2.resize(blurred, (wl, hl), interpolation=cv2.INTER_LINEAR), np.uint8)
         # cv2.resize maps destination pixel x to source (x + 0.5) * s - 0.5 (pixel centres)
         to0 = np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5], [0.0, 0.0, 1.0]])
-        out.append((img, to0))
-        level += 1
+        self._levels[index] = (img, to0)
+        return img, to0
+
+    def rgba(self, index: int) -> NDArray[np.uint8] | None:
+        """Level ``index`` with an opaque alpha channel (None for a grey texture): warped with a
+        constant (zero) border it gives the premultiplied colour and coverage that
+        BORDER_TRANSPARENT blends, on OpenCV's fast path."""
+        if index not in self._rgba:
+            img = self.level(index)[0]
+            self._rgba[index] = (
+                np.asarray(cv2.cvtColor(img, cv2.COLOR_RGB2RGBA), np.uint8)
+                if img.ndim == 3 and img.shape[2] == 3
+                else None
+            )
+        return self._rgba[index]
 
 
 def _apply(h: FloatArray, pts: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -150,15 +183,7 @@ class Renderer:
         self.size = (int(intrinsics.width), int(intrinsics.height))
         self.K = intrinsics.K
         self._K_inv = np.linalg.inv(self.K)
-        self._tex_levels = _pyramid(np.ascontiguousarray(target.image))
-        # the same levels with an opaque alpha channel: warped with a constant (zero) border they give
-        # the premultiplied colour and coverage that BORDER_TRANSPARENT blends, on OpenCV's fast path
-        self._tex_levels_rgba: list[NDArray[np.uint8] | None] = [
-            np.asarray(cv2.cvtColor(img, cv2.COLOR_RGB2RGBA), np.uint8)
-            if img.ndim == 3 and img.shape[2] == 3
-            else None
-            for img, _ in self._tex_levels
-        ]
+        self._tex_levels = _Pyramid(np.ascontiguousarray(target.image))
         self._obj_from_px = object_from_target_px(target)
         th, tw = target.image.shape[:2]
         self._tex_corners = np.array([[0.0, 0.0], [tw - 1.0, 0.0], [tw - 1.0, th - 1.0], [0.0, th - 1.0]])
@@ -318,17 +343,17 @@ class Renderer:
             if win is not None:
                 x0, y0, x1, y1 = win
                 level = self._level(homography)
-                tex, to0 = self._tex_levels[level]
+                tex, to0 = self._tex_levels.level(level)
                 shift = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
                 inside = (slice(y0 - vy0, y1 - vy0), slice(x0 - vx0, x1 - vx0))
-                _draw_over(tex, self._tex_levels_rgba[level], shift @ h_raw @ to0, rgb[inside])
+                _draw_over(tex, self._tex_levels.rgba(level), shift @ h_raw @ to0, rgb[inside])
                 mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
                 local = np.round((corners - [x0, y0]) * (1 << _SHIFT)).astype(np.int32)
                 cv2.fillConvexPoly(mask, local, 255, cv2.LINE_8, _SHIFT)
                 cv2.copyTo(self._inverse_depth(cam_from_obj, window=win), mask, inv_depth[inside])
         else:
             # part of the target is behind the camera: draw only where its plane is in front
-            tex, _ = self._tex_levels[0]
+            tex, _ = self._tex_levels.level(0)
             inv_target = self._inverse_depth(cam_from_obj)
             layer = cv2.warpPerspective(tex, h_raw, self.size, flags=cv2.INTER_LINEAR)
             ones = np.full(tex.shape[:2], 255, np.uint8)
@@ -580,10 +605,7 @@ class Renderer:
             np.arange(lo[0] + step / 2, hi[0], step), np.arange(lo[1] + step / 2, hi[1], step)
         )
         grid = np.stack([uu.ravel(), vv.ravel()], axis=1)
-        from matplotlib.path import Path as MplPath
-
-        inside = MplPath(template).contains_points(grid)
-        return np.asarray(grid[inside])
+        return np.asarray(grid[_inside_polygon(template, grid)])
 
     def _visible_fraction(self, homography: FloatArray, occluder_px: FloatArray | None) -> float:
         pts = self._template_samples
@@ -671,6 +693,19 @@ def _draw_over(
         keep = (255.0 - alpha[ys, xs].astype(np.float32))[:, None] * np.float32(1.0 / 255.0)
         blend = colour[ys, xs] + keep * dst[ys, xs]
         dst[ys, xs] = np.minimum(np.round(blend), 255.0).astype(np.uint8)
+
+
+def _inside_polygon(poly: FloatArray, pts: FloatArray) -> NDArray[np.bool_]:
+    """Which points (n, 2) lie inside the simple polygon (m, 2), by the even-odd crossing rule (as
+    matplotlib's ``Path.contains_points`` for points off the boundary; importing matplotlib cost
+    the renderer's set-up more than the rest of it)."""
+    x, y = pts[:, 0][:, None], pts[:, 1][:, None]
+    xi, yi = poly[:, 0][None, :], poly[:, 1][None, :]
+    xj, yj = np.roll(poly[:, 0], -1)[None, :], np.roll(poly[:, 1], -1)[None, :]
+    straddles = (yi > y) != (yj > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_cross = xi + (y - yi) * (xj - xi) / (yj - yi)
+    return np.asarray(np.count_nonzero(straddles & (x < x_cross), axis=1) % 2 == 1)
 
 
 def _inside_convex(poly: FloatArray, pts: FloatArray) -> NDArray[np.bool_]:
