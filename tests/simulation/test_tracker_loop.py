@@ -36,14 +36,17 @@ def test_tracker_in_the_loop_follows_the_reference_on_rendered_frames() -> None:
 
 
 def test_roi_rendering_gives_the_same_closed_loop_as_whole_frames() -> None:
-    """The opt-in ROI renderer draws the same pixels around the target, so the loop is unchanged."""
+    """The ROI renderer (the default) draws the same pixels around the target, so the loop is the
+    whole frames' loop."""
     base = [
         "features.source=tracker",
         "duration_s=0.6",
         "controller.t_f=1.2",
         "task.goal.position_m=[0.04,-0.03,0.48]",
     ]
-    whole = simulate_loop(load_config(SimulationConfig, None, base)).table
+    whole = simulate_loop(
+        load_config(SimulationConfig, None, [*base, "features.render_roi_margin_px=null"])
+    ).table
     roi_cfg = load_config(SimulationConfig, None, [*base, "features.render_roi_margin_px=32"])
     roi = simulate_loop(roi_cfg).table
     assert len(roi) == len(whole)

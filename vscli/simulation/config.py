@@ -181,10 +181,11 @@ class FeaturesConfig(ConfigModel):
         10, ge=1, description="tracker: stop the run when this many consecutive frames are lost"
     )
     render_roi_margin_px: int | None = Field(
-        None,
+        32,
         ge=0,
         description="tracker: render only the target's bounding box grown by this many pixels (the rest "
-        "of the frame black, no depth): about 1.5x faster frames; null = the whole frame",
+        "of the frame black, no depth): about 1.5x faster frames, summaries within 2e-5 of the whole "
+        "frame's (docs/performance.md); null = the whole frame",
     )
 
 
