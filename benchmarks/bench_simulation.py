@@ -6,8 +6,11 @@ in the loop (rendered RGB-D frames, ZNCC tracker) on both. The peer, measured in
 the floor: a bare loop of the same length that only moves the camera (the free camera's exp(v T)
 or the iiwa's 1 kHz joint loop with the same twist), so ``ratio = run wall time / floor wall
 time`` says how much the vision, estimation and control stages cost on top of moving the robot.
-``--repeat N`` keeps the best of N runs (shared machines). Targets: >= 10x real time with the
-tracker, >= 100x with ideal features.
+A second peer, the image floor, is one ``cv2.warpPerspective`` of a 640x480 grey frame (median of
+300, measured before and after the cases): ``warps`` = wall time per vision period in such warps,
+a figure that other jobs sharing the cores distort much less than seconds do. The load average is
+printed with it. ``--repeat N`` keeps the best of N runs (shared machines). Targets: >= 10x real
+time with the tracker, >= 50x with ideal features on the iiwa 7, >= 150x on the free camera.
 """
 
 from __future__ import annotations
@@ -63,6 +66,18 @@ def _floor(cfg: SimulationConfig) -> float:
     return time.perf_counter() - start
 
 
+def _warp_ms() -> float:
+    """Median wall time (ms) of one ``cv2.warpPerspective`` of a 640x480 grey frame (the floor)."""
+    image = np.random.default_rng(0).integers(0, 256, (480, 640), dtype=np.uint8)
+    h = np.array([[1.01, 0.02, 3.0], [-0.01, 0.99, 2.0], [1e-5, 2e-5, 1.0]])
+    times = []
+    for _ in range(300):
+        start = time.perf_counter()
+        cv2.warpPerspective(image, h, (640, 480))
+        times.append(time.perf_counter() - start)
+    return float(np.median(times)) * 1e3
+
+
 def _case(name: str, path: Path | None, overrides: list[str], repeat: int) -> dict[str, object]:
     """Best of ``repeat`` runs (the least disturbed by other jobs) for the case and its floor."""
     cfg = load_config(SimulationConfig, path, overrides)
@@ -78,6 +93,7 @@ def _case(name: str, path: Path | None, overrides: list[str], repeat: int) -> di
         "floor_rtf": result.simulated_s / floor,
         "ratio": result.wall_s / floor,
         "ms": summary["time_ms_per_period"],
+        "ms_per_period": result.wall_s / cfg.n_periods * 1e3,
     }
 
 
@@ -100,13 +116,21 @@ def main() -> None:
         ("tracker, free camera", None, ["robot.kind=free_camera", "features.source=tracker", *d]),
         ("tracker, paper_exp2 (iiwa7, handheld)", CONFIGS / "paper_exp2.yaml", d),
     ]
-    print(f"{'case':40s} {'RTF':>7s} {'floor RTF':>10s} {'run/floor':>9s}  ms per period by stage")
+    warp = _warp_ms()
+    print(f"load average {os.getloadavg()[0]:.2f}; image floor: one 640x480 warpPerspective {warp:.3f} ms")
+    print(
+        f"{'case':40s} {'RTF':>7s} {'floor RTF':>10s} {'run/floor':>9s} {'warps':>7s}  ms per period by stage"
+    )
     for name, path, overrides in cases:
         if args.only not in name:
             continue
         row = _case(name, path, overrides, max(1, args.repeat))
-        stages = " ".join(f"{k}={v:.2f}" for k, v in row["ms"].items())  # type: ignore[union-attr]
-        print(f"{name:40s} {row['rtf']:7.1f} {row['floor_rtf']:10.1f} {row['ratio']:9.1f}  {stages}")
+        stages = " ".join(f"{k}={v:.2f}" for k, v in row["ms"].items())  # type: ignore[attr-defined]
+        warps = float(row["ms_per_period"]) / warp  # type: ignore[arg-type]
+        figures = f"{row['rtf']:7.1f} {row['floor_rtf']:10.1f} {row['ratio']:9.1f} {warps:7.1f}"
+        print(f"{name:40s} {figures}  {stages}")
+    after = _warp_ms()
+    print(f"load average {os.getloadavg()[0]:.2f}; image floor after the cases {after:.3f} ms")
 
 
 if __name__ == "__main__":
