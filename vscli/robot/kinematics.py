@@ -293,18 +293,22 @@ class RobotModel:
         reach = (substeps * dt) * np.maximum(np.abs(qd), speed) * (1.0 + 1e-9) + 1e-12
         check = bool(np.any(q - reach <= lower) or np.any(q + reach >= upper))
         contact = clipped = False
+        # np.dot and in-place ufuncs: the same products and bits as ``@`` and fresh arrays, with
+        # less call overhead (this body runs 1000 times per simulated second)
+        dot, absolute, multiply = np.dot, np.abs, np.multiply
+        scaled = np.empty_like(qd)
         for j in range(substeps):
             compute(model, data, q)
             poses[j] = place(model, data, cid).homogeneous
             jac = frame_jac(model, data, cid, local)
-            gram = jac @ jac.T
+            gram = dot(jac, jac.T)
             if damp is not None:
                 gram += damp
             _, sol, info = _dposv(gram, twist)
             if info != 0:
                 sol = np.linalg.lstsq(gram, twist, rcond=None)[0]
-            cmd = jac.T @ sol
-            ratio = (np.abs(cmd) * inv_speed).max()
+            cmd = dot(sol, jac)
+            ratio = multiply(absolute(cmd, out=scaled), inv_speed, out=scaled).max()
             if ratio > 1.0:
                 cmd /= ratio
                 clipped = True

@@ -136,6 +136,7 @@ class ArmPlant:
         self.speed_fraction = float(speed_fraction)
         self.linear_share = float(linear_share)
         self.world_from_base = np.eye(4) if world_from_base is None else np.asarray(world_from_base, float)
+        self._base_is_identity = bool(np.array_equal(self.world_from_base, np.eye(4)))
         self._pose: FloatArray | None = None  # world_from_camera at self.q, once computed
         self._damping: tuple[FloatArray, float] | None = None  # (q, μ²) from limits()
 
@@ -167,7 +168,8 @@ class ArmPlant:
         poses, q, qd, contact, clipped = robot.joint_velocity_loop(
             self.q, self.qd, tw, dt, substeps, float(blend), mu2
         )
-        poses = self.world_from_base @ poses
+        if not self._base_is_identity:  # I @ poses is poses, bit for bit: skip the product
+            poses = self.world_from_base @ poses
         self.q, self.qd = q, qd
         self._pose = poses[substeps].copy()
         self._damping = None
