@@ -202,6 +202,7 @@ def test_dask_cluster_gives_the_same_summary_as_local_processes(tmp_path: Path) 
     assert (tmp_path / "dask" / remote["run_id"][0] / "timeseries.csv").is_file()
 
 
+@pytest.mark.slow
 def test_tiny_kind_on_dask_workers(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A registered kind runs on Dask workers that can import it (here through PYTHONPATH)."""
     pytest.importorskip("distributed")

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from vscli.config import load_config
 from vscli.simulation import SimulationConfig, simulate_loop, summarise
@@ -37,6 +38,7 @@ def test_paper_experiment_2_ekf_bounds_the_error_during_the_hand_held_perturbati
     assert with_ekf["lambda_T_max_after_approach"] < without["lambda_T_max_after_approach"]
 
 
+@pytest.mark.slow
 def test_paper_experiment_2_approach_converges_onto_the_reference() -> None:
     s, result = _summary(CONFIGS / "paper_exp2.yaml", ["features.source=ideal", "duration_s=6.5"])
     tab = result.table
@@ -48,6 +50,7 @@ def test_paper_experiment_2_approach_converges_onto_the_reference() -> None:
     np.testing.assert_allclose(features(tab, "strue")[-1], final_ref, atol=1e-3)
 
 
+@pytest.mark.slow
 def test_classic_baseline_is_stuck_in_a_local_minimum_where_the_proposed_converges() -> None:
     common = ["robot.kind=free_camera", "duration_s=9"]
     proposed, _ = _summary(CONFIGS / "classic_large_rotation.yaml", common)

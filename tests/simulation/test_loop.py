@@ -38,6 +38,7 @@ def test_free_camera_features_obey_the_exact_sampled_data_model() -> None:
     assert np.abs(twists(tab, "vd_true")).max() < 1e-9
 
 
+@pytest.mark.slow
 def test_classic_error_follows_the_closed_loop_model_28() -> None:
     # the classic law has no feed-forward: e_{k+1} = (I - x_k P_k/T L L^†) e_k exactly when unsaturated
     cfg, result, _ = _run(
