@@ -8,8 +8,9 @@ or the iiwa's 1 kHz joint loop with the same twist), so ``ratio = run wall time 
 time`` says how much the vision, estimation and control stages cost on top of moving the robot.
 A second peer, the image floor, is one ``cv2.warpPerspective`` of a 640x480 grey frame (median of
 300, measured before and after the cases): ``warps`` = wall time per vision period in such warps,
-a figure that other jobs sharing the cores distort much less than seconds do. The load average is
-printed with it. ``--repeat N`` keeps the best of N runs (shared machines). Targets: >= 10x real
+a figure that other jobs sharing the cores distort much less than seconds do; ``CPU RTF`` and
+``CPU warps`` are the same from this process's CPU time (less sensitive still). The load average
+is printed with them. ``--repeat N`` keeps the best of N runs (shared machines). Targets: >= 10x real
 time with the tracker, >= 50x with ideal features on the iiwa 7, >= 150x on the free camera.
 """
 
@@ -66,23 +67,30 @@ def _floor(cfg: SimulationConfig) -> float:
     return time.perf_counter() - start
 
 
-def _warp_ms() -> float:
-    """Median wall time (ms) of one ``cv2.warpPerspective`` of a 640x480 grey frame (the floor)."""
+def _warp_ms() -> tuple[float, float]:
+    """Median wall time and mean CPU time (ms) of one ``cv2.warpPerspective`` of a 640x480 grey
+    frame (the floor), over 300 warps."""
     image = np.random.default_rng(0).integers(0, 256, (480, 640), dtype=np.uint8)
     h = np.array([[1.01, 0.02, 3.0], [-0.01, 0.99, 2.0], [1e-5, 2e-5, 1.0]])
     times = []
+    cpu = time.process_time()
     for _ in range(300):
         start = time.perf_counter()
         cv2.warpPerspective(image, h, (640, 480))
         times.append(time.perf_counter() - start)
-    return float(np.median(times)) * 1e3
+    return float(np.median(times)) * 1e3, (time.process_time() - cpu) / 300 * 1e3
 
 
 def _case(name: str, path: Path | None, overrides: list[str], repeat: int) -> dict[str, object]:
     """Best of ``repeat`` runs (the least disturbed by other jobs) for the case and its floor."""
     cfg = load_config(SimulationConfig, path, overrides)
     floor = min(_floor(cfg) for _ in range(repeat))
-    result = min((simulate_loop(cfg) for _ in range(repeat)), key=lambda r: r.wall_s)
+    runs = []
+    for _ in range(repeat):
+        cpu = time.process_time()
+        run = simulate_loop(cfg)
+        runs.append((run, time.process_time() - cpu))
+    result, cpu_s = min(runs, key=lambda r: r[0].wall_s)
     summary = summarise(cfg, result)
     return {
         "case": name,
@@ -94,6 +102,8 @@ def _case(name: str, path: Path | None, overrides: list[str], repeat: int) -> di
         "ratio": result.wall_s / floor,
         "ms": summary["time_ms_per_period"],
         "ms_per_period": result.wall_s / cfg.n_periods * 1e3,
+        "cpu_rtf": result.simulated_s / cpu_s,
+        "cpu_ms_per_period": cpu_s / cfg.n_periods * 1e3,
     }
 
 
@@ -116,10 +126,14 @@ def main() -> None:
         ("tracker, free camera", None, ["robot.kind=free_camera", "features.source=tracker", *d]),
         ("tracker, paper_exp2 (iiwa7, handheld)", CONFIGS / "paper_exp2.yaml", d),
     ]
-    warp = _warp_ms()
-    print(f"load average {os.getloadavg()[0]:.2f}; image floor: one 640x480 warpPerspective {warp:.3f} ms")
+    warp, warp_cpu = _warp_ms()
     print(
-        f"{'case':40s} {'RTF':>7s} {'floor RTF':>10s} {'run/floor':>9s} {'warps':>7s}  ms per period by stage"
+        f"load average {os.getloadavg()[0]:.2f}; image floor: one 640x480 warpPerspective "
+        f"{warp:.3f} ms wall, {warp_cpu:.3f} ms CPU"
+    )
+    print(
+        f"{'case':40s} {'RTF':>7s} {'floor RTF':>10s} {'run/floor':>9s} {'warps':>7s} {'CPU RTF':>8s} "
+        f"{'CPU warps':>9s}  ms per period by stage"
     )
     for name, path, overrides in cases:
         if args.only not in name:
@@ -127,10 +141,17 @@ def main() -> None:
         row = _case(name, path, overrides, max(1, args.repeat))
         stages = " ".join(f"{k}={v:.2f}" for k, v in row["ms"].items())  # type: ignore[attr-defined]
         warps = float(row["ms_per_period"]) / warp  # type: ignore[arg-type]
-        figures = f"{row['rtf']:7.1f} {row['floor_rtf']:10.1f} {row['ratio']:9.1f} {warps:7.1f}"
+        cpu_warps = float(row["cpu_ms_per_period"]) / warp_cpu  # type: ignore[arg-type]
+        figures = (
+            f"{row['rtf']:7.1f} {row['floor_rtf']:10.1f} {row['ratio']:9.1f} {warps:7.1f} "
+            f"{row['cpu_rtf']:8.1f} {cpu_warps:9.1f}"
+        )
         print(f"{name:40s} {figures}  {stages}")
-    after = _warp_ms()
-    print(f"load average {os.getloadavg()[0]:.2f}; image floor after the cases {after:.3f} ms")
+    after, after_cpu = _warp_ms()
+    print(
+        f"load average {os.getloadavg()[0]:.2f}; image floor after the cases {after:.3f} ms wall, "
+        f"{after_cpu:.3f} ms CPU"
+    )
 
 
 if __name__ == "__main__":
