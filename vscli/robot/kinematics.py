@@ -293,8 +293,9 @@ class RobotModel:
         reach = (substeps * dt) * np.maximum(np.abs(qd), speed) * (1.0 + 1e-9) + 1e-12
         check = bool(np.any(q - reach <= lower) or np.any(q + reach >= upper))
         contact = clipped = False
-        # np.dot and in-place ufuncs: the same products and bits as ``@`` and fresh arrays, with
-        # less call overhead (this body runs 1000 times per simulated second)
+        # np.dot and in-place ufuncs instead of ``@`` and fresh arrays: the same products (equal
+        # bits over whole periods as measured, docs/performance.md) with less call overhead; this
+        # body runs 1000 times per simulated second
         dot, absolute, multiply = np.dot, np.abs, np.multiply
         scaled = np.empty_like(qd)
         for j in range(substeps):
