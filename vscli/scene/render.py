@@ -577,12 +577,14 @@ class Renderer:
         depth = units
         if d.depth_holes_fraction > 0:
             assert rng is not None
-            holes = self._holes(rng)[vy0:vy1, vx0:vx1]
+            holes = self._holes(rng, view)
             cv2.copyTo(self._nan_frame[vy0:vy1, vx0:vx1], holes, depth)
         return depth.astype(np.float32, copy=False)
 
-    def _holes(self, rng: np.random.Generator) -> NDArray[np.uint8]:
-        """Random blobs covering about ``depth_holes_fraction`` of the image: mask (H, W), 1 = hole."""
+    def _holes(self, rng: np.random.Generator, view: _Window | None = None) -> NDArray[np.uint8]:
+        """Random blobs covering about ``depth_holes_fraction`` of the image: mask (H, W), or over
+        ``view`` (frame pixels), 1 = hole. The blob field and its threshold are the whole frame's
+        either way (so a view sees the whole frame's holes); only the comparison is cut to it."""
         d = self.defects
         w_px, h_px = self.size
         cells = (max(2, round(w_px / d.depth_hole_size_px)), max(2, round(h_px / d.depth_hole_size_px)))
@@ -593,6 +595,9 @@ class Renderer:
         sample = field[::4, ::4].ravel()
         k = min(len(sample) - 1, int(d.depth_holes_fraction * len(sample)))
         threshold = np.partition(sample, k)[k]
+        if view is not None:
+            x0, y0, x1, y1 = view
+            field = field[y0:y1, x0:x1]
         return (field < threshold).view(np.uint8)
 
     @staticmethod
