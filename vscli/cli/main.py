@@ -7,7 +7,7 @@ from typing import Annotated
 import typer
 
 import vscli
-from vscli.cli import batch, config, dataset, demo, estimate, report, simulate, track
+from vscli.cli import batch, config, dataset, demo, estimate, export, report, simulate, track
 
 app = typer.Typer(
     name="vscli",
@@ -44,6 +44,7 @@ app.command("simulate")(simulate.simulate)
 app.command("report")(report.report)
 app.command("batch")(batch.batch)
 app.command("demo")(demo.demo)
+app.command("export")(export.export)
 
 
 def main() -> None:

@@ -1,0 +1,224 @@
+"""``vscli export … --out run.mcap`` read back with the ``mcap`` reader (protobuf decoded from the
+schemas embedded in the file, not from vscli's or Foxglove's Python classes)."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import pandas as pd
+import pytest
+from mcap.reader import make_reader
+from scipy.spatial.transform import Rotation
+
+from tests.export.conftest import Runs
+from vscli.export import ExportError, export_mcap
+from vscli.recordings import read_pose_file
+from vscli.recordings.tum import read_rgb
+
+mcap_protobuf = pytest.importorskip("mcap_protobuf.decoder", reason="mcap-protobuf-support is not installed")
+
+DOCS = Path(__file__).resolve().parents[2] / "docs" / "export.md"
+
+
+def _documented_schemas() -> dict[str, str]:
+    """Topic suffix -> schema name, from the table in docs/export.md."""
+    rows = re.findall(r"^\| `/<run>/([^`]+)` \| `([^`]+)` \|", DOCS.read_text(encoding="utf-8"), re.M)
+    assert rows, "docs/export.md has no topic table"
+    return dict(rows)
+
+
+def _read(path: Path) -> dict[str, list[tuple[Any, Any, Any]]]:
+    """Topic -> [(schema, channel, message)] in file order."""
+    out: dict[str, list[tuple[Any, Any, Any]]] = defaultdict(list)
+    with open(path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            out[channel.topic].append((schema, channel, message))
+    return out
+
+
+def _decoded(path: Path, topic: str) -> list[Any]:
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[mcap_protobuf.DecoderFactory()])
+        return [m for _, _, _, m in reader.iter_decoded_messages(topics=[topic])]
+
+
+def _pose(t: Any) -> np.ndarray:
+    out = np.eye(4)
+    out[:3, :3] = Rotation.from_quat([t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w]).as_matrix()
+    out[:3, 3] = [t.translation.x, t.translation.y, t.translation.z]
+    return out
+
+
+@pytest.fixture(scope="module")
+def exported(runs: Runs, simulate_run: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("mcap") / "runs.mcap"
+    export_mcap([runs.track, runs.estimate, simulate_run], out)
+    return out
+
+
+def test_every_channel_has_the_schema_named_in_the_docs(exported: Path) -> None:
+    documented = _documented_schemas()
+    messages = _read(exported)
+    assert {t.split("/")[1] for t in messages} == {"track", "estimate", "simulate"}
+    for topic, items in messages.items():
+        suffix = topic.split("/", 2)[2]
+        schema, channel, _ = items[0]
+        assert schema.name == documented[suffix], topic
+        if schema.name.startswith("foxglove."):
+            assert (schema.encoding, channel.message_encoding) == ("protobuf", "protobuf")
+        else:
+            assert (schema.encoding, channel.message_encoding) == ("jsonschema", "json")
+    for suffix in ("camera/image", "camera/annotations", "tf", "scene", "tracking", "summary"):
+        assert f"/track/{suffix}" in messages
+
+
+def test_message_counts_and_stamps_are_the_runs(exported: Path, runs: Runs, simulate_run: Path) -> None:
+    messages = _read(exported)
+    track_ns = pd.read_csv(runs.track / "tracking.csv")["stamp_ns"].to_numpy()
+    est_ns = pd.read_csv(runs.estimate / "estimate.csv")["stamp_ns"].to_numpy()
+    sim = pd.read_csv(simulate_run / "timeseries.csv")
+    sim_ns = np.round(np.arange(len(sim)) / 30.0 * 1e9).astype(np.int64)
+    assert np.allclose(sim["t"].to_numpy() * 1e9, sim_ns, atol=10)
+    expected = {"track": track_ns, "estimate": est_ns, "simulate": sim_ns}
+    for topic, items in messages.items():
+        run = topic.split("/")[1]
+        stamps = np.array([m.log_time for _, _, m in items])
+        if topic.endswith("/summary"):
+            assert len(items) == 1 and stamps[0] == expected[run][0]
+            continue
+        assert np.array_equal(stamps, expected[run]), topic
+        assert all(m.publish_time == m.log_time for _, _, m in items)
+    # the stamps inside the messages are the log times too
+    images = _decoded(exported, "/track/camera/image")
+    assert [im.timestamp.seconds * 10**9 + im.timestamp.nanos for im in images] == track_ns.tolist()
+    transforms = _decoded(exported, "/simulate/tf")
+    assert [
+        tf.transforms[0].timestamp.seconds * 10**9 + tf.transforms[0].timestamp.nanos for tf in transforms
+    ] == sim_ns.tolist()
+
+
+def test_an_image_decodes_to_the_source_frame(exported: Path, runs: Runs) -> None:
+    images = _decoded(exported, "/track/camera/image")
+    rgb_txt = [
+        ln.split() for ln in (runs.sequence / "rgb.txt").read_text().splitlines() if not ln.startswith("#")
+    ]
+    for k in (0, len(images) - 1):
+        decoded = cv2.cvtColor(
+            cv2.imdecode(np.frombuffer(images[k].data, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB
+        )
+        assert images[k].format == "png" and images[k].frame_id == "track/camera"
+        assert np.array_equal(decoded, read_rgb(runs.sequence / rgb_txt[k][1]))
+    rendered = _decoded(exported, "/simulate/camera/image")
+    assert len(rendered) == 30 and rendered[0].format == "jpeg"
+    frame = cv2.imdecode(np.frombuffer(rendered[0].data, np.uint8), cv2.IMREAD_COLOR)
+    assert frame.shape == (480, 640, 3) and frame.std() > 5  # a textured frame, not a blank canvas
+
+
+def test_transform_chain_gives_back_the_ground_truth_poses(exported: Path, runs: Runs) -> None:
+    stamps = pd.read_csv(runs.track / "tracking.csv")["stamp_ns"].to_numpy()
+    cam_truth, _ = read_pose_file(runs.sequence / "groundtruth.txt").interpolate(stamps)
+    obj_truth, _ = read_pose_file(runs.sequence / "object_groundtruth.txt").interpolate(stamps)
+    for k, msg in enumerate(_decoded(exported, "/track/tf")):
+        tf = {(t.parent_frame_id, t.child_frame_id): _pose(t) for t in msg.transforms}
+        world_cam = tf[("track/world", "track/camera")]
+        world_obj = tf[("track/world", "track/object")]
+        assert np.allclose(world_cam, cam_truth[k], atol=1e-9)
+        # the chain camera -> world -> object is the true camera_from_object
+        chain = np.linalg.inv(world_cam) @ world_obj
+        assert np.allclose(chain, np.linalg.inv(cam_truth[k]) @ obj_truth[k], atol=1e-9)
+        # the plane + H estimate is within a millimetre and a few tenths of a degree of it
+        est = tf[("track/camera", "track/object_estimated")]
+        assert np.linalg.norm(est[:3, 3] - chain[:3, 3]) < 1e-3
+        angle = Rotation.from_matrix(est[:3, :3].T @ chain[:3, :3]).magnitude()
+        assert np.degrees(angle) < 0.5
+
+
+def test_simulated_camera_pose_matches_the_robot_kinematics(exported: Path, simulate_run: Path) -> None:
+    """The camera pose rebuilt from the true features and the object motion equals forward
+    kinematics of the logged joints (an independent path: pinocchio on q). Row k's ``q{j}`` are
+    the joints at the end of period k, i.e. at the stamp of row k + 1."""
+    from vscli.config import load_config
+    from vscli.simulation import SimulationConfig
+    from vscli.simulation.scenario import build_scenario
+
+    cfg = load_config(SimulationConfig, simulate_run / "config.resolved.yaml")
+    robot = build_scenario(cfg).robot
+    assert robot is not None
+    table = pd.read_csv(simulate_run / "timeseries.csv")
+    q = table[[f"q{j}" for j in range(1, 8)]].to_numpy()
+    messages = _decoded(exported, "/simulate/tf")
+    assert len(messages) == len(table)
+    for k, msg in enumerate(messages):
+        tf = {(t.parent_frame_id, t.child_frame_id): _pose(t) for t in msg.transforms}
+        truth = robot.base_from_camera(q[k - 1]) if k > 0 else robot.base_from_camera(cfg.robot.q0)
+        assert np.allclose(tf[("simulate/world", "simulate/camera")], truth, atol=1e-7), k
+
+
+def test_tables_are_exported_by_column_name(runs: Runs, tmp_path: Path) -> None:
+    """A column another command adds later (here vexec_vx) is exported without a change."""
+    track = tmp_path / "track_extra"
+    shutil.copytree(runs.track, track)
+    table = pd.read_csv(track / "tracking.csv")
+    table["vexec_vx"] = np.arange(len(table)) * 0.5
+    table.loc[1, "zncc"] = np.nan
+    table.to_csv(track / "tracking.csv", index=False)
+    out = tmp_path / "x.mcap"
+    export_mcap([track], out, images=False)
+    messages = _read(out)
+    assert "/track_extra/camera/image" not in messages
+    rows = [json.loads(m.data) for _, _, m in messages["/track_extra/tracking"]]
+    assert [r["vexec_vx"] for r in rows] == (np.arange(len(table)) * 0.5).tolist()
+    assert "zncc" not in rows[1] and rows[0]["zncc"] == pytest.approx(table["zncc"][0])
+    schema = json.loads(messages["/track_extra/tracking"][0][0].data)
+    assert set(schema["properties"]) == set(table.columns)
+
+
+def test_two_runs_with_one_name_get_separate_prefixes(runs: Runs, tmp_path: Path) -> None:
+    other = tmp_path / "b" / "track"
+    shutil.copytree(runs.track, other)
+    out = tmp_path / "two.mcap"
+    result = export_mcap([runs.track, other], out, images=False)
+    assert result.runs == ["track", "track_2"]
+    topics = set(_read(out))
+    assert "/track/tf" in topics and "/track_2/tf" in topics
+    layout = json.loads(result.layout.read_text())
+    assert layout["version"] == 1
+    text = json.dumps(layout)
+    for path in re.findall(r'"(/track[^"]*)"', text):
+        assert path.split(".")[0] in topics, path
+
+
+def test_layout_opens_image_3d_and_plot_panels_on_exported_topics(exported: Path) -> None:
+    layout = json.loads(exported.with_name("runs.layout.json").read_text())
+    text = json.dumps(layout)
+    kinds = set(re.findall(r'"panelType": "([^"]+)"', text))
+    assert {"Image", "ThreeDee", "Plot"} <= kinds  # ThreeDee: the 3D panel
+    topics = set(_read(exported))
+    for path in re.findall(r'"(/(?:track|estimate|simulate)/[^"]*)"', text):
+        assert path.split(".")[0] in topics, path
+
+
+def test_output_inside_an_input_is_refused_and_nothing_is_left(runs: Runs, tmp_path: Path) -> None:
+    before = sorted(p.name for p in runs.track.iterdir())
+    with pytest.raises(ExportError, match="equal to or inside the input run folder"):
+        export_mcap([runs.track], runs.track / "x.mcap")
+    with pytest.raises(ExportError, match="equal to or inside the input run folder"):
+        export_mcap([runs.track], runs.track)
+    assert sorted(p.name for p in runs.track.iterdir()) == before
+
+
+def test_a_failed_export_leaves_no_file(runs: Runs, tmp_path: Path) -> None:
+    broken = tmp_path / "broken"
+    shutil.copytree(runs.track, broken)
+    (broken / "tracking.csv").write_text("stamp_ns,ok\n5,1\n3,1\n")
+    out = tmp_path / "out" / "x.mcap"
+    with pytest.raises(ExportError, match=r"tracking\.csv: stamp_ns: expected strictly increasing"):
+        export_mcap([runs.track, broken], out)
+    assert not out.parent.exists() or list(out.parent.iterdir()) == []

@@ -1,0 +1,493 @@
+"""``vscli export … --out run.mcap``: run folders as one MCAP file for Foxglove.
+
+Written with Foxglove's own SDK (``foxglove-sdk``: its well-known protobuf schemas ``foxglove.*``
+and its MCAP writer; docs/export.md says why). Every run goes under its own topic prefix
+``/<name>/…`` and its own frames ``<name>/world``, ``<name>/camera``, … (one TF tree per run).
+Log times and message time stamps are the run's own stamps (integer nanoseconds). The file is
+written beside its final place and renamed into place when complete, with the Foxglove layout
+``<out stem>.layout.json`` beside it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import uuid
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vscli.export.runs import ExportError, RunStreams, load_run
+from vscli.geometry import tq_from_pose
+from vscli.runs import atomic_write_text
+
+__all__ = ["SCHEMAS", "ExportResult", "check_output", "export_mcap", "topics_of"]
+
+FloatArray = NDArray[np.float64]
+ProgressCallback = Callable[[int, int], None]
+
+#: Topic suffix -> schema name of the message on it (JSON tables: "<table>", schema = table name).
+SCHEMAS = {
+    "camera/image": "foxglove.CompressedImage",
+    "camera/calibration": "foxglove.CameraCalibration",
+    "camera/annotations": "foxglove.ImageAnnotations",
+    "tf": "foxglove.FrameTransforms",
+    "scene": "foxglove.SceneUpdate",
+}
+
+_RED = (1.0, 0.2, 0.2, 1.0)
+_YELLOW = (1.0, 0.8, 0.0, 1.0)
+_GREEN = (0.1, 0.9, 0.2, 1.0)
+_BLUE = (0.2, 0.5, 1.0, 1.0)
+_WHITE = (1.0, 1.0, 1.0, 1.0)
+_BLACK = (0.0, 0.0, 0.0, 0.7)
+_FEATURE_SIZE_M = 0.008
+
+
+@dataclass
+class ExportResult:
+    """What was written: the MCAP path, its layout, topics -> (schema, message count), frame counts."""
+
+    path: Path
+    layout: Path
+    topics: dict[str, tuple[str, int]] = field(default_factory=dict)
+    frames: int = 0
+    runs: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+
+def check_output(out: Path, inputs: Sequence[Path]) -> None:
+    """Refuse an output that is an input, lies inside one, or is an existing folder."""
+    target = Path(out).resolve()
+    for run in inputs:
+        src = Path(run).resolve()
+        if target == src or src in target.parents:
+            raise ExportError(
+                f"{out}: --out: equal to or inside the input run folder {run}; expected a path outside it"
+            )
+    if target.is_dir():
+        raise ExportError(f"{out}: --out: expected a file path, found a folder")
+
+
+def _unique_names(paths: Sequence[Path]) -> list[str]:
+    names: list[str] = []
+    for p in paths:
+        base = Path(p).resolve().name or "run"
+        name, k = base, 2
+        while name in names:
+            name = f"{base}_{k}"
+            k += 1
+        names.append(name)
+    return names
+
+
+def _ts(stamp_ns: int) -> Any:
+    from foxglove.messages import Timestamp
+
+    return Timestamp(sec=stamp_ns // 1_000_000_000, nsec=stamp_ns % 1_000_000_000)
+
+
+def _color(rgba: tuple[float, float, float, float]) -> Any:
+    from foxglove.messages import Color
+
+    return Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
+
+
+def _json_schema(table: str, columns: Sequence[str]) -> dict[str, Any]:
+    return {
+        "title": table,
+        "type": "object",
+        "properties": {name: {"type": "number"} for name in columns},
+    }
+
+
+class _RunWriter:
+    """The channels of one run and how to write its frame k."""
+
+    def __init__(self, run: RunStreams, ctx: Any, counts: dict[str, list[Any]]) -> None:
+        import foxglove
+        from foxglove import channels as ch
+
+        self.run = run
+        self.counts = counts
+        p = f"/{run.name}"
+
+        def channel(suffix: str, make: Callable[[str], Any], schema: str) -> Any:
+            topic = f"{p}/{suffix}"
+            counts[topic] = [schema, 0]
+            return topic, make(topic)
+
+        self.image: tuple[str, Any] | None = None
+        self.calibration: tuple[str, Any] | None = None
+        self.annotations: tuple[str, Any] | None = None
+        self.tf: tuple[str, Any] | None = None
+        self.scene: tuple[str, Any] | None = None
+        if run.images is not None:
+            self.image = channel(
+                "camera/image", lambda t: ch.CompressedImageChannel(t, context=ctx), SCHEMAS["camera/image"]
+            )
+        if run.intrinsics is not None:
+            self.calibration = channel(
+                "camera/calibration",
+                lambda t: ch.CameraCalibrationChannel(t, context=ctx),
+                SCHEMAS["camera/calibration"],
+            )
+        if run.features_px is not None or run.outline_px is not None:
+            self.annotations = channel(
+                "camera/annotations",
+                lambda t: ch.ImageAnnotationsChannel(t, context=ctx),
+                SCHEMAS["camera/annotations"],
+            )
+        if run.poses:
+            self.tf = channel("tf", lambda t: ch.FrameTransformsChannel(t, context=ctx), SCHEMAS["tf"])
+        if run.features_3d is not None:
+            self.scene = channel("scene", lambda t: ch.SceneUpdateChannel(t, context=ctx), SCHEMAS["scene"])
+        # translations and quaternions of every pose stream, in one vectorised call each
+        self.tq: list[tuple[str, str, FloatArray, FloatArray, NDArray[np.bool_]]] = []
+        for pose in run.poses:
+            finite = np.all(np.isfinite(pose.poses), axis=(1, 2))
+            t = np.full((len(pose.poses), 3), np.nan)
+            q = np.full((len(pose.poses), 4), np.nan)
+            if finite.any():
+                t[finite], q[finite] = tq_from_pose(pose.poses[finite])
+            self.tq.append((self.frame(pose.parent), self.frame(pose.child), t, q, finite))
+        self.tables: list[tuple[str, Any, list[str], FloatArray, NDArray[np.int64]]] = []
+        for table in run.tables:
+            names = list(table.columns)
+            schema = _json_schema(table.name, names)
+            topic, chan = channel(
+                table.name,
+                lambda t, sc=schema: foxglove.Channel(t, schema=sc, context=ctx),  # type: ignore[misc]
+                table.name,
+            )
+            values = (
+                np.column_stack([table.columns[c] for c in names])
+                if names
+                else np.zeros((len(table.stamps_ns), 0))
+            )
+            self.tables.append((topic, chan, names, values, table.stamps_ns))
+        self.summary: tuple[str, Any] | None = None
+        if run.summary:
+            self.summary = channel(
+                "summary",
+                lambda t: foxglove.Channel(t, schema={"title": "summary", "type": "object"}, context=ctx),
+                "summary",
+            )
+
+    def frame(self, name: str) -> str:
+        """The run's frame id of the bare frame ``name``."""
+        return f"{self.run.name}/{name}"
+
+    def _log(self, entry: tuple[str, Any], msg: Any, stamp: int) -> None:
+        topic, chan = entry
+        chan.log(msg, log_time=stamp)
+        self.counts[topic][1] += 1
+
+    def events(self, index: int) -> list[tuple[int, int, int, int]]:
+        """(stamp, run index, kind, k): kind 0 = frame k, 1 = row k of table j (packed), 2 = summary."""
+        out = []
+        if self.image or self.calibration or self.annotations or self.tf or self.scene:
+            out += [(int(s), index, 0, k) for k, s in enumerate(self.run.stamps_ns)]
+        for j, (_, _, _, _, stamps) in enumerate(self.tables):
+            out += [(int(s), index, 1, (j << 32) | k) for k, s in enumerate(stamps)]
+        if self.summary is not None:
+            first = min((int(e[0]) for e in out), default=0)
+            out.append((first, index, 2, 0))
+        return out
+
+    def write(self, kind: int, k: int) -> None:
+        if kind == 0:
+            self._frame(k)
+        elif kind == 1:
+            j, row = k >> 32, k & 0xFFFFFFFF
+            topic, chan, names, values, stamps = self.tables[j]
+            msg = {name: _number(v) for name, v in zip(names, values[row], strict=True) if math.isfinite(v)}
+            chan.log(msg, log_time=int(stamps[row]))
+            self.counts[topic][1] += 1
+        elif self.summary is not None:
+            stamp = int(self.run.stamps_ns[0]) if len(self.run) else 0
+            self._log(self.summary, _plain(self.run.summary), stamp)
+
+    def _frame(self, k: int) -> None:
+        from foxglove import messages as m
+
+        run = self.run
+        stamp = int(run.stamps_ns[k])
+        ts = _ts(stamp)
+        camera = self.frame("camera")
+        if self.image is not None and run.images is not None:
+            image = run.images(k)
+            if image is not None:
+                data, fmt = image
+                self._log(
+                    self.image, m.CompressedImage(timestamp=ts, frame_id=camera, data=data, format=fmt), stamp
+                )
+        if self.calibration is not None and run.intrinsics is not None:
+            self._log(self.calibration, _calibration(run, ts, camera), stamp)
+        if self.annotations is not None:
+            self._log(self.annotations, _annotations(run, k, ts), stamp)
+        if self.tf is not None:
+            transforms = [
+                _transform(t[k], q[k], ts, parent, child)
+                for parent, child, t, q, finite in self.tq
+                if finite[k]
+            ]
+            self._log(self.tf, m.FrameTransforms(transforms=transforms), stamp)
+        if self.scene is not None:
+            self._log(self.scene, _scene(run, k, ts, self.frame), stamp)
+
+
+def _number(v: float) -> float | int:
+    return int(v) if float(v).is_integer() and abs(v) < 2**53 else float(v)
+
+
+def _plain(obj: Any) -> Any:
+    """JSON-safe copy: NaN and infinities become None."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    return obj
+
+
+def _calibration(run: RunStreams, ts: Any, frame: str) -> Any:
+    from foxglove import messages as m
+
+    K = run.intrinsics
+    assert K is not None
+    return m.CameraCalibration(
+        timestamp=ts,
+        frame_id=frame,
+        width=int(K.width),
+        height=int(K.height),
+        distortion_model="plumb_bob",
+        D=[float(d) for d in K.distortion],
+        K=[K.fx, 0.0, K.cx, 0.0, K.fy, K.cy, 0.0, 0.0, 1.0],
+        R=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        P=[K.fx, 0.0, K.cx, 0.0, 0.0, K.fy, K.cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+    )
+
+
+def _points2(px: FloatArray) -> list[Any]:
+    from foxglove.messages import Point2
+
+    # vscli puts (0, 0) at the centre of the top-left pixel, Foxglove at its top-left corner
+    return [
+        Point2(x=float(u) + 0.5, y=float(v) + 0.5) for u, v in px if math.isfinite(u) and math.isfinite(v)
+    ]
+
+
+def _annotations(run: RunStreams, k: int, ts: Any) -> Any:
+    from foxglove import messages as m
+
+    kind = m.PointsAnnotationType
+    points = []
+    ok = True if run.ok is None else bool(run.ok[k])
+    if run.outline_px is not None and ok:
+        outline = _points2(run.outline_px[k])
+        if len(outline) >= 3:
+            points.append(
+                m.PointsAnnotation(
+                    timestamp=ts,
+                    type=kind.LineLoop,
+                    points=outline,
+                    outline_color=_color(_GREEN),
+                    thickness=2.0,
+                )
+            )
+    for px, colour, size in (
+        (run.reference_px, _GREEN, 7.0),
+        (run.truth_px, _BLUE, 5.0),
+    ):
+        if px is not None:
+            pts = _points2(px[k])
+            if pts:
+                points.append(
+                    m.PointsAnnotation(
+                        timestamp=ts,
+                        type=kind.Points,
+                        points=pts,
+                        outline_color=_color(colour),
+                        thickness=size,
+                    )
+                )
+    if run.features_px is not None:
+        valid = (
+            run.features_valid[k]
+            if run.features_valid is not None
+            else np.ones(len(run.features_px[k]), bool)
+        )
+        for sel, colour in ((valid, _RED), (~valid, _YELLOW)):
+            pts = _points2(run.features_px[k][sel])
+            if pts:
+                points.append(
+                    m.PointsAnnotation(
+                        timestamp=ts,
+                        type=kind.Points,
+                        points=pts,
+                        outline_color=_color(colour),
+                        thickness=6.0,
+                    )
+                )
+    texts = []
+    if run.labels is not None:
+        texts.append(
+            m.TextAnnotation(
+                timestamp=ts,
+                position=m.Point2(x=8.0, y=24.0),
+                text=run.labels[k],
+                font_size=18.0 if ok else 28.0,
+                text_color=_color(_WHITE if ok else _RED),
+                background_color=_color(_BLACK),
+            )
+        )
+    return m.ImageAnnotations(points=points, texts=texts)
+
+
+def _transform(t: FloatArray, q: FloatArray, ts: Any, parent: str, child: str) -> Any:
+    from foxglove import messages as m
+
+    return m.FrameTransform(
+        timestamp=ts,
+        parent_frame_id=parent,
+        child_frame_id=child,
+        translation=m.Vector3(x=float(t[0]), y=float(t[1]), z=float(t[2])),
+        rotation=m.Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])),
+    )
+
+
+def _spheres(points: FloatArray, colour: tuple[float, float, float, float]) -> list[Any]:
+    from foxglove import messages as m
+
+    size = m.Vector3(x=_FEATURE_SIZE_M, y=_FEATURE_SIZE_M, z=_FEATURE_SIZE_M)
+    out = []
+    for x, y, z in points:
+        if math.isfinite(x) and math.isfinite(y) and math.isfinite(z):
+            pose = m.Pose(
+                position=m.Vector3(x=float(x), y=float(y), z=float(z)), orientation=m.Quaternion(w=1.0)
+            )
+            out.append(m.SpherePrimitive(pose=pose, size=size, color=_color(colour)))
+    return out
+
+
+def _scene(run: RunStreams, k: int, ts: Any, frame: Callable[[str], str]) -> Any:
+    from foxglove import messages as m
+
+    entities = []
+    for ident, pts, colour in (
+        ("features", run.features_3d, _RED),
+        ("reference", run.reference_3d, _GREEN),
+        ("truth", run.truth_3d if run.kind == "simulate" else None, _BLUE),
+    ):
+        if pts is not None:
+            entities.append(
+                m.SceneEntity(
+                    timestamp=ts,
+                    frame_id=frame("camera"),
+                    id=ident,
+                    frame_locked=True,
+                    spheres=_spheres(pts[k], colour),
+                )
+            )
+    if run.corners_object is not None:
+        corners = [m.Point3(x=float(x), y=float(y), z=float(z)) for x, y, z in run.corners_object]
+        for name in run.target_frames:
+            pose = run.pose("world" if name == "object" else "camera", name)
+            if pose is None or not np.all(np.isfinite(pose[k])):
+                continue
+            line = m.LinePrimitive(
+                type=m.LinePrimitiveLineType.LineLoop,
+                pose=m.Pose(position=m.Vector3(), orientation=m.Quaternion(w=1.0)),
+                thickness=2.0,
+                scale_invariant=True,
+                points=corners,
+                color=_color(_GREEN if name == "object" else _RED),
+            )
+            entities.append(
+                m.SceneEntity(
+                    timestamp=ts, frame_id=frame(name), id=f"template_{name}", frame_locked=True, lines=[line]
+                )
+            )
+    return m.SceneUpdate(entities=entities)
+
+
+def topics_of(run: RunStreams) -> dict[str, str]:
+    """Topic -> schema name that :func:`export_mcap` writes for ``run`` (without counts)."""
+    out: dict[str, str] = {}
+    p = f"/{run.name}"
+    if run.images is not None:
+        out[f"{p}/camera/image"] = SCHEMAS["camera/image"]
+    if run.intrinsics is not None:
+        out[f"{p}/camera/calibration"] = SCHEMAS["camera/calibration"]
+    if run.features_px is not None or run.outline_px is not None:
+        out[f"{p}/camera/annotations"] = SCHEMAS["camera/annotations"]
+    if run.poses:
+        out[f"{p}/tf"] = SCHEMAS["tf"]
+    if run.features_3d is not None:
+        out[f"{p}/scene"] = SCHEMAS["scene"]
+    for table in run.tables:
+        out[f"{p}/{table.name}"] = table.name
+    if run.summary:
+        out[f"{p}/summary"] = "summary"
+    return out
+
+
+def export_mcap(
+    runs: Sequence[Path],
+    out: Path,
+    *,
+    images: bool = True,
+    progress: ProgressCallback | None = None,
+) -> ExportResult:
+    """Write run folders ``runs`` into the MCAP file ``out`` and its Foxglove layout beside it.
+
+    ``images=False`` leaves the frames out (annotations, poses and tables stay). Raises
+    :class:`ExportError` (one line) for an output inside an input or an unreadable run.
+    """
+    import foxglove
+    from foxglove.mcap import MCAPWriteOptions
+
+    if not runs:
+        raise ExportError("RUN_DIR: expected at least one run folder")
+    out = Path(out)
+    check_output(out, runs)
+    names = _unique_names(runs)
+    streams = [load_run(Path(r), name=n, images=images) for r, n in zip(runs, names, strict=True)]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.parent / f".{out.name}.partial-{uuid.uuid4().hex[:8]}"
+    ctx = foxglove.Context()
+    counts: dict[str, list[Any]] = {}
+    # PNG/JPEG frames do not compress further: chunk compression would only cost time
+    writer = foxglove.open_mcap(tmp, context=ctx, writer_options=MCAPWriteOptions(compression=None))
+    try:
+        writers = [_RunWriter(run, ctx, counts) for run in streams]
+        events = sorted(e for i, w in enumerate(writers) for e in w.events(i))
+        total = len(events)
+        for done, (_, i, kind, k) in enumerate(events, start=1):
+            writers[i].write(kind, k)
+            if progress is not None and (done % 64 == 0 or done == total):
+                progress(done, total)
+        writer.close()
+        layout = out.with_name(out.stem + ".layout.json")
+        from vscli.export.layout import layout_json
+
+        atomic_write_text(layout, layout_json(streams))
+        os.replace(tmp, out)
+    except BaseException:
+        with contextlib.suppress(Exception):
+            writer.close()
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    result = ExportResult(path=out, layout=layout, runs=names)
+    result.topics = {t: (str(s), int(c)) for t, (s, c) in counts.items()}
+    result.frames = sum(len(r) for r in streams if r.images is not None or r.poses)
+    result.notes = [f"{r.name}: images {r.image_note}" for r in streams if r.image_note]
+    return result

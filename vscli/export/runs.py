@@ -1,0 +1,547 @@
+"""Run folders seen as time-stamped streams: what ``vscli export`` reads from each kind of run.
+
+A :class:`RunStreams` holds, per frame (tracking) or vision period (simulation) ``k``: the stamp in
+integer nanoseconds, the template outline and the features in frame pixels, the 3D features in the
+camera frame, the poses of the TF tree and a way to get the frame's image; and, for every table of
+the run (``tracking.csv``, ``estimate.csv``, ``timeseries.csv``), its numeric columns by name.
+
+- **track** runs read the tracked sequence named in ``config.resolved.yaml`` (its images, ground
+  truth and target); the object pose is estimated from the lifted features (plane + H).
+- **simulate** runs rebuild the task from ``config.resolved.yaml`` (target, object motion, camera,
+  defects): the true ``camera_from_object`` is the rigid fit of the target points to the logged
+  true features ``strue{i}``, the object pose comes from the task's object motion, and the camera
+  pose follows; frames are re-rendered from these poses with the run's renderer settings.
+- **estimate** runs carry their table only.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import pandas as pd
+import yaml
+from numpy.typing import NDArray
+
+from vscli.errors import VscliError
+from vscli.export.poses import fit_rigid_series, project
+from vscli.geometry import invert_pose
+from vscli.recordings.sequence import CameraIntrinsics, Sequence, Target
+
+__all__ = ["ExportError", "ImageSource", "PoseStream", "RunStreams", "TableStream", "load_run", "run_kind"]
+
+FloatArray = NDArray[np.float64]
+
+#: An image of frame k: encoded bytes and their format (``png`` or ``jpeg``), or None.
+ImageSource = Callable[[int], tuple[bytes, str] | None]
+
+_TABLES = ("tracking.csv", "estimate.csv", "timeseries.csv")
+
+
+class ExportError(VscliError):
+    """A run folder cannot be exported (unknown kind, missing table, bad output path)."""
+
+
+@dataclass(frozen=True)
+class PoseStream:
+    """Poses (N, 4, 4) ``parent_from_child`` per frame (NaN rows: unknown at that frame).
+
+    Frame names are bare (``world``, ``camera``, ``object``, ``object_estimated``); the exporter
+    prefixes them with the run's name."""
+
+    parent: str
+    child: str
+    poses: FloatArray
+
+
+@dataclass(frozen=True)
+class TableStream:
+    """A table's numeric columns (every column that parses as numbers), stamps (N,) int64 ns."""
+
+    name: str
+    stamps_ns: NDArray[np.int64]
+    columns: dict[str, FloatArray]
+
+
+@dataclass
+class RunStreams:
+    """One run folder as streams (see the module docstring). Arrays are indexed by frame k."""
+
+    path: Path
+    kind: str
+    name: str
+    stamps_ns: NDArray[np.int64]
+    tables: list[TableStream]
+    summary: dict[str, Any]
+    intrinsics: CameraIntrinsics | None = None
+    images: ImageSource | None = None
+    image_note: str = ""
+    ok: NDArray[np.bool_] | None = None
+    outline_px: FloatArray | None = None  # (N, M, 2) template outline, frame pixels
+    features_px: FloatArray | None = None  # (N, n, 2) measured / tracked features
+    features_valid: NDArray[np.bool_] | None = None  # (N, n)
+    reference_px: FloatArray | None = None  # (N, n, 2): tracking: ground truth; simulate: s*
+    truth_px: FloatArray | None = None  # (N, n, 2): simulate: true features
+    features_3d: FloatArray | None = None  # (N, n, 3) camera frame, m
+    reference_3d: FloatArray | None = None  # (N, n, 3) camera frame, m
+    truth_3d: FloatArray | None = None  # (N, n, 3) camera frame, m
+    corners_object: FloatArray | None = None  # (M, 3) template polygon, object frame, m
+    target_frames: tuple[str, ...] = ()  # object frames the template outline is drawn in
+    poses: list[PoseStream] = field(default_factory=list)
+    labels: list[str] | None = None  # per-frame text on the image (e.g. "zncc 0.975")
+
+    def __len__(self) -> int:
+        return len(self.stamps_ns)
+
+    def pose(self, parent: str, child: str) -> FloatArray | None:
+        """The stream ``parent_from_child`` (N, 4, 4), or None."""
+        for p in self.poses:
+            if p.parent == parent and p.child == child:
+                return p.poses
+        return None
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        return {}
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        raise ExportError(f"{path}: not valid JSON ({err})") from err
+    return data if isinstance(data, dict) else {}
+
+
+def _read_yaml(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        raise ExportError(f"{path}: missing; expected the run's resolved config")
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as err:
+        raise ExportError(f"{path}: not valid YAML") from err
+    if not isinstance(data, dict):
+        raise ExportError(f"{path}: expected a mapping of config keys")
+    return data
+
+
+def run_kind(path: Path) -> str:
+    """``track``, ``estimate`` or ``simulate``: from ``summary.json``'s ``command`` (or
+    ``meta.json``'s), else from the table the folder holds."""
+    path = Path(path)
+    if not path.is_dir():
+        raise ExportError(f"{path}: RUN_DIR: expected a run folder (track, estimate or simulate)")
+    for name in ("summary.json", "meta.json"):
+        command = _read_json(path / name).get("command")
+        if command in ("track", "estimate", "simulate"):
+            return str(command)
+    for table, kind in zip(_TABLES, ("track", "estimate", "simulate"), strict=True):
+        if (path / table).is_file():
+            return kind
+    raise ExportError(
+        f"{path}: RUN_DIR: expected a track, estimate or simulate run folder "
+        "(tracking.csv, estimate.csv or timeseries.csv); batch folders: pass their runs"
+    )
+
+
+def _read_table(path: Path) -> pd.DataFrame:
+    try:
+        table = pd.read_csv(path)
+    except (OSError, ValueError) as err:
+        raise ExportError(f"{path}: cannot read as a CSV table ({err})") from err
+    if len(table) == 0:
+        raise ExportError(f"{path}: the table has no rows")
+    return table
+
+
+def _numeric_columns(table: pd.DataFrame) -> dict[str, FloatArray]:
+    """Every column that is numeric (or empty), as float arrays, in table order."""
+    out: dict[str, FloatArray] = {}
+    for name in table.columns:
+        col = table[name]
+        if pd.api.types.is_bool_dtype(col) or pd.api.types.is_numeric_dtype(col):
+            out[str(name)] = col.to_numpy(dtype=float, na_value=np.nan)
+    return out
+
+
+def _stamps_column(table: pd.DataFrame, path: Path) -> NDArray[np.int64]:
+    if "stamp_ns" not in table.columns:
+        raise ExportError(f"{path}: stamp_ns: missing column; expected time stamps in ns")
+    stamps = table["stamp_ns"].to_numpy()
+    if not np.issubdtype(stamps.dtype, np.integer):
+        raise ExportError(f"{path}: stamp_ns: expected integer nanoseconds")
+    stamps = stamps.astype(np.int64)
+    _check_stamps(stamps, path, "stamp_ns")
+    return stamps
+
+
+def _check_stamps(stamps: NDArray[np.int64], path: Path, column: str) -> None:
+    if len(stamps) and stamps.min() < 0:
+        raise ExportError(f"{path}: {column}: expected time stamps >= 0, got {int(stamps.min())}")
+    if len(stamps) > 1 and np.any(np.diff(stamps) <= 0):
+        raise ExportError(f"{path}: {column}: expected strictly increasing time stamps")
+
+
+def _safe_name(name: str) -> str:
+    cleaned = re.sub(r"[^A-Za-z0-9_\-]+", "_", name).strip("_")
+    return cleaned or "run"
+
+
+def load_run(path: Path, *, name: str | None = None, images: bool = True) -> RunStreams:
+    """Read run folder ``path`` as :class:`RunStreams`; ``name`` is its topic prefix (default: the
+    folder's name); ``images=False`` skips the frames (no sequence or renderer is opened)."""
+    path = Path(path)
+    kind = run_kind(path)
+    label = _safe_name(name if name is not None else path.resolve().name)
+    if kind == "track":
+        return _load_track(path, label, images)
+    if kind == "simulate":
+        return _load_simulate(path, label, images)
+    return _load_estimate(path, label)
+
+
+# --- estimate ------------------------------------------------------------------------------
+
+
+def _load_estimate(path: Path, label: str) -> RunStreams:
+    table_path = path / "estimate.csv"
+    if not table_path.is_file():
+        raise ExportError(f"{table_path}: missing; expected the estimate run's table")
+    table = _read_table(table_path)
+    stamps = _stamps_column(table, table_path)
+    return RunStreams(
+        path=path,
+        kind="estimate",
+        name=label,
+        stamps_ns=stamps,
+        tables=[TableStream("estimate", stamps, _numeric_columns(table))],
+        summary=_read_json(path / "summary.json"),
+    )
+
+
+# --- track ---------------------------------------------------------------------------------
+
+
+def _feature_count(table: pd.DataFrame) -> int:
+    n = 0
+    while f"u{n}" in table.columns and f"v{n}" in table.columns:
+        n += 1
+    return n
+
+
+def _stack(table: pd.DataFrame, patterns: tuple[str, ...], n: int) -> FloatArray:
+    """(N, n, len(patterns)) from columns ``pattern.format(i)``; NaN where a column is missing."""
+    out = np.full((len(table), n, len(patterns)), np.nan)
+    for i in range(n):
+        for j, pattern in enumerate(patterns):
+            name = pattern.format(i)
+            if name in table.columns:
+                out[:, i, j] = table[name].to_numpy(dtype=float, na_value=np.nan)
+    return out
+
+
+def _resolve_input(value: Any, run: Path, key: str, config_path: Path) -> Path | None:
+    """A path from a run's config: absolute, or relative to the working folder or the run's parent."""
+    if value is None:
+        return None
+    candidate = Path(str(value))
+    for option in (candidate, Path.cwd() / candidate, run.parent / candidate, run / candidate):
+        if option.exists():
+            return option
+    raise ExportError(
+        f"{config_path}: {key}: {value} not found (as given, in the working folder or beside the run); "
+        "expected the input the run was made from"
+    )
+
+
+def _open_inputs(path: Path) -> tuple[Sequence, Target]:
+    from vscli.recordings import load_target, open_sequence
+
+    config_path = path / "config.resolved.yaml"
+    config = _read_yaml(config_path)
+    seq_path = _resolve_input(config.get("sequence"), path, "sequence", config_path)
+    if seq_path is None:
+        raise ExportError(f"{config_path}: sequence: expected the tracked sequence's path")
+    sequence = open_sequence(seq_path)
+    target_path = _resolve_input(config.get("target"), path, "target", config_path)
+    target = load_target(target_path) if target_path is not None else sequence.target
+    if target is None:
+        raise ExportError(f"{seq_path}: the sequence has no target.yaml and the run names none")
+    return sequence, target
+
+
+def _tum_image_files(sequence: Sequence) -> dict[int, Path]:
+    """Stamp (ns) -> colour image file of a TUM-layout sequence (empty for other formats)."""
+    from vscli.recordings.timing import parse_stamp
+
+    if sequence.metadata.get("format") != "tum" or sequence.source is None:
+        return {}
+    folder = Path(sequence.source)
+    out: dict[int, Path] = {}
+    for line in (folder / "rgb.txt").read_text(encoding="utf-8").splitlines():
+        parts = line.split()
+        if len(parts) < 2 or parts[0].startswith("#"):
+            continue
+        out[int(parse_stamp(parts[0]))] = folder / parts[1]
+    return out
+
+
+def _image_format(path: Path) -> str | None:
+    suffix = path.suffix.lower()
+    return {".png": "png", ".jpg": "jpeg", ".jpeg": "jpeg", ".webp": "webp"}.get(suffix)
+
+
+#: JPEG quality of frames that have to be encoded (decoded bag frames, re-rendered frames):
+#: PNG of a noisy 640x480 frame costs 10-15x more time (docs/export.md).
+JPEG_QUALITY = 90
+
+
+def encode_jpeg(rgb: NDArray[np.uint8]) -> bytes:
+    """(H, W, 3) uint8 RGB as JPEG bytes (quality :data:`JPEG_QUALITY`)."""
+    ok, data = cv2.imencode(
+        ".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]
+    )
+    if not ok:
+        raise ExportError("cannot encode a frame as JPEG")
+    return bytes(data.tobytes())
+
+
+def _sequence_images(sequence: Sequence, stamps: NDArray[np.int64]) -> ImageSource:
+    """Frames by run index: the source file's bytes as stored (TUM folders), else the decoded
+    frame encoded as JPEG (bags, MCAP)."""
+    files = _tum_image_files(sequence)
+    index = {int(s): i for i, s in enumerate(sequence.stamps_ns)}
+
+    def image(k: int) -> tuple[bytes, str] | None:
+        stamp = int(stamps[k])
+        file = files.get(stamp)
+        if file is not None and (fmt := _image_format(file)) is not None and file.is_file():
+            return file.read_bytes(), fmt
+        i = index.get(stamp)
+        if i is None:
+            return None
+        return encode_jpeg(sequence.frame(i).rgb), "jpeg"
+
+    return image
+
+
+def _load_track(path: Path, label: str, images: bool) -> RunStreams:
+    from vscli.tracking.features import map_pixels
+    from vscli.tracking.metrics import target_points_object
+
+    table_path = path / "tracking.csv"
+    if not table_path.is_file():
+        raise ExportError(f"{table_path}: missing; expected the tracking run's table")
+    table = _read_table(table_path)
+    stamps = _stamps_column(table, table_path)
+    sequence, target = _open_inputs(path)
+    n = _feature_count(table)
+    N = len(table)
+    ok = table["ok"].to_numpy(dtype=float, na_value=0.0) > 0 if "ok" in table.columns else np.ones(N, bool)
+    H = _stack(table, tuple(f"h{i}{j}" for i in range(3) for j in range(3)), 1).reshape(N, 3, 3)
+    template = np.asarray(target.template_px, float)
+    outline = np.full((N, len(template), 2), np.nan)
+    for k in range(N):
+        if ok[k] and np.all(np.isfinite(H[k])):
+            outline[k] = map_pixels(H[k], template)
+    features_px = _stack(table, ("u{}", "v{}"), n)
+    valid = _stack(table, ("valid{}",), n)[..., 0]
+    valid = np.where(np.isfinite(valid), valid > 0, True) & ok[:, None]
+    features_px[~ok] = np.nan
+    points = _stack(table, ("x{}", "y{}", "z{}"), n)
+    points[~valid] = np.nan
+
+    reference_px = None
+    if sequence.homographies is not None and len(sequence.homographies) == len(sequence):
+        by_stamp = {int(s): i for i, s in enumerate(sequence.stamps_ns)}
+        reference_px = np.full((N, n, 2), np.nan)
+        for k, s in enumerate(stamps):
+            i = by_stamp.get(int(s))
+            if i is not None and np.all(np.isfinite(sequence.homographies[i])):
+                reference_px[k] = map_pixels(sequence.homographies[i], np.asarray(target.features_px, float))
+
+    # object-frame geometry: metric when the target's size is known, target pixels otherwise
+    sized = target.size_m is not None
+    if sized:
+        pts_obj = target_points_object(target, target.features_px)
+        corners = target_points_object(target, target.template_px)
+    else:
+        h_img, w_img = target.image.shape[:2]
+        px = np.asarray(target.features_px, float)
+        pts_obj = np.c_[px[:, 0] - w_img / 2.0, px[:, 1] - h_img / 2.0, np.zeros(len(px))]
+        corners = None
+    camera_from_object_est = fit_rigid_series(pts_obj, points, with_scale=not sized)
+    poses = [PoseStream("camera", "object_estimated", camera_from_object_est)]
+
+    truth_3d = None
+    if sequence.camera_poses is not None:
+        cam, _ = sequence.camera_poses.interpolate(stamps)
+        poses.insert(0, PoseStream("world", "camera", cam))
+        if sequence.object_poses is not None:
+            obj, _ = sequence.object_poses.interpolate(stamps)
+            poses.insert(1, PoseStream("world", "object", obj))
+            if sized:
+                cam_from_obj = invert_pose(cam) @ obj
+                truth_3d = (
+                    np.einsum("kij,nj->kni", cam_from_obj[:, :3, :3], pts_obj) + cam_from_obj[:, None, :3, 3]
+                )
+    zncc = (
+        table["zncc"].to_numpy(dtype=float, na_value=np.nan)
+        if "zncc" in table.columns
+        else np.full(N, np.nan)
+    )
+    labels = [f"zncc {z:.3f}" if okk else "LOST" for z, okk in zip(zncc, ok, strict=True)]
+    return RunStreams(
+        path=path,
+        kind="track",
+        name=label,
+        stamps_ns=stamps,
+        tables=[TableStream("tracking", stamps, _numeric_columns(table))],
+        summary=_read_json(path / "summary.json"),
+        intrinsics=sequence.intrinsics,
+        images=_sequence_images(sequence, stamps) if images else None,
+        image_note="the tracked sequence's frames, bytes as stored" if images else "",
+        ok=ok,
+        outline_px=outline,
+        features_px=features_px,
+        features_valid=valid,
+        reference_px=reference_px,
+        features_3d=points,
+        reference_3d=truth_3d,
+        corners_object=corners,
+        target_frames=("object", "object_estimated") if corners is not None else (),
+        poses=poses,
+        labels=labels,
+    )
+
+
+# --- simulate ------------------------------------------------------------------------------
+
+
+def _sim_points(table: pd.DataFrame, prefix: str, n: int) -> FloatArray:
+    """(N, n, 3) from the 1-based columns ``{prefix}{i}_x/_y/_z``."""
+    out = np.full((len(table), n, 3), np.nan)
+    for i in range(n):
+        for j, axis in enumerate("xyz"):
+            name = f"{prefix}{i + 1}_{axis}"
+            if name in table.columns:
+                out[:, i, j] = table[name].to_numpy(dtype=float, na_value=np.nan)
+    return out
+
+
+def _load_simulate(path: Path, label: str, images: bool) -> RunStreams:
+    from vscli.config import load_config
+    from vscli.simulation import SimulationConfig
+    from vscli.simulation.motion_batch import object_poses_at
+    from vscli.simulation.scenario import build_scenario
+
+    table_path = path / "timeseries.csv"
+    if not table_path.is_file():
+        raise ExportError(f"{table_path}: missing; expected the simulation's table")
+    table = _read_table(table_path)
+    if "t" not in table.columns:
+        raise ExportError(f"{table_path}: t: missing column; expected the time of each period in s")
+    cfg = load_config(SimulationConfig, path / "config.resolved.yaml")
+    scenario = build_scenario(cfg)
+    N = len(table)
+    period = 1.0 / float(cfg.fps)
+    t_logged = table["t"].to_numpy(dtype=float)
+    times = (
+        np.arange(N, dtype=np.float64) * period
+    )  # the loop's own t = kT (the CSV keeps 9 significant digits)
+    if not np.allclose(t_logged, times, rtol=1e-6, atol=1e-6):
+        raise ExportError(f"{table_path}: t: expected one row per vision period of 1/fps = {period:.6g} s")
+    stamps = np.round(times * 1e9).astype(np.int64)
+    pts_obj = np.asarray(scenario.points_object, float)
+    n = len(pts_obj)
+    measured = _sim_points(table, "s", n)
+    reference = _sim_points(table, "sref", n)
+    truth = _sim_points(table, "strue", n)
+    if not np.isfinite(truth).any():
+        raise ExportError(f"{table_path}: strue1_x …: missing true features; expected a vscli simulate run")
+    cam_from_obj = fit_rigid_series(pts_obj, truth)
+    world_from_obj = object_poses_at(scenario.motion, times)
+    world_from_cam = world_from_obj @ invert_pose(cam_from_obj)
+    cam_from_obj_meas = fit_rigid_series(pts_obj, measured)
+    K = scenario.intrinsics.K
+    valid = np.all(np.isfinite(measured), axis=2)
+    ok = valid.any(axis=1)
+    corners = np.asarray(scenario.corners_object, float)
+    outline = (
+        np.einsum("kij,mj->kmi", cam_from_obj_meas[:, :3, :3], corners) + cam_from_obj_meas[:, None, :3, 3]
+    )
+    labels = [
+        f"rmse {r * 1e3:.2f} mm" if okk else "LOST"
+        for r, okk in zip(
+            table["rmse"].to_numpy(dtype=float) if "rmse" in table.columns else np.full(N, np.nan),
+            ok,
+            strict=True,
+        )
+    ]
+    image_source = None
+    note = ""
+    if images:
+        image_source, note = _rendered_images(cfg, scenario, world_from_cam, world_from_obj, times, table)
+    return RunStreams(
+        path=path,
+        kind="simulate",
+        name=label,
+        stamps_ns=stamps,
+        tables=[TableStream("timeseries", stamps, _numeric_columns(table))],
+        summary=_read_json(path / "summary.json"),
+        intrinsics=scenario.intrinsics,
+        images=image_source,
+        image_note=note,
+        ok=ok,
+        outline_px=project(outline, K),
+        features_px=project(measured, K),
+        features_valid=valid,
+        reference_px=project(reference, K),
+        truth_px=project(truth, K),
+        features_3d=measured,
+        reference_3d=reference,
+        truth_3d=truth,
+        corners_object=corners,
+        target_frames=("object",),
+        poses=[
+            PoseStream("world", "camera", world_from_cam),
+            PoseStream("world", "object", world_from_obj),
+            PoseStream("camera", "object_estimated", cam_from_obj_meas),
+        ],
+        labels=labels,
+    )
+
+
+def _rendered_images(
+    cfg: Any,
+    scenario: Any,
+    world_from_cam: FloatArray,
+    world_from_obj: FloatArray,
+    times: FloatArray,
+    table: pd.DataFrame,
+) -> tuple[ImageSource, str]:
+    """Frames re-rendered from the reconstructed true poses with the run's renderer settings (as
+    ``vscli.simulation.tracked`` renders them in the loop: same seed, so the same noise)."""
+    from vscli.simulation.tracked import TrackedFeatures
+
+    renderer = TrackedFeatures.create(cfg, scenario, np.random.default_rng(cfg.seed)).renderer
+    twist_cols = [f"vc_{c}" for c in ("vx", "vy", "vz", "wx", "wy", "wz")]
+    commands = (
+        table[twist_cols].to_numpy(dtype=float)
+        if all(c in table.columns for c in twist_cols)
+        else np.zeros((len(table), 6))
+    )
+
+    def image(k: int) -> tuple[bytes, str] | None:
+        if not (np.all(np.isfinite(world_from_cam[k])) and np.all(np.isfinite(world_from_obj[k]))):
+            return None
+        twist = commands[k - 1] if k > 0 else np.zeros(6)  # the loop blurs with the previous command
+        frame = renderer.render(world_from_cam[k], world_from_obj[k], float(times[k]), twist)
+        return encode_jpeg(frame.rgb), "jpeg"
+
+    source = "as the loop rendered them" if cfg.features.source == "tracker" else "what the camera saw"
+    return image, f"re-rendered from the logged true poses with the run's renderer settings ({source})"
