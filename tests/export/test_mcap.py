@@ -222,3 +222,23 @@ def test_a_failed_export_leaves_no_file(runs: Runs, tmp_path: Path) -> None:
     with pytest.raises(ExportError, match=r"tracking\.csv: stamp_ns: expected strictly increasing"):
         export_mcap([runs.track, broken], out)
     assert not out.parent.exists() or list(out.parent.iterdir()) == []
+
+
+def test_lost_frames_are_marked(runs: Runs, tmp_path: Path) -> None:
+    """A lost frame keeps its image but shows a LOST label, no outline, no features, no estimate."""
+    track = tmp_path / "lost"
+    shutil.copytree(runs.track, track)
+    table = pd.read_csv(track / "tracking.csv")
+    table.loc[2, "ok"] = 0
+    table.to_csv(track / "tracking.csv", index=False)
+    out = tmp_path / "lost.mcap"
+    export_mcap([track], out)
+    notes = _decoded(out, "/lost/camera/annotations")
+    line_loop = 2  # foxglove.PointsAnnotation.Type.LINE_LOOP
+    assert [t.text for t in notes[2].texts] == ["LOST"]
+    assert not any(p.type == line_loop for p in notes[2].points)
+    assert len(notes[2].points) == 1  # only the reference (ground-truth) features remain
+    assert notes[1].texts[0].text.startswith("zncc ") and any(p.type == line_loop for p in notes[1].points)
+    assert len(_decoded(out, "/lost/camera/image")) == len(table)
+    frames = [{t.child_frame_id for t in m.transforms} for m in _decoded(out, "/lost/tf")]
+    assert "lost/object_estimated" not in frames[2] and "lost/object_estimated" in frames[1]
