@@ -242,3 +242,18 @@ def test_lost_frames_are_marked(runs: Runs, tmp_path: Path) -> None:
     assert len(_decoded(out, "/lost/camera/image")) == len(table)
     frames = [{t.child_frame_id for t in m.transforms} for m in _decoded(out, "/lost/tf")]
     assert "lost/object_estimated" not in frames[2] and "lost/object_estimated" in frames[1]
+
+
+def test_epoch_stamps_stay_exact(runs: Runs, tmp_path: Path) -> None:
+    """Nanosecond stamps of an epoch-time recording (~1.7e18, beyond float64's 15-16 digits) are
+    exported exactly, as log times and as the table's stamp_ns field."""
+    track = tmp_path / "epoch"
+    shutil.copytree(runs.track, track)
+    table = pd.read_csv(track / "tracking.csv")
+    table["stamp_ns"] = table["stamp_ns"] + 1_700_000_000_123_456_789
+    table.to_csv(track / "tracking.csv", index=False)
+    out = tmp_path / "epoch.mcap"
+    export_mcap([track], out, images=False)
+    items = _read(out)["/epoch/tracking"]
+    assert [m.log_time for _, _, m in items] == table["stamp_ns"].tolist()
+    assert [json.loads(m.data)["stamp_ns"] for _, _, m in items] == table["stamp_ns"].tolist()

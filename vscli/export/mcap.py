@@ -11,6 +11,7 @@ written beside its final place and renamed into place when complete, with the Fo
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import os
 import uuid
@@ -19,7 +20,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import foxglove
 import numpy as np
+from foxglove import channels as ch
+from foxglove import messages as m
+from foxglove.mcap import MCAPWriteOptions
 from numpy.typing import NDArray
 
 from vscli.export.runs import ExportError, RunStreams, load_run
@@ -87,15 +92,12 @@ def _unique_names(paths: Sequence[Path]) -> list[str]:
 
 
 def _ts(stamp_ns: int) -> Any:
-    from foxglove.messages import Timestamp
-
-    return Timestamp(sec=stamp_ns // 1_000_000_000, nsec=stamp_ns % 1_000_000_000)
+    return m.Timestamp(sec=stamp_ns // 1_000_000_000, nsec=stamp_ns % 1_000_000_000)
 
 
+@functools.cache
 def _color(rgba: tuple[float, float, float, float]) -> Any:
-    from foxglove.messages import Color
-
-    return Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
+    return m.Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
 
 
 def _json_schema(table: str, columns: Sequence[str]) -> dict[str, Any]:
@@ -110,9 +112,6 @@ class _RunWriter:
     """The channels of one run and how to write its frame k."""
 
     def __init__(self, run: RunStreams, ctx: Any, counts: dict[str, list[Any]]) -> None:
-        import foxglove
-        from foxglove import channels as ch
-
         self.run = run
         self.counts = counts
         p = f"/{run.name}"
@@ -156,7 +155,7 @@ class _RunWriter:
             if finite.any():
                 t[finite], q[finite] = tq_from_pose(pose.poses[finite])
             self.tq.append((self.frame(pose.parent), self.frame(pose.child), t, q, finite))
-        self.tables: list[tuple[str, Any, list[str], FloatArray, NDArray[np.int64]]] = []
+        self.tables: list[tuple[str, Any, list[str], list[Any], NDArray[np.int64]]] = []
         for table in run.tables:
             names = list(table.columns)
             schema = _json_schema(table.name, names)
@@ -165,11 +164,15 @@ class _RunWriter:
                 lambda t, sc=schema: foxglove.Channel(t, schema=sc, context=ctx),  # type: ignore[misc]
                 table.name,
             )
-            values = (
-                np.column_stack([table.columns[c] for c in names])
-                if names
-                else np.zeros((len(table.stamps_ns), 0))
-            )
+            # per column: its values as Python numbers (ints stay ints) and where they are finite
+            values = [
+                (
+                    c,
+                    table.columns[c].tolist(),
+                    np.isfinite(table.columns[c]).tolist() if table.columns[c].dtype.kind == "f" else None,
+                )
+                for c in names
+            ]
             self.tables.append((topic, chan, names, values, table.stamps_ns))
         self.summary: tuple[str, Any] | None = None
         if run.summary:
@@ -205,8 +208,8 @@ class _RunWriter:
             self._frame(k)
         elif kind == 1:
             j, row = k >> 32, k & 0xFFFFFFFF
-            topic, chan, names, values, stamps = self.tables[j]
-            msg = {name: _number(v) for name, v in zip(names, values[row], strict=True) if math.isfinite(v)}
+            topic, chan, _, values, stamps = self.tables[j]
+            msg = {c: vals[row] for c, vals, finite in values if finite is None or finite[row]}
             chan.log(msg, log_time=int(stamps[row]))
             self.counts[topic][1] += 1
         elif self.summary is not None:
@@ -214,8 +217,6 @@ class _RunWriter:
             self._log(self.summary, _plain(self.run.summary), stamp)
 
     def _frame(self, k: int) -> None:
-        from foxglove import messages as m
-
         run = self.run
         stamp = int(run.stamps_ns[k])
         ts = _ts(stamp)
@@ -242,10 +243,6 @@ class _RunWriter:
             self._log(self.scene, _scene(run, k, ts, self.frame), stamp)
 
 
-def _number(v: float) -> float | int:
-    return int(v) if float(v).is_integer() and abs(v) < 2**53 else float(v)
-
-
 def _plain(obj: Any) -> Any:
     """JSON-safe copy: NaN and infinities become None."""
     if isinstance(obj, float) and not math.isfinite(obj):
@@ -258,8 +255,6 @@ def _plain(obj: Any) -> Any:
 
 
 def _calibration(run: RunStreams, ts: Any, frame: str) -> Any:
-    from foxglove import messages as m
-
     K = run.intrinsics
     assert K is not None
     return m.CameraCalibration(
@@ -276,17 +271,12 @@ def _calibration(run: RunStreams, ts: Any, frame: str) -> Any:
 
 
 def _points2(px: FloatArray) -> list[Any]:
-    from foxglove.messages import Point2
-
     # vscli puts (0, 0) at the centre of the top-left pixel, Foxglove at its top-left corner
-    return [
-        Point2(x=float(u) + 0.5, y=float(v) + 0.5) for u, v in px if math.isfinite(u) and math.isfinite(v)
-    ]
+    keep = np.all(np.isfinite(px), axis=1)
+    return [m.Point2(x=u + 0.5, y=v + 0.5) for u, v in px[keep].tolist()]
 
 
 def _annotations(run: RunStreams, k: int, ts: Any) -> Any:
-    from foxglove import messages as m
-
     kind = m.PointsAnnotationType
     points = []
     ok = True if run.ok is None else bool(run.ok[k])
@@ -352,8 +342,6 @@ def _annotations(run: RunStreams, k: int, ts: Any) -> Any:
 
 
 def _transform(t: FloatArray, q: FloatArray, ts: Any, parent: str, child: str) -> Any:
-    from foxglove import messages as m
-
     return m.FrameTransform(
         timestamp=ts,
         parent_frame_id=parent,
@@ -364,22 +352,20 @@ def _transform(t: FloatArray, q: FloatArray, ts: Any, parent: str, child: str) -
 
 
 def _spheres(points: FloatArray, colour: tuple[float, float, float, float]) -> list[Any]:
-    from foxglove import messages as m
-
     size = m.Vector3(x=_FEATURE_SIZE_M, y=_FEATURE_SIZE_M, z=_FEATURE_SIZE_M)
-    out = []
-    for x, y, z in points:
-        if math.isfinite(x) and math.isfinite(y) and math.isfinite(z):
-            pose = m.Pose(
-                position=m.Vector3(x=float(x), y=float(y), z=float(z)), orientation=m.Quaternion(w=1.0)
-            )
-            out.append(m.SpherePrimitive(pose=pose, size=size, color=_color(colour)))
-    return out
+    keep = np.all(np.isfinite(points), axis=1)
+    colour_msg = _color(colour)
+    return [
+        m.SpherePrimitive(
+            pose=m.Pose(position=m.Vector3(x=x, y=y, z=z), orientation=m.Quaternion(w=1.0)),
+            size=size,
+            color=colour_msg,
+        )
+        for x, y, z in points[keep].tolist()
+    ]
 
 
 def _scene(run: RunStreams, k: int, ts: Any, frame: Callable[[str], str]) -> Any:
-    from foxglove import messages as m
-
     entities = []
     for ident, pts, colour in (
         ("features", run.features_3d, _RED),
@@ -451,9 +437,6 @@ def export_mcap(
     ``images=False`` leaves the frames out (annotations, poses and tables stay). Raises
     :class:`ExportError` (one line) for an output inside an input or an unreadable run.
     """
-    import foxglove
-    from foxglove.mcap import MCAPWriteOptions
-
     if not runs:
         raise ExportError("RUN_DIR: expected at least one run folder")
     out = Path(out)

@@ -62,11 +62,12 @@ class PoseStream:
 
 @dataclass(frozen=True)
 class TableStream:
-    """A table's numeric columns (every column that parses as numbers), stamps (N,) int64 ns."""
+    """A table's numeric columns (every column that parses as numbers: int64 or float64 with NaN),
+    stamps (N,) int64 ns."""
 
     name: str
     stamps_ns: NDArray[np.int64]
-    columns: dict[str, FloatArray]
+    columns: dict[str, NDArray[Any]]
 
 
 @dataclass
@@ -158,12 +159,16 @@ def _read_table(path: Path) -> pd.DataFrame:
     return table
 
 
-def _numeric_columns(table: pd.DataFrame) -> dict[str, FloatArray]:
-    """Every column that is numeric (or empty), as float arrays, in table order."""
-    out: dict[str, FloatArray] = {}
+def _numeric_columns(table: pd.DataFrame) -> dict[str, NDArray[Any]]:
+    """Every column that is numeric (or empty), in table order: integer columns as int64 (so that
+    ``stamp_ns`` of an epoch-time recording stays exact; float64 keeps only 15-16 digits), the
+    others as float64 with NaN for empty cells."""
+    out: dict[str, NDArray[Any]] = {}
     for name in table.columns:
         col = table[name]
-        if pd.api.types.is_bool_dtype(col) or pd.api.types.is_numeric_dtype(col):
+        if pd.api.types.is_integer_dtype(col) or pd.api.types.is_bool_dtype(col):
+            out[str(name)] = col.to_numpy(dtype=np.int64)
+        elif pd.api.types.is_numeric_dtype(col):
             out[str(name)] = col.to_numpy(dtype=float, na_value=np.nan)
     return out
 
