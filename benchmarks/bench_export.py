@@ -55,6 +55,20 @@ def _floor(track: Path, out: Path) -> float:
     return time.perf_counter() - start
 
 
+def _render_floor(simulate: Path, frames: int) -> float:
+    """Seconds per frame to render and JPEG-encode a simulate run's frames, bare (one renderer,
+    no MCAP): what the simulate export's images cost at least."""
+    from vscli.export.runs import load_run
+
+    run = load_run(simulate, images=True)
+    assert run.images is not None
+    n = min(frames, len(run))
+    start = time.perf_counter()
+    for k in range(n):
+        run.images(k)
+    return (time.perf_counter() - start) / n
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=5.0, help="length of the runs made (s)")
@@ -82,15 +96,19 @@ def main() -> None:
             export_mcap([simulate], root / "sim.mcap")
             t3 = time.perf_counter()
             size = (root / "track.mcap").stat().st_size
+            render = _render_floor(simulate, 60)
             print(
                 f"run {r + 1}: floor (copy PNG bytes) {n_track / floor:7.0f} frames/s | "
                 f"track with images {n_track / (t1 - t0):6.0f} frames/s "
                 f"(ratio to floor {floor / (t1 - t0):.2f}) | "
                 f"track, no images {n_track / (t2 - t1):6.0f} frames/s | "
-                f"simulate, re-rendered {n_sim / (t3 - t2):6.0f} frames/s",
+                f"simulate, re-rendered {n_sim / (t3 - t2):6.0f} frames/s "
+                f"(floor: render + JPEG alone {1 / render:5.0f} frames/s, "
+                f"ratio {render * n_sim / (t3 - t2):.2f})",
                 flush=True,
             )
-        print(f"{n_track} tracked frames, {n_sim} periods; track.mcap {size / 1e6:.1f} MB; load {os.getloadavg()}")
+        load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+        print(f"{n_track} tracked frames, {n_sim} periods; track.mcap {size / 1e6:.1f} MB; load {load}")
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ import math
 import os
 import uuid
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -108,12 +109,36 @@ def _json_schema(table: str, columns: Sequence[str]) -> dict[str, Any]:
     }
 
 
+class _Prefetch:
+    """Frames of an image source requested in increasing k, fetched ahead by a thread pool
+    (file reads, cv2 rendering and JPEG encoding release the GIL)."""
+
+    def __init__(
+        self, source: Callable[[int], Any], n: int, pool: ThreadPoolExecutor, ahead: int = 8
+    ) -> None:
+        self.source, self.n, self.pool, self.ahead = source, n, pool, ahead
+        self.futures: dict[int, Future[Any]] = {}
+        self.next = 0
+
+    def __call__(self, k: int) -> Any:
+        while self.next < min(self.n, k + self.ahead + 1):
+            self.futures[self.next] = self.pool.submit(self.source, self.next)
+            self.next += 1
+        future = self.futures.pop(k, None)
+        return future.result() if future is not None else self.source(k)
+
+
 class _RunWriter:
     """The channels of one run and how to write its frame k."""
 
-    def __init__(self, run: RunStreams, ctx: Any, counts: dict[str, list[Any]]) -> None:
+    def __init__(
+        self, run: RunStreams, ctx: Any, counts: dict[str, list[Any]], pool: ThreadPoolExecutor | None = None
+    ) -> None:
         self.run = run
         self.counts = counts
+        self.images = run.images
+        if run.images is not None and run.images_threadsafe and pool is not None:
+            self.images = _Prefetch(run.images, len(run), pool)
         p = f"/{run.name}"
 
         def channel(suffix: str, make: Callable[[str], Any], schema: str) -> Any:
@@ -221,8 +246,8 @@ class _RunWriter:
         stamp = int(run.stamps_ns[k])
         ts = _ts(stamp)
         camera = self.frame("camera")
-        if self.image is not None and run.images is not None:
-            image = run.images(k)
+        if self.image is not None and self.images is not None:
+            image = self.images(k)
             if image is not None:
                 data, fmt = image
                 self._log(
@@ -449,14 +474,16 @@ def export_mcap(
     counts: dict[str, list[Any]] = {}
     # PNG/JPEG frames do not compress further: chunk compression would only cost time
     writer = foxglove.open_mcap(tmp, context=ctx, writer_options=MCAPWriteOptions(compression=None))
+    pool = ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1)))
     try:
-        writers = [_RunWriter(run, ctx, counts) for run in streams]
+        writers = [_RunWriter(run, ctx, counts, pool) for run in streams]
         events = sorted(e for i, w in enumerate(writers) for e in w.events(i))
         total = len(events)
         for done, (_, i, kind, k) in enumerate(events, start=1):
             writers[i].write(kind, k)
             if progress is not None and (done % 64 == 0 or done == total):
                 progress(done, total)
+        pool.shutdown(wait=True)
         writer.close()
         layout = out.with_name(out.stem + ".layout.json")
         from vscli.export.layout import layout_json
@@ -464,6 +491,7 @@ def export_mcap(
         atomic_write_text(layout, layout_json(streams))
         os.replace(tmp, out)
     except BaseException:
+        pool.shutdown(wait=True, cancel_futures=True)
         with contextlib.suppress(Exception):
             writer.close()
         with contextlib.suppress(FileNotFoundError):

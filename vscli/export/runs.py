@@ -82,6 +82,7 @@ class RunStreams:
     summary: dict[str, Any]
     intrinsics: CameraIntrinsics | None = None
     images: ImageSource | None = None
+    images_threadsafe: bool = False  # images(k) may run in several threads at once
     image_note: str = ""
     ok: NDArray[np.bool_] | None = None
     outline_px: FloatArray | None = None  # (N, M, 2) template outline, frame pixels
@@ -409,7 +410,16 @@ def _load_track(path: Path, label: str, images: bool) -> RunStreams:
         summary=_read_json(path / "summary.json"),
         intrinsics=sequence.intrinsics,
         images=_sequence_images(sequence, stamps) if images else None,
-        image_note="the tracked sequence's frames, bytes as stored" if images else "",
+        images_threadsafe=bool(_tum_image_files(sequence)),
+        image_note=(
+            (
+                "the tracked sequence's frames, bytes as stored"
+                if _tum_image_files(sequence)
+                else "the tracked sequence's frames, decoded and encoded as JPEG"
+            )
+            if images
+            else ""
+        ),
         ok=ok,
         outline_px=outline,
         features_px=features_px,
@@ -500,6 +510,7 @@ def _load_simulate(path: Path, label: str, images: bool) -> RunStreams:
         summary=_read_json(path / "summary.json"),
         intrinsics=scenario.intrinsics,
         images=image_source,
+        images_threadsafe=True,
         image_note=note,
         ok=ok,
         outline_px=project(outline, K),
@@ -531,9 +542,23 @@ def _rendered_images(
 ) -> tuple[ImageSource, str]:
     """Frames re-rendered from the reconstructed true poses with the run's renderer settings (as
     ``vscli.simulation.tracked`` renders them in the loop: same seed, so the same noise)."""
+    import threading
+
     from vscli.simulation.tracked import TrackedFeatures
 
-    renderer = TrackedFeatures.create(cfg, scenario, np.random.default_rng(cfg.seed)).renderer
+    # one renderer per thread (a renderer caches the background wall between calls), made one at
+    # a time (its set-up is not thread-safe)
+    local = threading.local()
+    lock = threading.Lock()
+
+    def renderer() -> Any:
+        if not hasattr(local, "renderer"):
+            with lock:
+                local.renderer = TrackedFeatures.create(
+                    cfg, scenario, np.random.default_rng(cfg.seed)
+                ).renderer
+        return local.renderer
+
     twist_cols = [f"vc_{c}" for c in ("vx", "vy", "vz", "wx", "wy", "wz")]
     commands = (
         table[twist_cols].to_numpy(dtype=float)
@@ -545,7 +570,7 @@ def _rendered_images(
         if not (np.all(np.isfinite(world_from_cam[k])) and np.all(np.isfinite(world_from_obj[k]))):
             return None
         twist = commands[k - 1] if k > 0 else np.zeros(6)  # the loop blurs with the previous command
-        frame = renderer.render(world_from_cam[k], world_from_obj[k], float(times[k]), twist)
+        frame = renderer().render(world_from_cam[k], world_from_obj[k], float(times[k]), twist)
         return encode_jpeg(frame.rgb), "jpeg"
 
     source = "as the loop rendered them" if cfg.features.source == "tracker" else "what the camera saw"
