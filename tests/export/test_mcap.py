@@ -257,3 +257,12 @@ def test_epoch_stamps_stay_exact(runs: Runs, tmp_path: Path) -> None:
     items = _read(out)["/epoch/tracking"]
     assert [m.log_time for _, _, m in items] == table["stamp_ns"].tolist()
     assert [json.loads(m.data)["stamp_ns"] for _, _, m in items] == table["stamp_ns"].tolist()
+
+
+def test_estimate_table_carries_sigma_beside_the_variance(exported: Path, runs: Runs) -> None:
+    table = pd.read_csv(runs.estimate / "estimate.csv")
+    rows = [json.loads(m.data) for _, _, m in _read(exported)["/estimate/estimate"]]
+    assert len(rows) == len(table)
+    for row, var in zip(rows, table["var_vx"], strict=True):
+        assert row["sigma_vx"] == pytest.approx(np.sqrt(var), rel=1e-12)
+        assert row["var_vx"] == pytest.approx(var, rel=1e-12)

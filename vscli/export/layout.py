@@ -18,7 +18,7 @@ __all__ = ["PLOT_FIELDS", "layout_json"]
 #: in Foxglove by its name, ``/<run>/<table>.<column>``.
 PLOT_FIELDS = {
     "tracking": ("zncc", "e_al_px", "iterations"),
-    "estimate": ("vd_hat_vx", "vd_true_vx", "vd_hat_wz", "vd_true_wz", "nis"),
+    "estimate": ("vd_hat_vx", "vd_true_vx", "sigma_vx", "vd_hat_wz", "vd_true_wz", "nis"),
     "timeseries": ("rmse", "rmse_true", "lambda_T", "lambda_T_star", "lambda_T_max", "margin"),
 }
 

@@ -11,6 +11,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from vscli import reference
+from vscli.errors import SimulationError
+
 __all__ = ["fit_rigid", "fit_rigid_series", "project"]
 
 FloatArray = NDArray[np.float64]
@@ -30,6 +33,14 @@ def fit_rigid(src: FloatArray, dst: FloatArray, *, with_scale: bool = False) -> 
     if use.sum() < 3:
         return None
     a, b = src[use], dst[use]
+    if not with_scale:
+        try:
+            rot, p = reference.fit_rigid(a, b)  # the reference's own Kabsch fit, eq. (16)
+        except SimulationError:  # collinear: the rotation about the line is free
+            return None
+        out = np.eye(4)
+        out[:3, :3], out[:3, 3] = rot, p
+        return out
     ca, cb = a.mean(axis=0), b.mean(axis=0)
     a0, b0 = a - ca, b - cb
     sv_a = np.linalg.svd(a0, compute_uv=False)
@@ -39,7 +50,7 @@ def fit_rigid(src: FloatArray, dst: FloatArray, *, with_scale: bool = False) -> 
     d = np.sign(np.linalg.det(u @ vt)) or 1.0
     corr = np.diag([1.0, 1.0, d])
     rot = u @ corr @ vt
-    scale = float(np.trace(np.diag(sv) @ corr) / np.sum(a0**2)) if with_scale else 1.0
+    scale = float(np.trace(np.diag(sv) @ corr) / np.sum(a0**2))
     out = np.eye(4)
     out[:3, :3] = rot
     out[:3, 3] = cb - scale * rot @ ca

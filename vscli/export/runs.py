@@ -163,7 +163,8 @@ def _read_table(path: Path) -> pd.DataFrame:
 def _numeric_columns(table: pd.DataFrame) -> dict[str, NDArray[Any]]:
     """Every column that is numeric (or empty), in table order: integer columns as int64 (so that
     ``stamp_ns`` of an epoch-time recording stays exact; float64 keeps only 15-16 digits), the
-    others as float64 with NaN for empty cells."""
+    others as float64 with NaN for empty cells; plus ``sigma_<x> = sqrt(var_<x>)`` for every
+    variance column ``var_<x>``."""
     out: dict[str, NDArray[Any]] = {}
     for name in table.columns:
         col = table[name]
@@ -171,6 +172,12 @@ def _numeric_columns(table: pd.DataFrame) -> dict[str, NDArray[Any]]:
             out[str(name)] = col.to_numpy(dtype=np.int64)
         elif pd.api.types.is_numeric_dtype(col):
             out[str(name)] = col.to_numpy(dtype=float, na_value=np.nan)
+    # the EKF logs variances; a plot wants the standard deviation beside the estimate
+    for name in list(out):
+        sigma = "sigma_" + name.removeprefix("var_")
+        if name.startswith("var_") and sigma not in out:
+            with np.errstate(invalid="ignore"):
+                out[sigma] = np.sqrt(np.asarray(out[name], dtype=float))
     return out
 
 
