@@ -28,7 +28,7 @@ from foxglove import messages as m
 from foxglove.mcap import MCAPWriteOptions
 from numpy.typing import NDArray
 
-from vscli.export.runs import ExportError, RunStreams, load_run
+from vscli.export.runs import ExportError, RunStreams, load_run, safe_name
 from vscli.geometry import tq_from_pose
 from vscli.runs import atomic_write_text
 
@@ -83,7 +83,7 @@ def check_output(out: Path, inputs: Sequence[Path]) -> None:
 def _unique_names(paths: Sequence[Path]) -> list[str]:
     names: list[str] = []
     for p in paths:
-        base = Path(p).resolve().name or "run"
+        base = safe_name(Path(p).resolve().name)
         name, k = base, 2
         while name in names:
             name = f"{base}_{k}"

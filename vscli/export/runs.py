@@ -199,7 +199,8 @@ def _check_stamps(stamps: NDArray[np.int64], path: Path, column: str) -> None:
         raise ExportError(f"{path}: {column}: expected strictly increasing time stamps")
 
 
-def _safe_name(name: str) -> str:
+def safe_name(name: str) -> str:
+    """A topic-safe run name: letters, digits, ``_`` and ``-`` (others become ``_``)."""
     cleaned = re.sub(r"[^A-Za-z0-9_\-]+", "_", name).strip("_")
     return cleaned or "run"
 
@@ -209,7 +210,7 @@ def load_run(path: Path, *, name: str | None = None, images: bool = True) -> Run
     folder's name); ``images=False`` skips the frames (no sequence or renderer is opened)."""
     path = Path(path)
     kind = run_kind(path)
-    label = _safe_name(name if name is not None else path.resolve().name)
+    label = safe_name(name if name is not None else path.resolve().name)
     if kind == "track":
         return _load_track(path, label, images)
     if kind == "simulate":
