@@ -16,6 +16,7 @@ import argparse
 import os
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
@@ -40,33 +41,35 @@ def _make_runs(root: Path, seconds: float) -> tuple[Path, Path]:
     return track, simulate
 
 
-def _floor(track: Path, out: Path) -> float:
-    """Seconds to copy the tracked frames' PNG bytes into one file."""
+def _timed(fn: Callable[[], object]) -> tuple[float, float]:
+    """(wall s, CPU s of this process, all threads) of one call."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - wall, time.process_time() - cpu
+
+
+def _copy_frames(track: Path, out: Path) -> None:
+    """The floor: copy the tracked frames' PNG bytes into one file."""
     import yaml
 
     seq = Path(yaml.safe_load((track / "config.resolved.yaml").read_text())["sequence"])
     rows = [ln.split() for ln in (seq / "rgb.txt").read_text().splitlines() if ln and not ln.startswith("#")]
-    start = time.perf_counter()
     with open(out, "wb") as f:
         for _, name in rows:
             f.write((seq / name).read_bytes())
         f.flush()
         os.fsync(f.fileno())
-    return time.perf_counter() - start
 
 
-def _render_floor(simulate: Path, frames: int) -> float:
-    """Seconds per frame to render and JPEG-encode a simulate run's frames, bare (one renderer,
-    no MCAP): what the simulate export's images cost at least."""
+def _render_frames(simulate: Path, frames: int) -> Callable[[], object]:
+    """The floor of a simulate run's images: re-render and JPEG-encode ``frames`` frames, bare
+    (one renderer, no MCAP)."""
     from vscli.export.runs import load_run
 
     run = load_run(simulate, images=True)
     assert run.images is not None
-    n = min(frames, len(run))
-    start = time.perf_counter()
-    for k in range(n):
-        run.images(k)
-    return (time.perf_counter() - start) / n
+    source = run.images
+    return lambda: [source(k) for k in range(min(frames, len(run)))]
 
 
 def main() -> None:
@@ -85,30 +88,23 @@ def main() -> None:
             simulate = simulate or made[1]
         n_track = len(pd.read_csv(track / "tracking.csv"))
         n_sim = len(pd.read_csv(simulate / "timeseries.csv"))
-        size = 0
+        n_render = min(60, n_sim)
+        cases: list[tuple[str, int, Callable[[], object]]] = [
+            ("floor: copy the PNG bytes", n_track, lambda: _copy_frames(track, root / "floor.bin")),
+            ("track, with images", n_track, lambda: export_mcap([track], root / "t.mcap")),
+            ("track, --no-images", n_track, lambda: export_mcap([track], root / "n.mcap", images=False)),
+            ("floor: render + JPEG", n_render, _render_frames(simulate, n_render)),
+            ("simulate, with images", n_sim, lambda: export_mcap([simulate], root / "s.mcap")),
+        ]
         for r in range(args.repeat):
-            floor = _floor(track, root / "floor.bin")
-            t0 = time.perf_counter()
-            export_mcap([track], root / "track.mcap")
-            t1 = time.perf_counter()
-            export_mcap([track], root / "track-noimg.mcap", images=False)
-            t2 = time.perf_counter()
-            export_mcap([simulate], root / "sim.mcap")
-            t3 = time.perf_counter()
-            size = (root / "track.mcap").stat().st_size
-            render = _render_floor(simulate, 60)
-            print(
-                f"run {r + 1}: floor (copy PNG bytes) {n_track / floor:7.0f} frames/s | "
-                f"track with images {n_track / (t1 - t0):6.0f} frames/s "
-                f"(ratio to floor {floor / (t1 - t0):.2f}) | "
-                f"track, no images {n_track / (t2 - t1):6.0f} frames/s | "
-                f"simulate, re-rendered {n_sim / (t3 - t2):6.0f} frames/s "
-                f"(floor: render + JPEG alone {1 / render:5.0f} frames/s, "
-                f"ratio {render * n_sim / (t3 - t2):.2f})",
-                flush=True,
-            )
+            parts = []
+            for name, n, fn in cases:
+                wall, cpu = _timed(fn)
+                parts.append(f"{name}: {n / wall:5.0f} frames/s, CPU {cpu / n * 1e3:5.2f} ms/frame")
+            print(f"run {r + 1}: " + " | ".join(parts), flush=True)
         load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
-        print(f"{n_track} tracked frames, {n_sim} periods; track.mcap {size / 1e6:.1f} MB; load {load}")
+        size = (root / "t.mcap").stat().st_size / 1e6
+        print(f"{n_track} tracked frames, {n_sim} periods; track mcap {size:.1f} MB; load {load}")
 
 
 if __name__ == "__main__":

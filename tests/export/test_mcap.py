@@ -266,3 +266,14 @@ def test_estimate_table_carries_sigma_beside_the_variance(exported: Path, runs: 
     for row, var in zip(rows, table["var_vx"], strict=True):
         assert row["sigma_vx"] == pytest.approx(np.sqrt(var), rel=1e-12)
         assert row["var_vx"] == pytest.approx(var, rel=1e-12)
+
+
+def test_a_track_run_whose_sequence_is_gone_exports_its_table(runs: Runs, tmp_path: Path) -> None:
+    track = tmp_path / "moved"
+    shutil.copytree(runs.track, track)
+    config = (track / "config.resolved.yaml").read_text()
+    (track / "config.resolved.yaml").write_text(config.replace(str(runs.sequence), str(tmp_path / "gone")))
+    result = export_mcap([track], tmp_path / "m.mcap")
+    assert set(result.topics) == {"/moved/tracking", "/moved/scene", "/moved/summary"}
+    assert result.topics["/moved/tracking"][1] == len(pd.read_csv(track / "tracking.csv"))
+    assert any("sequence" in note and "not found" in note for note in result.notes)

@@ -500,5 +500,5 @@ def export_mcap(
     result = ExportResult(path=out, layout=layout, runs=names)
     result.topics = {t: (str(s), int(c)) for t, (s, c) in counts.items()}
     result.frames = sum(len(r) for r in streams if r.images is not None or r.poses)
-    result.notes = [f"{r.name}: images {r.image_note}" for r in streams if r.image_note]
+    result.notes = [f"{r.name}: images: {r.image_note}" for r in streams if r.image_note]
     return result

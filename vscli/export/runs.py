@@ -352,10 +352,26 @@ def _load_track(path: Path, label: str, images: bool) -> RunStreams:
         raise ExportError(f"{table_path}: missing; expected the tracking run's table")
     table = _read_table(table_path)
     stamps = _stamps_column(table, table_path)
-    sequence, target = _open_inputs(path)
     n = _feature_count(table)
     N = len(table)
     ok = table["ok"].to_numpy(dtype=float, na_value=0.0) > 0 if "ok" in table.columns else np.ones(N, bool)
+    try:
+        sequence, target = _open_inputs(path)
+    except VscliError as err:
+        # the sequence moved or is gone: the run's own table and 3D features still export
+        points = _stack(table, ("x{}", "y{}", "z{}"), n)
+        points[~ok] = np.nan
+        return RunStreams(
+            path=path,
+            kind="track",
+            name=label,
+            stamps_ns=stamps,
+            tables=[TableStream("tracking", stamps, _numeric_columns(table))],
+            summary=_read_json(path / "summary.json"),
+            image_note=f"none: {err}",
+            ok=ok,
+            features_3d=points,
+        )
     H = _stack(table, tuple(f"h{i}{j}" for i in range(3) for j in range(3)), 1).reshape(N, 3, 3)
     template = np.asarray(target.template_px, float)
     outline = np.full((N, len(template), 2), np.nan)
