@@ -277,3 +277,32 @@ def test_a_track_run_whose_sequence_is_gone_exports_its_table(runs: Runs, tmp_pa
     assert set(result.topics) == {"/moved/tracking", "/moved/scene", "/moved/summary"}
     assert result.topics["/moved/tracking"][1] == len(pd.read_csv(track / "tracking.csv"))
     assert any("sequence" in note and "not found" in note for note in result.notes)
+
+
+@pytest.mark.slow  # a closed loop with the tracker in it, then the tracker again: ~3 s
+def test_re_rendered_frames_are_the_frames_the_loop_tracked(tmp_path: Path) -> None:
+    """With ``features.source: tracker``, the tracker run again on the re-rendered frames gives the
+    features the loop logged: the export re-renders the frames the loop saw."""
+    from vscli.config import load_config
+    from vscli.export.runs import RenderedImages, load_run
+    from vscli.recordings.sequence import Frame
+    from vscli.simulation import SimulationConfig, run_simulation
+    from vscli.simulation.scenario import build_scenario
+    from vscli.tracking.tracker import Tracker
+
+    repo = Path(__file__).resolve().parents[2]
+    out = tmp_path / "tracked_loop"
+    cfg = load_config(SimulationConfig, repo / "configs" / "paper_exp2.yaml", ["duration_s=0.3"])
+    run_simulation(cfg, out)
+    run = load_run(out)
+    assert isinstance(run.images, RenderedImages)
+    scenario = build_scenario(cfg)
+    tracker = Tracker(scenario.target, scenario.intrinsics, cfg.features.tracking)
+    table = pd.read_csv(out / "timeseries.csv")
+    n = len(scenario.points_object)
+    for k in range(len(table)):
+        frame = run.images.render(k)
+        track = tracker.step(Frame(int(run.stamps_ns[k]), frame.rgb, frame.depth_m))
+        logged = np.array([[table[f"s{i + 1}_{a}"][k] for a in "xyz"] for i in range(n)])
+        assert track.ok
+        assert np.allclose(track.points, logged, atol=1e-6), k

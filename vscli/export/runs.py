@@ -34,7 +34,17 @@ from vscli.export.poses import fit_rigid_series, project
 from vscli.geometry import invert_pose
 from vscli.recordings.sequence import CameraIntrinsics, Sequence, Target
 
-__all__ = ["ExportError", "ImageSource", "PoseStream", "RunStreams", "TableStream", "load_run", "run_kind"]
+__all__ = [
+    "ExportError",
+    "ImageSource",
+    "PoseStream",
+    "RenderedImages",
+    "RunStreams",
+    "TableStream",
+    "load_run",
+    "run_kind",
+    "safe_name",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -556,6 +566,54 @@ def _load_simulate(path: Path, label: str, images: bool) -> RunStreams:
     )
 
 
+class RenderedImages:
+    """A simulate run's frames re-rendered from the reconstructed true poses with the run's
+    renderer settings, as ``vscli.simulation.tracked`` renders them in the loop (same defects,
+    seed, background wall, ROI mode; motion blur from the previous command). Calling it gives
+    frame k as JPEG (an :data:`ImageSource`); :meth:`render` gives the RGB-D frame itself."""
+
+    def __init__(
+        self,
+        cfg: Any,
+        scenario: Any,
+        world_from_cam: FloatArray,
+        world_from_obj: FloatArray,
+        times: FloatArray,
+        commands: FloatArray,
+    ) -> None:
+        import threading
+
+        self.cfg, self.scenario = cfg, scenario
+        self.world_from_cam, self.world_from_obj = world_from_cam, world_from_obj
+        self.times, self.commands = times, commands
+        # one renderer per thread (a renderer caches the background wall between calls), made one
+        # at a time (its set-up is not thread-safe)
+        self._local = threading.local()
+        self._lock = threading.Lock()
+
+    def _renderer(self) -> Any:
+        from vscli.simulation.tracked import TrackedFeatures
+
+        if not hasattr(self._local, "renderer"):
+            with self._lock:
+                rng = np.random.default_rng(self.cfg.seed)
+                self._local.renderer = TrackedFeatures.create(self.cfg, self.scenario, rng).renderer
+        return self._local.renderer
+
+    def render(self, k: int) -> Any:
+        """The RGB-D frame (``vscli.scene.RenderedFrame``) of period k, or None without poses."""
+        if not (np.all(np.isfinite(self.world_from_cam[k])) and np.all(np.isfinite(self.world_from_obj[k]))):
+            return None
+        twist = self.commands[k - 1] if k > 0 else np.zeros(6)  # the loop blurs with the previous command
+        return self._renderer().render(
+            self.world_from_cam[k], self.world_from_obj[k], float(self.times[k]), twist
+        )
+
+    def __call__(self, k: int) -> tuple[bytes, str] | None:
+        frame = self.render(k)
+        return None if frame is None else (encode_jpeg(frame.rgb), "jpeg")
+
+
 def _rendered_images(
     cfg: Any,
     scenario: Any,
@@ -564,38 +622,13 @@ def _rendered_images(
     times: FloatArray,
     table: pd.DataFrame,
 ) -> tuple[ImageSource, str]:
-    """Frames re-rendered from the reconstructed true poses with the run's renderer settings (as
-    ``vscli.simulation.tracked`` renders them in the loop: same seed, so the same noise)."""
-    import threading
-
-    from vscli.simulation.tracked import TrackedFeatures
-
-    # one renderer per thread (a renderer caches the background wall between calls), made one at
-    # a time (its set-up is not thread-safe)
-    local = threading.local()
-    lock = threading.Lock()
-
-    def renderer() -> Any:
-        if not hasattr(local, "renderer"):
-            with lock:
-                local.renderer = TrackedFeatures.create(
-                    cfg, scenario, np.random.default_rng(cfg.seed)
-                ).renderer
-        return local.renderer
-
+    """The frames of a simulate run (:class:`RenderedImages`) and a note saying what they are."""
     twist_cols = [f"vc_{c}" for c in ("vx", "vy", "vz", "wx", "wy", "wz")]
     commands = (
         table[twist_cols].to_numpy(dtype=float)
         if all(c in table.columns for c in twist_cols)
         else np.zeros((len(table), 6))
     )
-
-    def image(k: int) -> tuple[bytes, str] | None:
-        if not (np.all(np.isfinite(world_from_cam[k])) and np.all(np.isfinite(world_from_obj[k]))):
-            return None
-        twist = commands[k - 1] if k > 0 else np.zeros(6)  # the loop blurs with the previous command
-        frame = renderer().render(world_from_cam[k], world_from_obj[k], float(times[k]), twist)
-        return encode_jpeg(frame.rgb), "jpeg"
-
+    images = RenderedImages(cfg, scenario, world_from_cam, world_from_obj, times, commands)
     source = "as the loop rendered them" if cfg.features.source == "tracker" else "what the camera saw"
-    return image, f"re-rendered from the logged true poses with the run's renderer settings ({source})"
+    return images, f"re-rendered from the logged true poses with the run's renderer settings ({source})"
