@@ -47,6 +47,8 @@ PUBLIC = {
     "vscli.simulation": ["SimulationConfig", "run_simulation", "simulate_loop"],
     "vscli.report": ["make_report", "load_run"],
     "vscli.batch": ["SweepConfig", "load_sweep", "plan_sweep", "run_sweep"],
+    "vscli.export": ["SCHEMAS", "ExportError", "ExportResult", "export_mcap", "fit_rigid", "load_run"],
+    "vscli.export.tum": ["export_tum"],
 }  # fmt: skip
 
 

@@ -306,3 +306,29 @@ def test_re_rendered_frames_are_the_frames_the_loop_tracked(tmp_path: Path) -> N
         logged = np.array([[table[f"s{i + 1}_{a}"][k] for a in "xyz"] for i in range(n)])
         assert track.ok
         assert np.allclose(track.points, logged, atol=1e-6), k
+
+
+@pytest.mark.slow  # another sequence and tracking run: ~2 s
+def test_frames_of_an_mcap_recording_are_encoded_as_jpeg(tmp_path: Path) -> None:
+    """A sequence stored as MCAP has no image files: its decoded frames are exported as JPEG,
+    close to the source frame."""
+    from vscli.recordings import open_sequence
+    from vscli.scene.config import DefectsConfig, SceneConfig
+    from vscli.scene.synth import synthesise_to
+    from vscli.tracking.config import TrackConfig
+    from vscli.tracking.run import run_tracking
+
+    seq = tmp_path / "seq.mcap"
+    synthesise_to(SceneConfig(duration_s=0.2, defects=DefectsConfig()), seq, "mcap")
+    track = tmp_path / "track_mcap"
+    run_tracking(TrackConfig(sequence=seq, strip_frames=0), track)
+    out = tmp_path / "x.mcap"
+    export_mcap([track], out)
+    images = _decoded(out, "/track_mcap/camera/image")
+    source = open_sequence(seq)
+    assert len(images) == len(source)
+    decoded = cv2.cvtColor(
+        cv2.imdecode(np.frombuffer(images[0].data, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB
+    )
+    assert images[0].format == "jpeg"
+    assert np.abs(decoded.astype(float) - source.frame(0).rgb).mean() < 3.0

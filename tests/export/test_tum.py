@@ -155,3 +155,25 @@ def test_not_a_run_folder_is_refused(tmp_path: Path) -> None:
     (tmp_path / "empty").mkdir()
     with pytest.raises(ExportError, match="expected a track, estimate or simulate run folder"):
         export_tum(tmp_path / "empty", tmp_path / "t")
+
+
+def test_simulate_run_trajectories_are_exact_rigid_motions(simulate_run: Path, tmp_path: Path) -> None:
+    """The exported true object pose maps the target points onto the logged true features, and
+    the camera and object poses compose to it (exact rigid motion, to the CSV's precision)."""
+    from vscli.config import load_config
+    from vscli.simulation import SimulationConfig
+    from vscli.simulation.scenario import build_scenario
+
+    out = tmp_path / "sim-tum"
+    result = export_tum(simulate_run, out)
+    table = pd.read_csv(simulate_run / "timeseries.csv")
+    assert result.files["camera_gt.txt"] == len(table) == result.files["object_in_camera_gt.txt"]
+    pts = build_scenario(load_config(SimulationConfig, simulate_run / "config.resolved.yaml")).points_object
+    rel = read_pose_file(out / "object_in_camera_gt.txt").matrices()
+    cam = read_pose_file(out / "camera_gt.txt").matrices()
+    obj = read_pose_file(out / "object_gt.txt").matrices()
+    assert np.allclose(np.linalg.inv(cam) @ obj, rel, atol=1e-12)
+    for k in (0, len(table) // 2, len(table) - 1):
+        strue = np.array([[table[f"strue{i + 1}_{a}"][k] for a in "xyz"] for i in range(len(pts))])
+        assert np.allclose(pts @ rel[k, :3, :3].T + rel[k, :3, 3], strue, atol=1e-8)
+    assert ("feature0_gt.txt", "feature0_est.txt") in result.pairs
