@@ -334,10 +334,9 @@ def encode_jpeg(rgb: NDArray[np.uint8]) -> bytes:
     return bytes(data.tobytes())
 
 
-def _sequence_images(sequence: Sequence, stamps: NDArray[np.int64]) -> ImageSource:
+def _sequence_images(sequence: Sequence, stamps: NDArray[np.int64], files: dict[int, Path]) -> ImageSource:
     """Frames by run index: the source file's bytes as stored (TUM folders), else the decoded
-    frame encoded as JPEG (bags, MCAP)."""
-    files = _tum_image_files(sequence)
+    frame encoded as JPEG (bags, MCAP). ``files``: :func:`_tum_image_files` of the sequence."""
     index = {int(s): i for i, s in enumerate(sequence.stamps_ns)}
 
     def image(k: int) -> tuple[bytes, str] | None:
@@ -367,6 +366,7 @@ def _load_track(path: Path, label: str, images: bool) -> RunStreams:
     ok = table["ok"].to_numpy(dtype=float, na_value=0.0) > 0 if "ok" in table.columns else np.ones(N, bool)
     try:
         sequence, target = _open_inputs(path)
+        files = _tum_image_files(sequence)
     except VscliError as err:
         # the sequence moved or is gone: the run's own table and 3D features still export
         points = _stack(table, ("x{}", "y{}", "z{}"), n)
@@ -443,12 +443,12 @@ def _load_track(path: Path, label: str, images: bool) -> RunStreams:
         tables=[TableStream("tracking", stamps, _numeric_columns(table))],
         summary=_read_json(path / "summary.json"),
         intrinsics=sequence.intrinsics,
-        images=_sequence_images(sequence, stamps) if images else None,
-        images_threadsafe=bool(_tum_image_files(sequence)),
+        images=_sequence_images(sequence, stamps, files) if images else None,
+        images_threadsafe=bool(files),
         image_note=(
             (
                 "the tracked sequence's frames, bytes as stored"
-                if _tum_image_files(sequence)
+                if files
                 else "the tracked sequence's frames, decoded and encoded as JPEG"
             )
             if images
