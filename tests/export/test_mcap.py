@@ -332,3 +332,15 @@ def test_frames_of_an_mcap_recording_are_encoded_as_jpeg(tmp_path: Path) -> None
     )
     assert images[0].format == "jpeg"
     assert np.abs(decoded.astype(float) - source.frame(0).rgb).mean() < 3.0
+
+
+def test_a_batch_folder_stands_for_its_runs(simulate_run: Path, tmp_path: Path) -> None:
+    batch = tmp_path / "sweep"
+    for name in ("run-001", "run-000"):
+        shutil.copytree(simulate_run, batch / name)
+    (batch / "run-002").mkdir()  # a failed run: error.txt only
+    (batch / "run-002" / "error.txt").write_text("Traceback …\n")
+    (batch / "summary.csv").write_text("run,status\nrun-000,completed\nrun-001,completed\nrun-002,failed\n")
+    result = export_mcap([batch], tmp_path / "sweep.mcap", images=False)
+    assert result.runs == ["run-000", "run-001"]
+    assert {"/run-000/timeseries", "/run-001/timeseries"} <= set(result.topics)

@@ -28,7 +28,7 @@ from foxglove import messages as m
 from foxglove.mcap import MCAPWriteOptions
 from numpy.typing import NDArray
 
-from vscli.export.runs import ExportError, RunStreams, load_run, safe_name
+from vscli.export.runs import ExportError, RunStreams, expand_batches, load_run, safe_name
 from vscli.geometry import tq_from_pose
 from vscli.runs import atomic_write_text
 
@@ -457,7 +457,8 @@ def export_mcap(
     images: bool = True,
     progress: ProgressCallback | None = None,
 ) -> ExportResult:
-    """Write run folders ``runs`` into the MCAP file ``out`` and its Foxglove layout beside it.
+    """Write run folders ``runs`` into the MCAP file ``out`` and its Foxglove layout beside it
+    (a batch folder stands for its runs).
 
     ``images=False`` leaves the frames out (annotations, poses and tables stay). Raises
     :class:`ExportError` (one line) for an output inside an input or an unreadable run.
@@ -466,6 +467,7 @@ def export_mcap(
         raise ExportError("RUN_DIR: expected at least one run folder")
     out = Path(out)
     check_output(out, runs)
+    runs = expand_batches(runs)
     names = _unique_names(runs)
     streams = [load_run(Path(r), name=n, images=images) for r, n in zip(runs, names, strict=True)]
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,6 +41,7 @@ __all__ = [
     "RenderedImages",
     "RunStreams",
     "TableStream",
+    "expand_batches",
     "load_run",
     "run_kind",
     "safe_name",
@@ -156,8 +157,27 @@ def run_kind(path: Path) -> str:
             return kind
     raise ExportError(
         f"{path}: RUN_DIR: expected a track, estimate or simulate run folder "
-        "(tracking.csv, estimate.csv or timeseries.csv); batch folders: pass their runs"
+        "(tracking.csv, estimate.csv or timeseries.csv) or a batch folder (summary.csv)"
     )
+
+
+def expand_batches(paths: Iterable[Path]) -> list[Path]:
+    """``paths`` with every batch folder (``summary.csv`` and run folders inside, no table of its
+    own) replaced by its run folders in name order; runs that failed (no table) are left out."""
+    out: list[Path] = []
+    for path in map(Path, paths):
+        own_table = any((path / t).is_file() for t in _TABLES)
+        if path.is_dir() and not own_table and (path / "summary.csv").is_file():
+            children = sorted(c for c in path.iterdir() if c.is_dir() and not c.name.startswith("."))
+            runs = [c for c in children if any((c / t).is_file() for t in _TABLES)]
+            if not runs:
+                raise ExportError(
+                    f"{path}: a batch folder without finished runs; expected run folders inside"
+                )
+            out.extend(runs)
+        else:
+            out.append(path)
+    return out
 
 
 def _read_table(path: Path) -> pd.DataFrame:
