@@ -35,10 +35,10 @@ def _documented_schemas() -> dict[str, str]:
 
 
 def _read(path: Path) -> dict[str, list[tuple[Any, Any, Any]]]:
-    """Topic -> [(schema, channel, message)] in file order."""
+    """Topic -> [(schema, channel, message)] in file order, chunk CRCs checked."""
     out: dict[str, list[tuple[Any, Any, Any]]] = defaultdict(list)
     with open(path, "rb") as f:
-        for schema, channel, message in make_reader(f).iter_messages():
+        for schema, channel, message in make_reader(f, validate_crcs=True).iter_messages():
             out[channel.topic].append((schema, channel, message))
     return out
 
