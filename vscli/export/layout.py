@@ -2,7 +2,7 @@
 
 Built with the SDK's own layout types (``foxglove.layouts``), so the JSON is what Foxglove's
 "Import layout" expects. One image panel per run with frames (its annotations on), one 3D panel
-following the first run's world frame, and one plot panel per run with its headline series.
+following the first run's world frame, and per run a tab container of plot panels.
 """
 
 from __future__ import annotations
@@ -14,12 +14,27 @@ from vscli.export.runs import RunStreams
 
 __all__ = ["PLOT_FIELDS", "layout_json"]
 
-#: Headline series per table (plotted when the column exists); every other column can be added
-#: in Foxglove by its name, ``/<run>/<table>.<column>``.
-PLOT_FIELDS = {
-    "tracking": ("zncc", "e_al_px", "iterations"),
-    "estimate": ("vd_hat_vx", "vd_true_vx", "sigma_vx", "vd_hat_wz", "vd_true_wz", "nis"),
-    "timeseries": ("rmse", "rmse_true", "lambda_T", "lambda_T_star", "lambda_T_max", "margin"),
+#: Plot tabs per table: (tab title, series), each series plotted when its column exists; every
+#: other column can be added in Foxglove by its name, ``/<run>/<table>.<column>``.
+PLOT_FIELDS: dict[str, tuple[tuple[str, tuple[str, ...]], ...]] = {
+    "tracking": (
+        ("tracking", ("zncc", "e_al_px", "iterations")),
+        ("time", ("time_ms",)),
+    ),
+    "estimate": (
+        (
+            "v_d linear",
+            ("vd_hat_vx", "vd_true_vx", "sigma_vx", "vd_hat_vy", "vd_true_vy", "vd_hat_vz", "vd_true_vz"),
+        ),
+        ("v_d angular", ("vd_hat_wx", "vd_true_wx", "vd_hat_wy", "vd_true_wy", "vd_hat_wz", "vd_true_wz")),
+        ("consistency", ("nis", "nees")),
+    ),
+    "timeseries": (
+        ("error and gain", ("rmse", "rmse_true", "lambda_T", "lambda_T_star", "lambda_T_max", "margin")),
+        ("ΔV and its bound", ("dV", "dV_bound")),
+        ("twists", ("vc_vx", "vcam_vx", "vd_hat_vx", "vd_true_vx", "vc_wz", "vcam_wz")),
+        ("limits", ("v_norm", "v_max", "w_norm", "w_max")),
+    ),
 }
 
 
@@ -56,19 +71,20 @@ def layout_json(runs: Sequence[RunStreams]) -> str:
     )
     plots = []
     for run in runs:
-        series = []
+        tabs = []
         for table in run.tables:
-            for name in PLOT_FIELDS.get(table.name, ()):
-                if name in table.columns:
-                    series.append(
-                        fl.PlotSeries(value=f"/{run.name}/{table.name}.{name}", label=f"{run.name} {name}")
+            for title, fields in PLOT_FIELDS.get(table.name, ()):
+                series = [
+                    fl.PlotSeries(value=f"/{run.name}/{table.name}.{name}", label=name)
+                    for name in fields
+                    if name in table.columns
+                ]
+                if series:
+                    tabs.append(
+                        fl.TabItem(title=title, content=fl.PlotPanel(config=fl.PlotConfig(paths=series)))
                     )
-        if series:
-            plots.append(
-                fl.SplitItem(
-                    content=fl.PlotPanel(title=f"{run.name}: time series", config=fl.PlotConfig(paths=series))
-                )
-            )
+        if tabs:
+            plots.append(fl.SplitItem(content=fl.TabContainer(tabs=tabs)))
     columns = []
     if images:
         columns.append(fl.SplitItem(content=fl.SplitContainer(direction="column", items=images)))
