@@ -177,3 +177,24 @@ def test_simulate_run_trajectories_are_exact_rigid_motions(simulate_run: Path, t
         strue = np.array([[table[f"strue{i + 1}_{a}"][k] for a in "xyz"] for i in range(len(pts))])
         assert np.allclose(pts @ rel[k, :3, :3].T + rel[k, :3, 3], strue, atol=1e-8)
     assert ("feature0_gt.txt", "feature0_est.txt") in result.pairs
+
+
+def test_evo_reads_the_tum_writer_like_the_real_file(shared_data: Path, tmp_path: Path) -> None:
+    """A real TUM ground truth (freiburg1_xyz, from evo's own test data) written back by the
+    writer the export uses reads in evo to the same trajectory: stamps to the ns, same poses."""
+    from evo.tools import file_interface
+
+    from vscli.recordings.tum import write_pose_file
+
+    src = shared_data / "trajectories" / "freiburg1_xyz-groundtruth.txt"
+    if not src.is_file():
+        pytest.skip(f"{src} is absent")
+    out = tmp_path / "rewritten.txt"
+    write_pose_file(out, read_pose_file(src), "rewritten")
+    a = file_interface.read_tum_trajectory_file(str(src))
+    b = file_interface.read_tum_trajectory_file(str(out))
+    assert np.array_equal(np.round(a.timestamps * 1e9), np.round(b.timestamps * 1e9))
+    assert np.allclose(a.positions_xyz, b.positions_xyz, atol=1e-15)
+    # the file's 4-decimal quaternions are not quite unit: vscli normalises them, evo keeps them
+    qa = a.orientations_quat_wxyz / np.linalg.norm(a.orientations_quat_wxyz, axis=1, keepdims=True)
+    assert np.allclose(np.abs(np.sum(qa * b.orientations_quat_wxyz, axis=1)), 1.0, atol=1e-12)
