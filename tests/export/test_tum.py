@@ -116,6 +116,29 @@ def test_fit_rigid_recovers_an_exact_rigid_motion() -> None:
     assert fit_rigid(pts[:2], pts[:2]) is None
 
 
+def test_fit_rigid_series_is_fit_rigid_per_frame() -> None:
+    from vscli.export import fit_rigid_series
+
+    rng = np.random.default_rng(5)
+    pts = rng.normal(size=(6, 3))
+    rots = Rotation.random(20, random_state=6).as_matrix()
+    dst = (
+        np.einsum("kij,nj->kni", rots, pts)
+        + rng.normal(size=(20, 1, 3))
+        + rng.normal(scale=1e-3, size=(20, 6, 3))
+    )
+    dst[3, 2] = np.nan  # a frame with a missing point
+    dst[4, :4] = np.nan  # a frame with too few points
+    series = fit_rigid_series(pts, dst)
+    for k in range(20):
+        single = fit_rigid(pts, dst[k])
+        if single is None:
+            assert np.isnan(series[k]).all()
+        else:
+            assert np.allclose(series[k], single, atol=1e-12)
+    assert np.isnan(series[4]).all() and np.isfinite(series[3]).all()
+
+
 def test_cli_exports_mcap_and_tum(runs: Runs, tmp_path: Path) -> None:
     result = runner.invoke(app, ["export", str(runs.track), "--out", str(tmp_path / "r.mcap"), "--no-images"])
     assert result.exit_code == 0, result.output

@@ -60,8 +60,27 @@ def fit_rigid(src: FloatArray, dst: FloatArray, *, with_scale: bool = False) -> 
 def fit_rigid_series(src: FloatArray, dst: FloatArray, *, with_scale: bool = False) -> FloatArray:
     """:func:`fit_rigid` of fixed points ``src`` (n, 3) to each row of ``dst`` (N, n, 3):
     poses (N, 4, 4), NaN where a frame has too few usable points."""
+    src = np.asarray(src, float).reshape(-1, 3)
+    dst = np.asarray(dst, float).reshape(len(dst), -1, 3)
     out = np.full((len(dst), 4, 4), np.nan)
-    for k in range(len(dst)):
+    complete = np.all(np.isfinite(dst), axis=(1, 2)) & bool(np.all(np.isfinite(src)))
+    if not with_scale and complete.any() and fit_rigid(src, src) is not None:
+        # frames with every point: one batched Kabsch (the same fit, without a Python loop)
+        ca = src.mean(axis=0)
+        b = dst[complete]
+        cb = b.mean(axis=1)
+        cov = np.einsum("kni,nj->kij", b - cb[:, None], src - ca)
+        u, _, vt = np.linalg.svd(cov)
+        d = np.sign(np.linalg.det(u @ vt))
+        d[d == 0] = 1.0
+        u[:, :, 2] *= d[:, None]
+        rot = u @ vt
+        out[complete, :3, :3] = rot
+        out[complete, :3, 3] = cb - rot @ ca
+        out[complete, 3] = [0.0, 0.0, 0.0, 1.0]
+    else:
+        complete[:] = False
+    for k in np.flatnonzero(~complete):
         pose = fit_rigid(src, dst[k], with_scale=with_scale)
         if pose is not None:
             out[k] = pose
