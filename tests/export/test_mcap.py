@@ -17,10 +17,11 @@ import pytest
 from mcap.reader import make_reader
 from scipy.spatial.transform import Rotation
 
-from tests.export.conftest import Runs
 from vscli.export import ExportError, export_mcap
 from vscli.recordings import read_pose_file
 from vscli.recordings.tum import read_rgb
+
+from .conftest import Runs
 
 mcap_protobuf = pytest.importorskip("mcap_protobuf.decoder", reason="mcap-protobuf-support is not installed")
 

@@ -15,11 +15,12 @@ import pytest
 from scipy.spatial.transform import Rotation
 from typer.testing import CliRunner
 
-from tests.export.conftest import Runs
 from vscli.cli.main import app
 from vscli.export import ExportError, fit_rigid
 from vscli.export.tum import export_tum
 from vscli.recordings import read_pose_file
+
+from .conftest import Runs
 
 evo_metrics = pytest.importorskip(
     "evo.core.metrics", reason="evo is not installed (pip install -e '.[test]')"
