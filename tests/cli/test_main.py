@@ -54,7 +54,7 @@ def test_unknown_config_kind_is_one_line_exit_1() -> None:
     result = runner.invoke(app, ["config", "dump", "nope"])
     assert result.exit_code == 1
     lines = [line for line in result.output.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: config kind 'nope'")
+    assert len(lines) == 1 and lines[0].startswith("error: config dump nope: expected a kind")
 
 
 def test_config_dump_to_file(tmp_path: Path) -> None:

@@ -54,11 +54,11 @@ def test_file_values_and_overrides_apply_in_order(tmp_path: Path) -> None:
     [
         ("controller:\n  tf: 3\n", [], "controller.tf: unknown key"),
         ("controller:\n  t_f: soon\n", [], "controller.t_f: expected"),
-        ("controller:\n  t_f: -1\n", [], "controller.t_f: expected input should be greater than 0"),
+        ("controller:\n  t_f: -1\n", [], "controller.t_f: expected a value greater than 0"),
         (
             "controller:\n  kind: fancy\n",
             [],
-            "controller.kind: expected input should be 'proposed' or 'classic'",
+            "controller.kind: expected 'proposed' or 'classic'",
         ),
         ("- 1\n- 2\n", [], "(top level): expected a mapping"),
         ("controller: [\n", [], "not valid YAML"),
@@ -90,7 +90,7 @@ def test_malformed_overrides_are_refused(bad: str) -> None:
 def test_override_into_a_value_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="seed is a value, not a section"):
         load_config(Outer, write(tmp_path, "seed: 1\n"), ["seed.x=1"])
-    with pytest.raises(ConfigError, match=r"^--set seed.x: seed: expected input should be a valid integer"):
+    with pytest.raises(ConfigError, match=r"^--set seed.x: seed: expected a whole number"):
         load_config(Outer, overrides=["seed.x=1"])
 
 

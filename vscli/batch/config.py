@@ -39,7 +39,9 @@ class SweepConfig(ConfigModel):
 
 def load_sweep(path: Path, overrides: list[str] | tuple[str, ...] = ()) -> SweepConfig:
     """Load a sweep YAML; a relative ``base`` path is resolved against the sweep file's folder."""
-    path = Path(path)
+    from vscli.config.shipped import resolve_config_path
+
+    path = resolve_config_path(Path(path))  # a file, or a shipped sweep by name
     sweep = load_config(SweepConfig, path, overrides)
     if isinstance(sweep.base, str) and not Path(sweep.base).is_absolute():
         resolved = (path.resolve().parent / sweep.base).resolve()

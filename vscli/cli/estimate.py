@@ -23,7 +23,7 @@ def estimate(
         typer.Argument(
             metavar="INPUT",
             help="A tracking run folder (tracking.csv + its config), a sequence, or an estimate "
-            "config YAML (e.g. configs/paper_exp1.yaml).",
+            "config YAML or the name of a shipped one (e.g. paper_exp1; see `vscli config list`).",
         ),
     ],
     out: OutOption = Path("reports/estimate"),
@@ -46,6 +46,10 @@ def estimate(
                 raise ConfigError(f"--model {model}: expected exact or euler")
             overrides.append(f"model={model}")
         is_config = input_.suffix.lower() in (".yaml", ".yml") and input_.is_file()
+        if not input_.exists() and len(input_.parts) == 1:
+            from vscli.config.shipped import shipped_configs
+
+            is_config = input_.name.removesuffix(".yaml") in shipped_configs()  # a shipped config by name
         if is_config:
             config = load_config(EstimateConfig, input_, overrides)
         else:

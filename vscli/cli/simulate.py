@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import typer
@@ -24,10 +25,15 @@ def simulate(
         cfg = load_config(SimulationConfig, config, set_ or [])
         with progress_bar("simulating") as progress:
             summary = run_simulation(cfg, out, progress=progress)
+    after = summary.get("rmse_max_after_approach")
+    after_text = (
+        f"max RMSE after the approach {after * 1e3:.3f} mm"
+        if isinstance(after, (int, float)) and math.isfinite(after)
+        else "no time after the approach (t_f) to measure"
+    )
     line = (
         f"{summary['status']}: {summary['simulated_s']:.2f} s simulated, final RMSE "
-        f"{summary.get('rmse', float('nan')) * 1e3:.3f} mm, max RMSE after the approach "
-        f"{summary.get('rmse_max_after_approach', float('nan')) * 1e3:.3f} mm, "
+        f"{summary.get('rmse', float('nan')) * 1e3:.3f} mm, {after_text}, "
         f"{summary.get('real_time_factor', float('nan')):.1f}x real time -> {out}"
     )
     if summary["reason"]:

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import copy
+import difflib
 import types
 import typing
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -14,7 +15,15 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from vscli.errors import ConfigError
 
-__all__ = ["ConfigModel", "dump_defaults", "load_config", "parse_overrides", "set_dotted", "to_yaml"]
+__all__ = [
+    "ConfigModel",
+    "dump_defaults",
+    "load_config",
+    "parse_overrides",
+    "set_dotted",
+    "to_yaml",
+    "wrong_kind_message",
+]
 
 M = TypeVar("M", bound="ConfigModel")
 
@@ -60,17 +69,121 @@ def parse_overrides(overrides: Iterable[str]) -> list[tuple[str, Any]]:
     return parsed
 
 
-def _format_validation_error(origin: str, err: ValidationError) -> str:
+# ---------------------------------------------------------------- error messages (friendliness)
+# Kept apart from the YAML loading above: these only turn a pydantic error into one plain line.
+
+# Plain words for pydantic's error types; ``{…}`` are filled from the error's context.
+_PLAIN: dict[str, str] = {
+    "float_parsing": "expected a number",
+    "float_type": "expected a number",
+    "int_parsing": "expected a whole number",
+    "int_type": "expected a whole number",
+    "int_from_float": "expected a whole number",
+    "bool_parsing": "expected true or false",
+    "bool_type": "expected true or false",
+    "string_type": "expected text",
+    "list_type": "expected a list, e.g. [1, 2, 3]",
+    "tuple_type": "expected a list, e.g. [1, 2, 3]",
+    "dict_type": "expected a section (a mapping of keys)",
+    "model_type": "expected a section (a mapping of keys)",
+    "model_attributes_type": "expected a section (a mapping of keys)",
+    "greater_than": "expected a value greater than {gt}",
+    "greater_than_equal": "expected a value of at least {ge}",
+    "less_than": "expected a value less than {lt}",
+    "less_than_equal": "expected a value of at most {le}",
+    "finite_number": "expected a finite number",
+    "too_short": "expected at least {min_length} item(s)",
+    "too_long": "expected at most {max_length} item(s)",
+    "literal_error": "expected {expected}",
+    "enum": "expected {expected}",
+    "missing": "missing: this key is required",
+}
+
+# The command that runs each config kind, for "this is a sweep: use vscli batch".
+_KIND_COMMAND: dict[str, str] = {
+    "sweep": "vscli batch",
+    "simulate": "vscli simulate",
+    "estimate": "vscli estimate",
+    "track": "vscli track --config",
+    "scene": "vscli dataset synth",
+    "recording": "vscli dataset info --config",
+}
+
+
+def _field_model(model: type[BaseModel], loc: Sequence[str | int]) -> type[BaseModel] | None:
+    """The model class of the section at ``loc`` inside ``model`` (None past a non-section)."""
+    current: type[BaseModel] = model
+    for part in loc:
+        info = current.model_fields.get(str(part))
+        if info is None:
+            return None
+        candidates = [info.annotation, *typing.get_args(info.annotation)]
+        section = next((c for c in candidates if _is_model(c)), None)
+        if section is None:
+            return None
+        current = section
+    return current
+
+
+def _unknown_key_hint(model: type[BaseModel], loc: Sequence[str | int]) -> str:
+    """ "; did you mean controller?" for a misspelt key at ``loc`` (empty when nothing is close)."""
+    section = _field_model(model, loc[:-1])
+    if section is None or not loc:
+        return ""
+    close = difflib.get_close_matches(str(loc[-1]), list(section.model_fields), n=1, cutoff=0.6)
+    return f"; did you mean {close[0]}?" if close else ""
+
+
+def _plain_message(error: Mapping[str, Any]) -> str:
+    """What was expected, in plain words (pydantic's own text when the type is not listed)."""
+    template = _PLAIN.get(str(error["type"]))
+    ctx = dict(error.get("ctx") or {})
+    if template is not None:
+        try:
+            return template.format(**ctx)
+        except (KeyError, IndexError):
+            pass
+    msg = str(error["msg"]).removeprefix("Value error, ")
+    msg = msg[:1].lower() + msg[1:]  # only the first letter: keep the case of the names quoted
+    return f"expected {msg.removeprefix('expected ')}"
+
+
+def wrong_kind_message(model: type[BaseModel], raw: Mapping[str, Any]) -> str | None:
+    """When ``raw`` is a config of another kind than ``model`` (e.g. a sweep given to simulate),
+    a line naming its kind and the command that runs it; None otherwise."""
+    from vscli.config.kinds import KINDS
+    from vscli.config.shipped import guess_kind
+
+    mine = next((k for k, v in KINDS.items() if v == f"{model.__module__}:{model.__name__}"), None)
+    if mine is None or not isinstance(raw, Mapping):
+        return None
+    if set(map(str, raw)) <= set(model.model_fields):
+        return None
+    theirs = guess_kind(dict(raw))
+    if theirs is None or theirs == mine:
+        return None
+    command = _KIND_COMMAND.get(theirs, "")
+    use = f": run it with `{command}`" if command else ""
+    return f"this is a {theirs} config, not a {mine} config{use}"
+
+
+def _format_validation_error(
+    origin: str, err: ValidationError, model: type[BaseModel] | None = None
+) -> str:
     errors = err.errors(include_url=False)
     first = errors[0]
     key = ".".join(str(part) for part in first["loc"]) or "(top level)"
     kind = first["type"]
     if kind == "extra_forbidden":
-        what = "unknown key"
+        unknown = [".".join(str(p) for p in e["loc"]) for e in errors if e["type"] == "extra_forbidden"]
+        hint = _unknown_key_hint(model, first["loc"]) if model is not None else ""
+        if len(unknown) > 1 and len(unknown) == len(errors):
+            return f"{origin}: {key}: unknown key{hint} (also unknown: {', '.join(unknown[1:4])}" + (
+                ", …)" if len(unknown) > 4 else ")"
+            )
+        what = f"unknown key{hint}"
     else:
-        msg = str(first["msg"]).removeprefix("Value error, ")
-        msg = msg[:1].lower() + msg[1:]  # only the first letter: keep the case of the names quoted
-        what = f"expected {msg.removeprefix('expected ')}"
+        what = _plain_message(first)
         if "input" in first and kind != "missing":
             shown = repr(first["input"])
             what += f", got {shown if len(shown) < 60 else shown[:57] + '...'}"
@@ -90,12 +203,13 @@ def load_config(
     Starts from the built-in defaults, then the YAML file at ``path`` (if any) or ``data``, then
     each ``--set`` override in order. Raises :class:`ConfigError` with one line on any problem.
     """
-    origin = str(path) if path is not None else "built-in defaults"
     raw: dict[str, Any] = {}
     if path is not None:
-        path = Path(path)
-        if not path.is_file():
-            raise ConfigError(f"{path}: config file not found")
+        from vscli.config.shipped import resolve_config_path
+
+        path = resolve_config_path(Path(path))  # a file, or a shipped config by name
+    origin = str(path) if path is not None else "built-in defaults"
+    if path is not None:
         try:
             loaded = yaml.safe_load(path.read_text(encoding="utf-8"))
         except yaml.YAMLError as err:
@@ -116,12 +230,15 @@ def load_config(
     try:
         return model.model_validate(raw)
     except ValidationError as err:
+        wrong = wrong_kind_message(model, raw)
+        if wrong is not None:
+            raise ConfigError(f"{origin}: {wrong}") from err
         loc = ".".join(str(part) for part in err.errors(include_url=False)[0]["loc"])
         for key in reversed(overridden):
             if loc == key or loc.startswith(key + ".") or key.startswith(loc + "."):
                 origin = f"--set {key}"
                 break
-        raise ConfigError(_format_validation_error(origin, err)) from err
+        raise ConfigError(_format_validation_error(origin, err, model)) from err
 
 
 def to_yaml(config: BaseModel) -> str:
