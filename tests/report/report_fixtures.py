@@ -83,6 +83,8 @@ def write_sim_run(out: Path, *, use_ekf: bool, seed: int = 0) -> Path:
         cols[f"qd{j}"] = np.gradient(q, t)
     summary = {
         "status": "ok",
+        "outcome": "converged" if use_ekf else "bounded",
+        "outcome_cause": None,
         "final_rmse": float(rmse[-1]),
         "max_rmse_after_t_f": float(rmse[t > 4].max()),
         "min_margin": float(np.min(x_max - lam)),
@@ -195,6 +197,10 @@ def write_sweep_folder(out: Path) -> Path:
                         "max_rmse_after_t_f": np.nan if index == 11 else bound * (1 + 0.1 * rng.random()),
                         "final_rmse": np.nan if index == 11 else bound / 2,
                         "real_time_factor": 2.0,
+                        "outcome": "" if index == 11 else ("stopped" if index == 10 else "converged"),
+                        "outcome_cause": "singularity: arm near a singular pose at 6.10 s"
+                        if index == 10
+                        else "",
                     }
                 )
                 index += 1

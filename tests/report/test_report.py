@@ -63,7 +63,7 @@ def test_report_is_self_contained_with_figures_and_tables(report: Path) -> None:
     folder = report.parent
     pngs = sorted(p.stem for p in (folder / "figures").glob("*.png"))
     svgs = sorted(p.stem for p in (folder / "figures").glob("*.svg"))
-    assert set(svgs) <= set(pngs) and len(svgs) >= 10
+    assert svgs == [], "SVG copies only on request (--svg)"
     for name in (
         "simulate__sim_ekf__stability",
         "simulate__sim_ekf__image",
@@ -72,8 +72,11 @@ def test_report_is_self_contained_with_figures_and_tables(report: Path) -> None:
         "tracking__track__precision",
         "compare__simulate",
         "sweep__sweep__bars",
+        "simulate__sim_ekf__trajectory3d",
+        "simulate__sim_ekf__errors",
+        "simulate__sim_ekf__twist",
     ):
-        assert name in svgs, name
+        assert name in pngs, name
     assert "tracking__track__strip" in pngs
     csvs = {p.stem for p in (folder / "tables").glob("*.csv")}
     assert csvs == {p.stem for p in (folder / "tables").glob("*.md")}
@@ -119,7 +122,7 @@ def test_comparison_names_the_config_difference(report: Path) -> None:
     assert len(table) == 2
     assert table["run"].str.contains("controller.use_ekf=True").sum() == 1
     assert table["run"].str.contains("controller.use_ekf=False").sum() == 1
-    ratio = table["max_rmse_after_t_f"].max() / table["max_rmse_after_t_f"].min()
+    ratio = table["max_rmse_after_t_f (mm)"].max() / table["max_rmse_after_t_f (mm)"].min()
     assert ratio == pytest.approx(2.5, rel=0.3)
 
 
@@ -134,7 +137,8 @@ def test_sweep_table_groups_seeds_and_lists_the_failure(runs: dict[str, Path], r
             & (ok["object.velocity_mps"] == row["object.velocity_mps"])
         ]
         assert row["runs"] == len(sel)
-        assert row["max_rmse_after_t_f mean"] == pytest.approx(sel["max_rmse_after_t_f"].mean())
+        # metres in summary.csv, mm in the report, the unit in the header
+        assert row["max_rmse_after_t_f mean (mm)"] == pytest.approx(1e3 * sel["max_rmse_after_t_f"].mean())
     failed = pd.read_csv(report.parent / "tables" / "sweep__sweep__failed.csv")
     assert list(failed["error"]) == ["SimulationError: diverged"]
 
@@ -143,7 +147,10 @@ def test_estimate_error_statistics_match_the_table(runs: dict[str, Path], report
     stats = pd.read_csv(report.parent / "tables" / "estimate__estimate__errors.csv").set_index("component")
     table = pd.read_csv(runs["estimate"] / "estimate.csv")
     err = table["vd_hat_wz"] - table["vd_true_wz"]
-    assert stats.loc["wz", "rmse"] == pytest.approx(float(np.sqrt(np.mean(err**2))))
+    assert stats.loc["ζ_z", "rmse"] == pytest.approx(float(np.sqrt(np.mean(err**2))))  # rad/s
+    assert stats.loc["ζ_z", "unit"] == "rad/s" and stats.loc["η_x", "unit"] == "mm/s"
+    lin = table["vd_hat_vx"] - table["vd_true_vx"]
+    assert stats.loc["η_x", "rmse"] == pytest.approx(1e3 * float(np.sqrt(np.mean(lin**2))))
     consistency = pd.read_csv(report.parent / "tables" / "estimate__estimate__consistency.csv")
     nis = consistency.set_index("statistic").loc["NIS"]
     assert nis["dof"] == 12 and 0.85 < nis["fraction inside 95% bounds"] <= 1.0
@@ -164,9 +171,13 @@ def test_folder_without_results_is_refused_in_one_line(tmp_path: Path, runs: dic
 
 def test_cli_report_and_its_errors(tmp_path: Path, runs: dict[str, Path]) -> None:
     runner = CliRunner()
-    result = runner.invoke(app, ["report", str(runs["estimate"]), "--out", str(tmp_path / "rep")])
+    result = runner.invoke(app, ["report", str(runs["estimate"]), "--out", str(tmp_path / "rep"), "--svg"])
     assert result.exit_code == 0, result.output
     assert (tmp_path / "rep" / "report.html").is_file()
+    pngs = {p.stem for p in (tmp_path / "rep" / "figures").glob("*.png")}
+    svgs = {p.stem for p in (tmp_path / "rep" / "figures").glob("*.svg")}
+    assert pngs and svgs == pngs, "--svg: an SVG copy of every figure"
+    assert (tmp_path / "rep" / "figures" / f"{sorted(svgs)[0]}.svg").read_text().lstrip().startswith("<?xml")
     for bad in (tmp_path / "missing", tmp_path):
         result = runner.invoke(app, ["report", str(bad), "--out", str(tmp_path / "rep2")])
         assert result.exit_code == 1
@@ -207,3 +218,26 @@ def test_tracking_run_without_ground_truth_still_reports(tmp_path: Path, runs: d
     assert "e_AL is not available" in page
     assert len(_data_uris(page)) >= 2, "the ZNCC figure and the strip are still shown"
     assert len(table) == 120
+
+
+def test_outcomes_are_shown_on_the_report_and_the_sweep(report: Path) -> None:
+    page = report.read_text(encoding="utf-8")
+    assert "Outcome: converged" in page and "Outcome: bounded" in page
+    assert "stopped — singularity: arm near a singular pose at 6.10 s" in page
+    runs = pd.read_csv(report.parent / "tables" / "sweep__sweep__runs.csv")
+    assert (runs["outcome"] == "stopped").sum() == 1
+    grouped = pd.read_csv(report.parent / "tables" / "sweep__sweep__grouped.csv")
+    assert grouped["outcomes"].str.contains("1 stopped").sum() == 1
+    overview = pd.read_csv(report.parent / "tables" / "overview.csv")
+    assert set(overview.loc[overview["kind"] == "simulate", "outcome"]) == {"converged", "bounded"}
+
+
+def test_outcome_falls_back_to_the_status() -> None:
+    from vscli.report.figures import run_outcome
+
+    assert run_outcome({"status": "completed", "reason": ""}) == ("completed", "")
+    assert run_outcome({"status": "stopped", "reason": "joint limit"}) == ("stopped", "joint limit")
+    assert run_outcome({"outcome": "diverged", "outcome_cause": "x at 3 s", "status": "completed"}) == (
+        "diverged",
+        "x at 3 s",
+    )

@@ -13,10 +13,16 @@ from vscli.cli.common import OutOption, progress_bar, user_errors
 def report(
     runs: Annotated[list[Path], typer.Argument(help="Run folders (track, estimate, simulate or batch).")],
     out: OutOption = Path("reports/report"),
+    svg: Annotated[
+        bool, typer.Option("--svg", help="Also write an SVG copy of every figure (slower).")
+    ] = False,
 ) -> None:
-    """Write report.html with figures (PNG, SVG) and tables (CSV, Markdown) from run folders."""
+    """Write report.html with figures (PNG; SVG with --svg) and tables (CSV, Markdown) from run folders.
+
+    Example: `vscli report reports/exp2 reports/exp2-noekf --out reports/exp2-report`.
+    """
     from vscli.report import make_report
 
     with user_errors(), progress_bar("report") as progress:
-        page = make_report(runs, out, progress=progress)
+        page = make_report(runs, out, progress=progress, svg=svg)
     typer.echo(f"report: {page}")

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import base64
 import html
-import io
 import json
+import multiprocessing
+import os
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +24,7 @@ from vscli.report.figures import (
     TableItem,
     comparison_section,
     estimate_section,
+    run_outcome,
     simulate_section,
     sweep_section,
     tracking_section,
@@ -100,21 +103,81 @@ def _png_data_uri(data: bytes) -> str:
     return "data:image/png;base64," + base64.b64encode(data).decode("ascii")
 
 
-def _sections(runs: list[Run]) -> list[Section]:
-    sections: list[Section] = []
+SectionJob = tuple[Callable[..., Section], tuple[Any, ...]]
+
+
+def _section_jobs(runs: list[Run]) -> list[SectionJob]:
+    jobs: list[SectionJob] = []
+    builders: dict[str, Callable[[Run], Section]] = {
+        "tracking": tracking_section,
+        "estimate": estimate_section,
+        "simulate": simulate_section,
+    }
     for kind in ("tracking", "estimate", "simulate"):
         group = [r for r in runs if r.kind == kind]
         if len(group) >= 2:
-            sections.append(comparison_section(group))
-        for run in group:
-            builder = {
-                "tracking": tracking_section,
-                "estimate": estimate_section,
-                "simulate": simulate_section,
-            }[kind]
-            sections.append(builder(run))
-    sections.extend(sweep_section(r) for r in runs if r.kind == "sweep")
-    return sections
+            jobs.append((comparison_section, (group,)))
+        jobs.extend((builders[kind], (run,)) for run in group)
+    jobs.extend((sweep_section, (r,)) for r in runs if r.kind == "sweep")
+    return jobs
+
+
+def _build_and_draw(job: SectionJob, svg: bool) -> Section:
+    """Build one section and draw each of its figures once (in a worker process when parallel)."""
+    builder, args = job
+    section = builder(*args)
+    for item in section.items:
+        if isinstance(item, FigureItem):
+            item.draw(svg=svg)
+    return section
+
+
+def _jobs_default() -> int:
+    return max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1))
+
+
+def _sections(
+    runs: list[Run], progress: Progress | None = None, *, svg: bool = False, jobs: int | None = None
+) -> list[Section]:
+    """Every section, built and drawn; sections are spread over ``jobs`` forked processes."""
+    work = _section_jobs(runs)
+    weights = [_weight(job) for job in work]
+    total, done = sum(weights), 0
+    if progress is not None:
+        progress(0, total)
+    jobs = _jobs_default() if jobs is None else jobs
+    context = (
+        multiprocessing.get_context("fork") if "fork" in multiprocessing.get_all_start_methods() else None
+    )
+    if jobs <= 1 or len(work) <= 1 or context is None:
+        sections = []
+        for job, weight in zip(work, weights, strict=True):
+            sections.append(_build_and_draw(job, svg))
+            done += weight
+            if progress is not None:
+                progress(done, total)
+        return sections
+    results: dict[int, Section] = {}
+    # fork: the workers start with matplotlib and the runs already in memory (no import, no pickling in)
+    with ProcessPoolExecutor(max_workers=min(jobs, len(work)), mp_context=context) as pool:
+        futures = {pool.submit(_build_and_draw, job, svg): i for i, job in enumerate(work)}
+        for future in as_completed(futures):
+            i = futures[future]
+            results[i] = future.result()
+            done += weights[i]
+            if progress is not None:
+                progress(done, total)
+    return [results[i] for i in range(len(work))]
+
+
+def _weight(job: SectionJob) -> int:
+    """A rough cost of a section for the progress bar: about the number of figures it draws."""
+    builder = job[0]
+    if builder is simulate_section:
+        return 8
+    if builder is tracking_section:
+        return 3
+    return 2 if builder is estimate_section else 1
 
 
 def _unique_labels(runs: list[Run]) -> None:
@@ -135,12 +198,15 @@ def _overview(runs: list[Run]) -> pd.DataFrame:
     rows = []
     for run in runs:
         status = run.summary.get("status", "")
+        outcome, cause = run_outcome(run.summary) if run.kind == "simulate" else ("", "")
         rows.append(
             {
                 "run": run.label,
                 "kind": run.kind,
                 "rows": len(run.table),
                 "status": status,
+                "outcome": outcome,
+                "outcome cause": cause,
                 "command": run.meta.get("command", ""),
                 "started (UTC)": run.meta.get("started_utc", ""),
                 "folder": str(run.path),
@@ -149,16 +215,12 @@ def _overview(runs: list[Run]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _render(
-    stage: Path, sections: list[Section], runs: list[Run], progress: Progress | None
-) -> tuple[str, dict[str, Any]]:
+def _render(stage: Path, sections: list[Section], runs: list[Run]) -> tuple[str, dict[str, Any]]:
     figures_dir, tables_dir = stage / "figures", stage / "tables"
     figures_dir.mkdir()
     tables_dir.mkdir()
     body: list[str] = []
     written: dict[str, list[str]] = {"figures": [], "tables": [], "images": []}
-    total = sum(len(s.items) for s in sections)
-    done = 0
     for section in sections:
         body.append(f'<section id="{html.escape(section.anchor)}"><h2>{html.escape(section.title)}</h2>')
         if section.intro:
@@ -167,16 +229,14 @@ def _render(
             body.append(f'<p class="note">{_inline(note)}</p>')
         for item in section.items:
             if isinstance(item, FigureItem):
-                png = io.BytesIO()
-                item.figure.savefig(png, format="png", dpi=110)
-                atomic_write_bytes(figures_dir / f"{item.name}.png", png.getvalue())
-                item.figure.set_layout_engine("none")  # keep the layout just computed for the SVG
-                svg = io.BytesIO()
-                item.figure.savefig(svg, format="svg")
-                atomic_write_bytes(figures_dir / f"{item.name}.svg", svg.getvalue())
+                item.draw()  # drawn already with its section; a no-op then
+                assert item.png is not None
+                atomic_write_bytes(figures_dir / f"{item.name}.png", item.png)
+                if item.svg is not None:
+                    atomic_write_bytes(figures_dir / f"{item.name}.svg", item.svg)
                 written["figures"].append(item.name)
                 body.append(
-                    f'<figure><img alt="{html.escape(item.caption)}" src="{_png_data_uri(png.getvalue())}">'
+                    f'<figure><img alt="{html.escape(item.caption)}" src="{_png_data_uri(item.png)}">'
                     f"<figcaption>{_inline(item.caption)}</figcaption></figure>"
                 )
             elif isinstance(item, ImageItem):
@@ -198,9 +258,6 @@ def _render(
                     )
                 else:
                     body.append(f'<p class="caption">{_inline(item.caption)}</p>{_html_table(item.table)}')
-            done += 1
-            if progress is not None:
-                progress(done, total)
         body.append("</section>")
     toc = "".join(f'<li><a href="#{html.escape(s.anchor)}">{html.escape(s.title)}</a></li>' for s in sections)
     stamp = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
@@ -221,12 +278,22 @@ def _render(
     return page, written
 
 
-def make_report(run_dirs: Sequence[Path], out: Path, *, progress: Progress | None = None) -> Path:
+def make_report(
+    run_dirs: Sequence[Path],
+    out: Path,
+    *,
+    progress: Progress | None = None,
+    svg: bool = False,
+    jobs: int | None = None,
+) -> Path:
     """Write a report of ``run_dirs`` into the folder ``out``; returns ``out/report.html``.
 
     Each run folder is a tracking, estimate, simulate or batch (``summary.csv``) folder; two or
     more of one kind add a comparison. ``out`` gets ``report.html`` (figures embedded as PNG data
-    URIs, no network needed), ``figures/*.png|svg``, ``tables/*.csv|md`` and the run-folder files.
+    URIs, no network needed), ``figures/*.png`` (and ``*.svg`` copies when ``svg``),
+    ``tables/*.csv|md`` and the run-folder files. ``progress(done, total)`` is called as each
+    section is drawn. Sections are built and drawn in ``jobs`` processes (default: the usable
+    cores, at most 4; 1 draws in this process); every figure is drawn once (twice with ``svg``).
     Written atomically: on any error ``out`` is left as it was. Raises :class:`ReportError`.
     """
     if not run_dirs:
@@ -241,12 +308,12 @@ def make_report(run_dirs: Sequence[Path], out: Path, *, progress: Progress | Non
     earlier = out / "meta.json"
     if earlier.is_file() and json.loads(earlier.read_text(encoding="utf-8")).get("command") != "report":
         raise ReportError(f"--out {out}: is a run folder, not an earlier report; choose another --out")
-    config = {"runs": [str(r.path) for r in runs]}
-    sections = _sections(runs)
+    config = {"runs": [str(r.path) for r in runs], "svg": svg}
+    sections = _sections(runs, progress, svg=svg, jobs=jobs)
     with run_folder(
         out, command="report", config=config, inputs=[r.path / "meta.json" for r in runs]
     ) as stage:
-        page, written = _render(stage.path, sections, runs, progress)
+        page, written = _render(stage.path, sections, runs)
         atomic_write_text(stage.file("report.html"), page)
         write_json(
             stage.file("summary.json"),
@@ -257,8 +324,4 @@ def make_report(run_dirs: Sequence[Path], out: Path, *, progress: Progress | Non
                 **{k: len(v) for k, v in written.items()},
             },
         )
-    for section in sections:
-        for item in section.items:
-            if isinstance(item, FigureItem):
-                item.figure.clear()
     return out / "report.html"
