@@ -190,6 +190,7 @@ def test_tick_check_catches_crowded_minor_labels_of_a_log_axis() -> None:
 # ---------------------------------------------------------------- every report figure passes them
 
 
+@pytest.mark.slow
 def test_every_kind_of_figure_is_checked(items: dict[str, FigureItem]) -> None:
     expected = {
         "compare__simulate",
@@ -230,6 +231,7 @@ FIGURES = (
 )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", FIGURES)
 def test_no_legend_over_data_and_no_overlapping_tick_labels(items: dict[str, FigureItem], name: str) -> None:
     fig = items[name].figure
@@ -244,6 +246,7 @@ def test_no_legend_over_data_and_no_overlapping_tick_labels(items: dict[str, Fig
                 pytest.fail(f"{name}: y label {ax.get_ylabel()!r} has no unit in parentheses")
 
 
+@pytest.mark.slow
 def test_precision_curve_is_ranged_to_the_errors(items: dict[str, FigureItem], tmp_path: Path) -> None:
     fig = items["tracking__track__precision"].figure
     assert fig is not None
@@ -285,6 +288,7 @@ def test_camera_path_is_the_product_of_exact_steps() -> None:
 # ---------------------------------------------------------------- visual regression
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", REFERENCE_FIGURES)
 def test_figure_matches_its_reference_image(items: dict[str, FigureItem], name: str, tmp_path: Path) -> None:
     """Layout regressions fail here. After an intended change, regenerate the references with
