@@ -31,7 +31,10 @@ def test_info_on_bag_as_json(tmp_path: Path, small_sequence: Sequence) -> None:
     assert result.exit_code == 0, result.output
     info = json.loads(result.output)
     assert info["format"] == "rosbag1" and info["frames"] == 5
-    assert info["topics"]["/camera/rgb/image_color"] == {"type": "sensor_msgs/msg/Image", "count": 5}
+    topic = info["topics"]["/camera/rgb/image_color"]
+    assert topic["type"] == "sensor_msgs/msg/Image" and topic["count"] == 5
+    assert info["usage"]["uses"]["colour images"] == "/camera/rgb/image_color"
+    assert info["usage"]["missing"] == []
     assert info["ground_truth"]["homographies"] == 5
     assert info["target"]["features"] == 5
 
@@ -51,12 +54,11 @@ def test_info_tolerance_override_counts_unmatched(tmp_path: Path, small_sequence
     assert wide.exit_code == 0 and "5 matched, 0 colour frames" in wide.output
 
 
-def test_info_on_real_bag_without_images_is_one_line() -> None:
+def test_info_on_real_bag_without_images_lists_its_topics() -> None:
     result = runner.invoke(app, ["dataset", "info", str(need(DATA / "bags" / "tf_example.bag"))])
-    assert result.exit_code == 1
-    assert result.stderr.count("\n") == 1
-    assert "no colour image topic: expected one of /camera/rgb/image_color" in result.stderr
-    assert "/tf (tf2_msgs/msg/TFMessage)" in result.stderr
+    assert result.exit_code == 0, result.output
+    assert "/tf" in result.output and "tf2_msgs/msg/TFMessage" in result.output
+    assert "missing for tracking" in result.output and "colour images" in result.output
 
 
 def test_info_on_missing_path(tmp_path: Path) -> None:
