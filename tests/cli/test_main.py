@@ -76,3 +76,52 @@ def test_library_does_not_import_typer_or_rich() -> None:
         )
     ]
     assert offenders == []
+
+
+HELP_COMMANDS = [
+    ["track"],
+    ["estimate"],
+    ["simulate"],
+    ["report"],
+    ["batch"],
+    ["demo"],
+    ["dataset", "synth"],
+    ["dataset", "info"],
+    ["config", "dump"],
+    ["config", "list"],
+]
+
+
+@pytest.mark.parametrize("command", HELP_COMMANDS, ids=" ".join)
+def test_help_has_no_type_placeholder_on_flags(command: list[str]) -> None:
+    result = runner.invoke(app, [*command, "--help"], env={"COLUMNS": "120"})
+    assert result.exit_code == 0, result.output
+    assert "<bool>" not in result.output
+
+
+def test_help_paragraphs_are_not_broken_mid_phrase() -> None:
+    result = runner.invoke(app, ["simulate", "--help"], env={"COLUMNS": "200"})
+    assert "proposed controller with the EKF, t_f = 6 s); see `vscli config dump simulate`." in result.output
+    result = runner.invoke(app, ["dataset", "synth", "--help"], env={"COLUMNS": "200"})
+    assert "see `vscli config dump scene`" in result.output
+
+
+@pytest.mark.parametrize(
+    ("command", "kind"),
+    [
+        ("simulate", "simulate"),
+        ("track", "track"),
+        ("estimate", "estimate"),
+        ("batch", "sweep"),
+        ("dataset synth", "scene"),
+        ("dataset info", "recording"),
+    ],
+)
+def test_every_set_example_is_valid_for_its_command(command: str, kind: str) -> None:
+    from vscli.cli.help import SET_EXAMPLES
+    from vscli.config import config_kind, load_config
+
+    example = SET_EXAMPLES[command]
+    load_config(config_kind(kind), None, [example])  # raises on a key the kind does not have
+    result = runner.invoke(app, [*command.split(), "--help"], env={"COLUMNS": "200"})
+    assert f"--set {example}" in result.output

@@ -7,11 +7,15 @@ from typing import Annotated
 
 import typer
 
-from vscli.cli.common import OutOption, SetOption, progress_bar, user_errors
+from vscli.cli.common import OutOption, progress_bar, user_errors
+from vscli.cli.help import SetBatch
 
 
 def batch(
-    sweep: Annotated[Path, typer.Argument(help="A sweep YAML file (kind, base, grid, zip, seeds).")],
+    sweep: Annotated[
+        Path,
+        typer.Argument(help="A sweep YAML file (kind, base, grid, zip, seeds) or a shipped sweep's name."),
+    ],
     out: OutOption = Path("reports/batch"),
     jobs: Annotated[
         int, typer.Option("--jobs", "-j", min=1, help="Parallel processes (or Dask workers).")
@@ -27,7 +31,7 @@ def batch(
             "Dask cluster of --jobs workers when omitted). Workers must see --out at the same path.",
         ),
     ] = None,
-    set_: SetOption = None,
+    set_: SetBatch = None,
 ) -> None:
     """Run every run of a sweep (resumable); writes one run folder per run and summary.csv."""
     from vscli.batch import load_sweep, run_sweep

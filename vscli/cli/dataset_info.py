@@ -8,7 +8,8 @@ from typing import Annotated, Any
 
 import typer
 
-from vscli.cli.common import SetOption, user_errors
+from vscli.cli.common import user_errors
+from vscli.cli.help import SetInfo
 
 
 def _rate(value: float | None) -> str:
@@ -128,14 +129,14 @@ def info(
     config: Annotated[
         Path | None, typer.Option("--config", help="Recording config YAML (topics, frames, tolerance_s).")
     ] = None,
-    overrides: SetOption = None,
+    overrides: SetInfo = None,
 ) -> None:
     """Print what a recording holds: every topic of a bag or MCAP file (type, count, rate, span),
     the streams vscli reads and what tracking would still need; for a readable sequence also its
     frames, resolution, intrinsics and ground-truth coverage.
 
     Examples: `vscli dataset info datasets/handheld`, `vscli dataset info run.bag --set
-    intrinsics_preset=fr1`, `vscli dataset info run.mcap --set 'rgb_topics=[/cam/image]'`.
+    intrinsics_preset=fr1`.
     """
     from vscli.config import load_config
     from vscli.errors import RecordingError

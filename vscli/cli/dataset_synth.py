@@ -7,7 +7,8 @@ from typing import Annotated
 
 import typer
 
-from vscli.cli.common import ConfigArg, OutOption, SetOption, progress_bar, user_errors
+from vscli.cli.common import ConfigArg, OutOption, progress_bar, user_errors
+from vscli.cli.help import SetSynth
 
 
 def synth(
@@ -17,7 +18,7 @@ def synth(
         str,
         typer.Option("--format", "-f", help="Output format: tum, mcap, rosbag2 or rosbag1."),
     ] = "tum",
-    set_: SetOption = None,
+    set_: SetSynth = None,
 ) -> None:
     """Render a synthetic RGB-D sequence with ground truth (camera and object poses, homographies, v_d).
 

@@ -8,7 +8,8 @@ from typing import Annotated, Any
 
 import typer
 
-from vscli.cli.common import OutOption, SetOption, progress_bar, user_errors
+from vscli.cli.common import OutOption, progress_bar, user_errors
+from vscli.cli.help import SetEstimate
 
 
 def _fmt(value: Any, scale: float = 1.0, unit: str = "") -> str:
@@ -31,7 +32,7 @@ def estimate(
         str | None,
         typer.Option("--model", help="Process model: exact (zero-order hold, eq. (20)) or euler."),
     ] = None,
-    set_: SetOption = None,
+    set_: SetEstimate = None,
 ) -> None:
     """Estimate the object's relative velocity v_d; writes estimate.csv and metrics.json."""
     with user_errors():

@@ -8,6 +8,7 @@ import typer
 
 import vscli
 from vscli.cli import batch, config, dataset, demo, estimate, report, simulate, track
+from vscli.cli import help as help_texts
 
 app = typer.Typer(
     name="vscli",
@@ -44,6 +45,8 @@ app.command("simulate")(simulate.simulate)
 app.command("report")(report.report)
 app.command("batch")(batch.batch)
 app.command("demo")(demo.demo)
+help_texts.tidy(app)  # docstring paragraphs on one line each
+help_texts.install()  # no <bool> beside flags
 
 
 def main() -> None:

@@ -7,11 +7,12 @@ from pathlib import Path
 
 import typer
 
-from vscli.cli.common import ConfigArg, OutOption, SetOption, progress_bar, user_errors
+from vscli.cli.common import OutOption, progress_bar, user_errors
+from vscli.cli.help import ConfigByName, SetSimulate
 
 
 def simulate(
-    config: ConfigArg = None, out: OutOption = Path("reports/simulate"), set_: SetOption = None
+    config: ConfigByName = None, out: OutOption = Path("reports/simulate"), set_: SetSimulate = None
 ) -> None:
     """Run the closed-loop visual tracking task; writes timeseries.csv and summary.json.
 

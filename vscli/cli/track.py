@@ -7,7 +7,8 @@ from typing import Annotated
 
 import typer
 
-from vscli.cli.common import OutOption, SetOption, progress_bar, user_errors
+from vscli.cli.common import OutOption, progress_bar, user_errors
+from vscli.cli.help import SetTrack
 
 _METHODS = ("zncc-ic", "ssd-ic", "ecc", "keypoints")
 
@@ -27,7 +28,7 @@ def track(
         Path | None,
         typer.Option("--config", "-c", help="YAML track config (see `vscli config dump track`)."),
     ] = None,
-    set_: SetOption = None,
+    set_: SetTrack = None,
 ) -> None:
     """Track the target template through SEQUENCE; writes tracking.csv, metrics.json and a picture strip."""
     from vscli.config import load_config

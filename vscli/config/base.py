@@ -60,7 +60,7 @@ def parse_overrides(overrides: Iterable[str]) -> list[tuple[str, Any]]:
         key, sep, raw = item.partition("=")
         key = key.strip()
         if not sep or not key or any(not part for part in key.split(".")):
-            raise ConfigError(f"--set {item}: expected KEY=VALUE with a dotted key, e.g. controller.t_f=6")
+            raise ConfigError(f"--set {item}: expected KEY=VALUE with a dotted key, e.g. --set section.key=value")
         try:
             value = yaml.safe_load(raw) if raw.strip() else ""
         except yaml.YAMLError as err:
