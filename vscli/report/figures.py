@@ -1441,7 +1441,11 @@ def _ordered_values(run: Run, table: pd.DataFrame, key: str) -> list[Any]:
 
 def _row_outcome(row: pd.Series) -> tuple[str, str]:
     """(outcome, cause) of one row of a batch summary.csv (``outcome`` column, else ``status``)."""
-    return run_outcome({str(k): v for k, v in row.items()})
+    data = {str(k): v for k, v in row.items()}
+    inner = data.get("summary.status")  # the run's own status; `status` is the batch's ("ok")
+    if isinstance(inner, str) and inner and str(data.get("status", "ok")) == "ok":
+        data["status"] = inner
+    return run_outcome(data)
 
 
 def _outcome_counts(rows: pd.DataFrame) -> str:
@@ -1574,7 +1578,7 @@ def sweep_section(run: Run) -> Section:
             min(2, len(main)),
             panel_height=2.6,
             legend=False,
-            top_extra=0.2 * math.ceil(len(hues) / 3) + 0.1,
+            top_extra=0.2 * math.ceil(len(hues) / 3) + 0.25,
         )
         width = 0.8 / max(1, len(hues))
         handles: list[Any] = []
@@ -1613,7 +1617,8 @@ def sweep_section(run: Run) -> Section:
             ax.set_ylim(0, top * 1.12)  # room for the outcome marks above the bars
             ax.set_xticks(np.arange(len(x_values)), [str(v) for v in x_values])
             label = _NAMES.get(metric, metric)
-            _finish(ax, f"{label} ({unit})" if unit else label, xlabel=x_key, legend=False)
+            bottom = ax.get_subplotspec() is None or ax.get_subplotspec().is_last_row()
+            _finish(ax, f"{label} ({unit})" if unit else label, xlabel=x_key if bottom else "", legend=False)
             ax.set_title(label, loc="left")
         for ax in _axes(fig)[len(main) :]:
             ax.set_visible(False)
