@@ -18,7 +18,9 @@ from pathlib import Path
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("demo", type=Path, help="a `vscli demo` folder, or run folders with --runs")
-    parser.add_argument("--runs", nargs="*", default=["track", "estimate", "closed_loop_ekf", "closed_loop_no_ekf"])
+    parser.add_argument(
+        "--runs", nargs="*", default=["track", "estimate", "closed_loop_ekf", "closed_loop_no_ekf"]
+    )
     parser.add_argument("--svg", action="store_true")
     parser.add_argument("--repeat", type=int, default=1)
     args = parser.parse_args()

@@ -60,7 +60,7 @@ def parse_overrides(overrides: Iterable[str]) -> list[tuple[str, Any]]:
         key, sep, raw = item.partition("=")
         key = key.strip()
         if not sep or not key or any(not part for part in key.split(".")):
-            raise ConfigError(f"--set {item}: expected KEY=VALUE with a dotted key, e.g. --set section.key=value")
+            raise ConfigError(f"--set {item}: expected KEY=VALUE with a dotted key, e.g. section.key=value")
         try:
             value = yaml.safe_load(raw) if raw.strip() else ""
         except yaml.YAMLError as err:
@@ -167,9 +167,7 @@ def wrong_kind_message(model: type[BaseModel], raw: Mapping[str, Any]) -> str | 
     return f"this is a {theirs} config, not a {mine} config{use}"
 
 
-def _format_validation_error(
-    origin: str, err: ValidationError, model: type[BaseModel] | None = None
-) -> str:
+def _format_validation_error(origin: str, err: ValidationError, model: type[BaseModel] | None = None) -> str:
     errors = err.errors(include_url=False)
     first = errors[0]
     key = ".".join(str(part) for part in first["loc"]) or "(top level)"

@@ -1617,7 +1617,8 @@ def sweep_section(run: Run) -> Section:
             ax.set_ylim(0, top * 1.12)  # room for the outcome marks above the bars
             ax.set_xticks(np.arange(len(x_values)), [str(v) for v in x_values])
             label = _NAMES.get(metric, metric)
-            bottom = ax.get_subplotspec() is None or ax.get_subplotspec().is_last_row()
+            spec = ax.get_subplotspec()
+            bottom = spec is None or spec.is_last_row()
             _finish(ax, f"{label} ({unit})" if unit else label, xlabel=x_key if bottom else "", legend=False)
             ax.set_title(label, loc="left")
         for ax in _axes(fig)[len(main) :]:
