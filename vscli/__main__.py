@@ -1,3 +1,4 @@
 from vscli.cli.main import main
 
-main()
+if __name__ == "__main__":  # not when a worker process imports it
+    main()
