@@ -125,3 +125,16 @@ def test_every_set_example_is_valid_for_its_command(command: str, kind: str) -> 
     load_config(config_kind(kind), None, [example])  # raises on a key the kind does not have
     result = runner.invoke(app, [*command.split(), "--help"], env={"COLUMNS": "200"})
     assert f"--set {example}" in result.output
+
+
+def test_a_misspelt_command_gets_a_suggestion() -> None:
+    result = runner.invoke(app, ["simulat"])
+    assert result.exit_code != 0
+    assert "Did you mean 'simulate'" in result.output
+
+
+def test_a_run_shorter_than_the_approach_prints_no_nan(tmp_path: Path) -> None:
+    result = runner.invoke(app, ["simulate", "--set", "duration_s=0.1", "--out", str(tmp_path / "short")])
+    assert result.exit_code == 0, result.output
+    assert "nan" not in result.output.lower()
+    assert "no time after the approach" in result.output
