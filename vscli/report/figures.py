@@ -284,7 +284,9 @@ def quantity_unit(key: str, kind: str = "") -> tuple[float, str]:
         return 1.0, "× real time"
     if k.endswith("_s") or "_s." in k:
         return 1.0, "s"
-    if kind in ("simulate", "sweep") and ("rmse" in k or "hidden_rise" in k or "twist_tracking" in k):
+    if "twist_tracking" in k:  # ‖vcam − vc‖ over the 6 components: no single unit
+        return 1.0, "norm of (m/s, rad/s)"
+    if kind in ("simulate", "sweep") and ("rmse" in k or "hidden_rise" in k):
         return 1e3, "mm"
     if "linear" in k and ("error" in k or "rms" in k):
         return 1e3, "mm/s"
