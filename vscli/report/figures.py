@@ -1030,6 +1030,11 @@ def _twist_figure(run: Run, slug: str, t: FloatArray, saturated: FloatArray | No
             lo, hi = float(finite.min()), float(finite.max())
             pad = 0.1 * max(hi - lo, 1e-9)
             ax.set_ylim(lo - pad, hi + pad)
+            for cap in ax.lines[3:]:
+                label = str(cap.get_label())
+                level = float(np.asarray(cap.get_ydata(), dtype=float)[0])
+                if not label.startswith("_") and abs(level) > max(abs(lo), abs(hi)) + pad:
+                    cap.set_label(f"{label} (off scale)")
     if saturated is not None:
         _shade(ax_v, t, saturated > 0.5, "C1", "saturated step")
     _finish(ax_v, "linear v (mm/s)", xlabel="")
