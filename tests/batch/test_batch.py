@@ -230,7 +230,7 @@ def test_shipped_sweep_config_runs_and_reports(tmp_path: Path) -> None:
     assert result.exit_code == 0, result.output
     grouped = pd.read_csv(out / "report" / "tables" / "sweep__sweep__grouped.csv")
     assert len(grouped) == 6 and (grouped["runs"] == 2).all()
-    assert (out / "report" / "figures" / "sweep__sweep__bars.svg").is_file()
+    assert (out / "report" / "figures" / "sweep__sweep__bars.png").is_file()  # SVG only with --svg
 
 
 def test_cli_runs_a_sweep_and_reports_failures(tmp_path: Path) -> None:
