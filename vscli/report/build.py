@@ -149,7 +149,8 @@ def _sections(
     context = (
         multiprocessing.get_context("fork") if "fork" in multiprocessing.get_all_start_methods() else None
     )
-    if jobs <= 1 or len(work) <= 1 or context is None:
+    daemon = multiprocessing.current_process().daemon  # a daemon (e.g. a pool worker) has no children
+    if jobs <= 1 or len(work) <= 1 or context is None or daemon:
         sections = []
         for job, weight in zip(work, weights, strict=True):
             sections.append(_build_and_draw(job, svg))
