@@ -241,3 +241,16 @@ def test_outcome_falls_back_to_the_status() -> None:
         "diverged",
         "x at 3 s",
     )
+
+
+@pytest.mark.slow
+def test_figures_drawn_in_worker_processes_equal_those_drawn_here(
+    runs: dict[str, Path], tmp_path: Path
+) -> None:
+    folders = [runs["estimate"], runs["tracking"]]
+    here = make_report(folders, tmp_path / "serial", jobs=1).parent / "figures"
+    there = make_report(folders, tmp_path / "parallel", jobs=2).parent / "figures"
+    names = sorted(p.name for p in here.glob("*.png"))
+    assert names == sorted(p.name for p in there.glob("*.png")) and len(names) >= 4
+    for name in names:
+        assert (here / name).read_bytes() == (there / name).read_bytes(), name
