@@ -23,6 +23,6 @@ def test_a_validator_message_keeps_the_case_of_the_keys_it_names() -> None:
     assert "e_L < e_H" in str(info.value), str(info.value)
 
 
-def test_pydantic_messages_read_as_before() -> None:
-    with pytest.raises(ConfigError, match=r"controller\.t_f: expected input should be greater than 0"):
+def test_pydantic_messages_read_in_plain_words() -> None:
+    with pytest.raises(ConfigError, match=r"controller\.t_f: expected a value greater than 0, got -1$"):
         load_config(SimulationConfig, None, ["controller.t_f=-1"])

@@ -137,7 +137,7 @@ def _unknown_key_hint(model: type[BaseModel], loc: Sequence[str | int]) -> str:
 def _plain_message(error: Mapping[str, Any]) -> str:
     """What was expected, in plain words (pydantic's own text when the type is not listed)."""
     template = _PLAIN.get(str(error["type"]))
-    ctx = dict(error.get("ctx") or {})
+    ctx = {k: (f"{v:g}" if isinstance(v, float) else v) for k, v in dict(error.get("ctx") or {}).items()}
     if template is not None:
         try:
             return template.format(**ctx)
