@@ -507,8 +507,9 @@ def tracking_section(run: Run) -> Section:
     errors = tracking_errors(run)
     ok = _col(table, "ok")
     threshold = float(run.config.get("success_threshold_px", 5.0) or 5.0)
-    fig = _figure(2, 1)
-    ax_err, ax_z = _axes(fig)
+    time_ms = _col(table, "time_ms")
+    fig = _figure(3 if time_ms is not None else 2, 1, panel_height=1.9)
+    ax_err, ax_z, *rest = _axes(fig)
     if errors is not None:
         ax_err.plot(t, errors, color="C0", lw=1.2, label="e_AL")
         peak = float(np.nanmax(errors, initial=0.0))
@@ -522,19 +523,27 @@ def tracking_section(run: Run) -> Section:
         section.notes.append("No ground-truth homography for this sequence: e_AL is not available.")
     if ok is not None:
         _shade(ax_err, t, ok < 0.5, "C3", "lost")
-    _finish(ax_err, "e_AL (px)")
-    ax_err.set_title("Alignment error of the template corners")
+    _finish(ax_err, "e_AL (px)", xlabel="")
+    ax_err.set_title("Alignment error of the template corners", loc="left")
     zncc = _col(table, "zncc")
     if zncc is not None:
         ax_z.plot(t, zncc, color="C2", lw=1.2, label="ZNCC")
-    time_ms = _col(table, "time_ms")
+    _finish(ax_z, "ZNCC (1 = identical)", xlabel="" if rest else "time t (s)")
+    ax_z.set_title("Template similarity", loc="left")
     if time_ms is not None:
-        twin = ax_z.twinx()
-        twin.plot(t, time_ms, color="C7", lw=0.8, alpha=0.7)
-        twin.set_ylabel("time per frame (ms)", color="C7")
-        ax_z.plot([], [], color="C7", lw=0.8, label="time per frame (right axis)")
-    _finish(ax_z, "ZNCC (1 = identical)")
-    ax_z.set_title("Template similarity and time per frame")
+        (ax_t,) = rest
+        ax_t.plot(t, time_ms, color="C7", lw=0.9, label="time per frame")
+        typical = float(np.nanpercentile(time_ms, 98))
+        slowest = int(np.nanargmax(time_ms))
+        if time_ms[slowest] > 3 * typical > 0:  # e.g. the first frame's initialisation: off scale
+            ax_t.set_ylim(0, 1.5 * typical)
+            ax_t.set_title(
+                f"Time per frame (slowest {time_ms[slowest]:.0f} ms at {t[slowest]:.2f} s, off scale)",
+                loc="left",
+            )
+        else:
+            ax_t.set_title("Time per frame", loc="left")
+        _finish(ax_t, "time (ms)")
     section.items.append(FigureItem(f"tracking__{slug}__error", fig, "e_AL per frame (lost frames shaded)."))
 
     if errors is not None:
