@@ -201,6 +201,7 @@ def write_sweep_folder(out: Path) -> Path:
                         "outcome_cause": "singularity: arm near a singular pose at 6.10 s"
                         if index == 10
                         else "",
+                        "dls_damped_steps": 37 if index == 4 else 0,
                     }
                 )
                 index += 1

@@ -224,6 +224,7 @@ def test_outcomes_are_shown_on_the_report_and_the_sweep(report: Path) -> None:
     page = report.read_text(encoding="utf-8")
     assert "Outcome: converged" in page and "Outcome: bounded" in page
     assert "stopped — singularity: arm near a singular pose at 6.10 s" in page
+    assert "the arm was near a singularity (damped least squares) in 37 period(s)" in page
     runs = pd.read_csv(report.parent / "tables" / "sweep__sweep__runs.csv")
     assert (runs["outcome"] == "stopped").sum() == 1
     grouped = pd.read_csv(report.parent / "tables" / "sweep__sweep__grouped.csv")

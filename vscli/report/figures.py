@@ -1436,7 +1436,18 @@ def comparison_section(runs: Sequence[Run]) -> Section:
     return section
 
 
-_SKIP_METRIC_WORDS = ("time", "elapsed", "fps", "real_time", "count", "seed", "index")
+_SKIP_METRIC_WORDS = (
+    "time",
+    "elapsed",
+    "fps",
+    "real_time",
+    "count",
+    "seed",
+    "index",
+    "steps",
+    "contacts",
+    "periods",
+)
 
 
 def _sweep_keys(run: Run) -> list[str]:
@@ -1548,6 +1559,17 @@ def sweep_section(run: Run) -> Section:
             + (f" — {row['outcome_cause']}" if row["outcome_cause"] else "")
             + " (hatched in the charts: not a data point of the method)."
         )
+    for column, what in (
+        ("dls_damped_steps", "the arm was near a singularity (damped least squares)"),
+        ("joint_limit_contacts", "a joint touched its limit"),
+    ):
+        if column in table.columns:
+            counts = pd.to_numeric(table[column], errors="coerce").fillna(0)
+            for _, row in table[(counts > 0) & ~table["outcome"].isin(_OUTCOME_BAD)].iterrows():
+                section.notes.append(
+                    f"`{row.get('run_id', '?')}`: {what} in {int(row[column])} period(s) (`{column}`): "
+                    "its numbers reflect the arm as much as the method."
+                )
     keys = _sweep_keys(run)
     ok = table[status == "ok"]
     metrics = [
