@@ -154,8 +154,9 @@ def _figure(
                 "wspace": _HGAP_IN / panel_w,
             },
         )
-    for ax in axes.ravel():
-        ax.yaxis.set_major_locator(MaxNLocator(nbins=5))
+    for ax in axes.ravel():  # fewer ticks: each costs a few artists to make and draw
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=6, steps=[1, 2, 5, 10]))
+        ax.yaxis.set_major_locator(MaxNLocator(nbins=4))
     if sharex:
         for ax in axes[:-1].ravel():
             ax.tick_params(labelbottom=False)  # one time axis per column: fewer labels to draw
