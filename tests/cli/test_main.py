@@ -58,7 +58,7 @@ def test_unknown_config_kind_is_one_line_exit_1() -> None:
     result = runner.invoke(app, ["config", "dump", "nope"])
     assert result.exit_code == 1
     lines = [line for line in result.output.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: config kind 'nope'")
+    assert len(lines) == 1 and lines[0].startswith("error: config dump nope: expected a kind")
 
 
 def test_config_dump_to_file(tmp_path: Path) -> None:
@@ -110,3 +110,63 @@ def test_commands_run_on_one_thread_unless_the_user_says_otherwise(
     for cv_threads, blas in json.loads(out.stdout):  # this process, then its spawned child
         assert cv_threads == expected
         assert blas and all(n == 1 for n in blas)
+HELP_COMMANDS = [
+    ["track"],
+    ["estimate"],
+    ["simulate"],
+    ["report"],
+    ["batch"],
+    ["demo"],
+    ["dataset", "synth"],
+    ["dataset", "info"],
+    ["config", "dump"],
+    ["config", "list"],
+]
+
+
+@pytest.mark.parametrize("command", HELP_COMMANDS, ids=" ".join)
+def test_help_has_no_type_placeholder_on_flags(command: list[str]) -> None:
+    result = runner.invoke(app, [*command, "--help"], env={"COLUMNS": "120"})
+    assert result.exit_code == 0, result.output
+    assert "<bool>" not in result.output
+
+
+def test_help_paragraphs_are_not_broken_mid_phrase() -> None:
+    result = runner.invoke(app, ["simulate", "--help"], env={"COLUMNS": "200"})
+    assert "proposed controller with the EKF, t_f = 6 s); see `vscli config dump simulate`." in result.output
+    result = runner.invoke(app, ["dataset", "synth", "--help"], env={"COLUMNS": "200"})
+    assert "see `vscli config dump scene`" in result.output
+
+
+@pytest.mark.parametrize(
+    ("command", "kind"),
+    [
+        ("simulate", "simulate"),
+        ("track", "track"),
+        ("estimate", "estimate"),
+        ("batch", "sweep"),
+        ("dataset synth", "scene"),
+        ("dataset info", "recording"),
+    ],
+)
+def test_every_set_example_is_valid_for_its_command(command: str, kind: str) -> None:
+    from vscli.cli.help import SET_EXAMPLES
+    from vscli.config import config_kind, load_config
+
+    example = SET_EXAMPLES[command]
+    load_config(config_kind(kind), None, [example])  # raises on a key the kind does not have
+    result = runner.invoke(app, [*command.split(), "--help"], env={"COLUMNS": "200"})
+    assert f"--set {example}" in result.output
+
+
+def test_a_misspelt_command_gets_a_suggestion() -> None:
+    result = runner.invoke(app, ["simulat"])
+    assert result.exit_code != 0
+    assert "Did you mean 'simulate'" in result.output
+
+
+def test_a_run_shorter_than_the_approach_prints_no_nan(tmp_path: Path) -> None:
+    result = runner.invoke(app, ["simulate", "--set", "duration_s=0.1", "--out", str(tmp_path / "short")])
+    assert result.exit_code == 0, result.output
+    assert "nan" not in result.output.lower()
+    assert "no time after the approach" in result.output

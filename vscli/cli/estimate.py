@@ -8,7 +8,8 @@ from typing import Annotated, Any
 
 import typer
 
-from vscli.cli.common import OutOption, SetOption, progress_bar, user_errors
+from vscli.cli.common import OutOption, progress_bar, user_errors
+from vscli.cli.help import SetEstimate
 
 
 def _fmt(value: Any, scale: float = 1.0, unit: str = "") -> str:
@@ -23,7 +24,7 @@ def estimate(
         typer.Argument(
             metavar="INPUT",
             help="A tracking run folder (tracking.csv + its config), a sequence, or an estimate "
-            "config YAML (e.g. configs/paper_exp1.yaml).",
+            "config YAML or the name of a shipped one (e.g. paper_exp1; see `vscli config list`).",
         ),
     ],
     out: OutOption = Path("reports/estimate"),
@@ -47,7 +48,7 @@ def estimate(
             "no lag, since the whole recording is there.",
         ),
     ] = False,
-    set_: SetOption = None,
+    set_: SetEstimate = None,
 ) -> None:
     """Estimate the object's relative velocity v_d; writes estimate.csv and metrics.json and says
     whether the filter's covariances match its errors (NIS / NEES)."""
@@ -67,6 +68,10 @@ def estimate(
         if smooth:
             overrides.append("smooth=true")
         is_config = input_.suffix.lower() in (".yaml", ".yml") and input_.is_file()
+        if not input_.exists() and len(input_.parts) == 1:
+            from vscli.config.shipped import shipped_configs
+
+            is_config = input_.name.removesuffix(".yaml") in shipped_configs()  # a shipped config by name
         if is_config:
             config = load_config(EstimateConfig, input_, overrides)
         else:

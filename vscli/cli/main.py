@@ -10,6 +10,7 @@ import typer
 
 import vscli
 from vscli.cli import batch, config, dataset, demo, estimate, export, report, simulate, track
+from vscli.cli import help as help_texts
 
 app = typer.Typer(
     name="vscli",
@@ -71,6 +72,8 @@ app.command("report")(report.report)
 app.command("batch")(batch.batch)
 app.command("demo")(demo.demo)
 app.command("export")(export.export)
+help_texts.tidy(app)  # docstring paragraphs on one line each
+help_texts.install()  # no <bool> beside flags
 
 
 def main() -> None:

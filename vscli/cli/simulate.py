@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import typer
 
-from vscli.cli.common import ConfigArg, OutOption, SetOption, progress_bar, user_errors
+from vscli.cli.common import OutOption, progress_bar, user_errors
+from vscli.cli.help import ConfigByName, SetSimulate
 
 
 def simulate(
-    config: ConfigArg = None, out: OutOption = Path("reports/simulate"), set_: SetOption = None
+    config: ConfigByName = None, out: OutOption = Path("reports/simulate"), set_: SetSimulate = None
 ) -> None:
     """Run the closed-loop visual tracking task; writes timeseries.csv and summary.json.
 
@@ -26,10 +28,15 @@ def simulate(
         cfg = load_config(SimulationConfig, config, set_ or [])
         with progress_bar("simulating") as progress:
             summary = run_simulation(cfg, out, progress=progress)
+    after = summary.get("rmse_max_after_approach")
+    after_text = (
+        f"max RMSE after the approach {after * 1e3:.3f} mm"
+        if isinstance(after, (int, float)) and math.isfinite(after)
+        else "no time after the approach (t_f) to measure"
+    )
     line = (
         f"{summary['status']}: {summary['simulated_s']:.2f} s simulated, final RMSE "
-        f"{summary.get('rmse', float('nan')) * 1e3:.3f} mm, max RMSE after the approach "
-        f"{summary.get('rmse_max_after_approach', float('nan')) * 1e3:.3f} mm, "
+        f"{summary.get('rmse', float('nan')) * 1e3:.3f} mm, {after_text}, "
         f"{summary.get('real_time_factor', float('nan')):.1f}x real time -> {out}"
     )
     if summary["reason"]:
