@@ -35,6 +35,18 @@ class KeypointConfig(ConfigModel):
         default=True,
         description="refine the keypoint homography with the template tracker before accepting it",
     )
+    support_tolerance_px: float = Field(
+        default=4.0,
+        gt=0.0,
+        description="a keypoint match supports a fit when the fit maps it within this, px (verification)",
+    )
+    min_support_ratio: float = Field(
+        default=0.5,
+        gt=0.0,
+        le=1.0,
+        description="a doubted fit is verified by keypoints when it is supported by at least this fraction"
+        " of the matches the best homography of the frame explains (and by min_inliers)",
+    )
 
 
 class LiftConfig(ConfigModel):
@@ -131,6 +143,25 @@ class TrackConfig(ConfigModel):
     )
     zncc_min: float = Field(
         default=0.5, ge=-1.0, le=1.0, description="loss when the final ZNCC of the template falls below this"
+    )
+    zncc_confident: float = Field(
+        default=0.9,
+        ge=-1.0,
+        le=1.0,
+        description="a fit verifies itself only when it converged, ends at this ZNCC or more and its"
+        " template quadrants agree; otherwise keypoints matched in the frame must confirm it",
+    )
+    cell_zncc_min: float = Field(
+        default=0.75,
+        ge=-1.0,
+        le=1.0,
+        description="a fit is doubted when a textured quadrant of the template scores a ZNCC below this",
+    )
+    verify: Literal["keypoints", "score"] = Field(
+        default="keypoints",
+        description="doubted fits: keypoints = retried from and checked against keypoints matched in the"
+        " same frame (lost when nothing verifies); score = accepted when zncc_min and the outline"
+        " checks pass",
     )
     min_visible_fraction: float = Field(
         default=0.4,

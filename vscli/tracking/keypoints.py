@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from vscli.errors import TargetError, TrackingError
 from vscli.tracking.config import KeypointConfig, TrackConfig
 
-__all__ = ["KeypointMatcher", "initial_homography", "outline_problem"]
+__all__ = ["KeypointMatcher", "initial_homography", "keypoint_support", "outline_problem"]
 
 FloatArray = NDArray[np.float64]
 
@@ -112,6 +112,12 @@ class KeypointMatcher:
     def match(self, frame_image: NDArray[Any]) -> tuple[FloatArray, int]:
         """Homography (3, 3) target px -> frame px and its inlier count, from ``frame_image``
         (H, W) grey or (H, W, 3) RGB. Raises TrackingError when it cannot be found."""
+        H, inliers, _, _ = self.match_points(frame_image)
+        return H, inliers
+
+    def match_points(self, frame_image: NDArray[Any]) -> tuple[FloatArray, int, FloatArray, FloatArray]:
+        """As :meth:`match`, plus every ratio-test match: target px (m, 2) and frame px (m, 2),
+        with which a fit can be checked independently of RANSAC (:func:`keypoint_support`)."""
         cfg = self.config
         gray = _gray_u8(np.asarray(frame_image))
         kps, desc = self._detector.detectAndCompute(gray, None)
@@ -142,7 +148,19 @@ class KeypointMatcher:
             problem = outline_problem(H, self.polygon_px)
             if problem is not None:
                 raise TrackingError(f"keypoint initialisation: implausible homography: {problem}")
-        return H.astype(np.float64), inliers
+        return H.astype(np.float64), inliers, src.astype(np.float64), dst.astype(np.float64)
+
+
+def keypoint_support(H: FloatArray, src: FloatArray, dst: FloatArray, tolerance_px: float) -> int:
+    """How many keypoint matches (target px ``src`` (m, 2) -> frame px ``dst`` (m, 2)) the
+    homography ``H`` (3, 3) maps within ``tolerance_px``: independent evidence for a fit."""
+    if len(src) == 0 or not np.all(np.isfinite(H)):
+        return 0
+    pts = np.c_[src, np.ones(len(src))] @ H.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = pts[:, :2] / pts[:, 2:]
+    d = np.linalg.norm(uv - dst, axis=1)
+    return int(np.sum((pts[:, 2] > 0) & (d <= tolerance_px)))
 
 
 def initial_homography(

@@ -30,7 +30,8 @@ def tracking_table(
     tracks: list[FrameTrack], extra: dict[str, NDArray[np.float64]] | None = None
 ) -> pd.DataFrame:
     """tracking.csv (CONTRACTS.md): ``stamp_ns, h00 … h22, ok, zncc, iterations, time_ms``, then per
-    feature ``u{i} v{i} x{i} y{i} z{i}``, then ``reinit``, ``valid{i}`` and any ``extra`` columns."""
+    feature ``u{i} v{i} x{i} y{i} z{i}``, then ``reinit``, ``reason`` (why a frame is lost, empty when
+    tracked), ``valid{i}`` and any ``extra`` columns."""
     n_feat = len(tracks[0].pixels) if tracks else 0
     data: dict[str, Any] = {"stamp_ns": np.array([t.stamp_ns for t in tracks], dtype=np.int64)}
     H = np.stack([t.H for t in tracks]).reshape(-1, 9) if tracks else np.zeros((0, 9))
@@ -47,6 +48,7 @@ def tracking_table(
         data[f"y{i}"] = np.array([t.points[i, 1] for t in tracks])
         data[f"z{i}"] = np.array([t.points[i, 2] for t in tracks])
     data["reinit"] = np.array([int(t.reinitialised) for t in tracks], dtype=np.int64)
+    data["reason"] = [t.message if not t.ok else "" for t in tracks]
     for i in range(n_feat):
         data[f"valid{i}"] = np.array([int(t.valid[i]) for t in tracks], dtype=np.int64)
     for name, values in (extra or {}).items():

@@ -16,7 +16,7 @@ from vscli.recordings.sequence import CameraIntrinsics, Frame, Target
 from vscli.tracking.config import TrackConfig
 from vscli.tracking.ecc import EccAligner
 from vscli.tracking.features import lift_features, map_pixels
-from vscli.tracking.keypoints import KeypointMatcher, outline_problem
+from vscli.tracking.keypoints import KeypointMatcher, keypoint_support, outline_problem
 from vscli.tracking.zncc_ic import (
     AlignResult,
     TemplateAligner,
@@ -80,6 +80,27 @@ def template_aligner(gray: NDArray[Any], polygon: NDArray[np.float64], cfg: Trac
         search_below_zncc=cfg.search_below_zncc,
         search_radius_px=cfg.search_radius_px,
     )
+
+
+@dataclass
+class _Fit:
+    """One candidate homography of a frame: ``problem`` = why it is lost (loss checks), ``doubt``
+    = why it cannot verify itself (None: it can); ``cells`` the quadrant ZNCCs."""
+
+    H: FloatArray
+    zncc: float
+    iterations: int
+    problem: str | None
+    converged: bool = True
+    cells: tuple[float, ...] = ()
+    doubt: str | None = None
+    from_keypoints: bool = False
+
+
+def _rank(fit: _Fit) -> tuple[int, float]:
+    """Order of candidates: verified > doubted > lost, then by ZNCC."""
+    level = 0 if fit.problem is not None else (1 if fit.doubt is not None else 2)
+    return level, fit.zncc if np.isfinite(fit.zncc) else -2.0
 
 
 class _Aligner(Protocol):
@@ -162,6 +183,15 @@ class Tracker:
         self._lost_frames = 0
         self.last_error = ""
 
+    def _check_size(self, rgb: NDArray[Any], stamp_ns: int) -> None:
+        K = self.intrinsics
+        if rgb.ndim not in (2, 3) or rgb.shape[0] != K.height or rgb.shape[1] != K.width:
+            size = f"{rgb.shape[1]}x{rgb.shape[0]}" if rgb.ndim >= 2 else str(rgb.shape)
+            raise TrackingError(
+                f"frame at {stamp_ns * 1e-9:.6f} s: expected a {K.width}x{K.height} image "
+                f"(the camera's), got {size}"
+            )
+
     @property
     def tracking(self) -> bool:
         """True while the template is tracked."""
@@ -189,34 +219,113 @@ class Tracker:
             return f"ZNCC {zncc:.3f} below zncc_min {cfg.zncc_min}"
         return None
 
+    def _doubt(self, fit: _Fit) -> str | None:
+        """Why a fit that passed the loss checks cannot verify itself (None: it can): it stopped
+        on its iteration cap, ends below ``zncc_confident``, or a textured quadrant of the
+        template disagrees (below ``cell_zncc_min``)."""
+        cfg = self.config
+        if not fit.converged:
+            return "the alignment did not converge"
+        if not fit.zncc >= cfg.zncc_confident:
+            return f"ZNCC {fit.zncc:.3f} below zncc_confident {cfg.zncc_confident}"
+        if fit.cells and min(fit.cells) < cfg.cell_zncc_min:
+            return (
+                f"a template quadrant scores ZNCC {min(fit.cells):.3f} (< cell_zncc_min {cfg.cell_zncc_min})"
+            )
+        return None
+
     def _start_level(self, pred: FloatArray) -> int | None:
-        """Pyramid level to start from for the predicted motion (None = all levels)."""
-        if not isinstance(self.aligner, TemplateAligner) or self.H is None or not self.config.adaptive_levels:
+        """Pyramid level to start from for the predicted motion (None = all levels). Right after
+        a keypoint (re-)initialisation there is no motion estimate yet: the whole pyramid."""
+        if (
+            not isinstance(self.aligner, TemplateAligner)
+            or self.H is None
+            or self._H_prev is None
+            or not self.config.adaptive_levels
+        ):
             return None
         moved = map_pixels(pred, self.polygon) - map_pixels(self.H, self.polygon)
         return start_level(float(np.max(np.linalg.norm(moved, axis=1))), self.aligner.n_levels)
 
-    def _refine(
-        self, gray: NDArray[Any], H0: FloatArray, start_level: int | None = None
-    ) -> tuple[FloatArray, float, int, str | None]:
-        """Align from H0 and check the result: (H, zncc, iterations, problem or None)."""
+    def _refine(self, gray: NDArray[Any], H0: FloatArray, start_level: int | None = None) -> _Fit:
+        """Align from H0 and check the result."""
         if self.aligner is None:
-            return H0, float("nan"), 0, self._problem(H0, float("nan"), None)
+            return _Fit(H0, float("nan"), 0, self._problem(H0, float("nan"), None))
         if isinstance(self.aligner, TemplateAligner):
             res = self.aligner.align(gray, H0, start_level=start_level)
         else:
             res = self.aligner.align(gray, H0)
         visible = res.visible_fraction if isinstance(self.aligner, TemplateAligner) else None
-        return res.H, res.zncc, res.iterations, self._problem(res.H, res.zncc, visible)
+        fit = _Fit(
+            res.H,
+            res.zncc,
+            res.iterations,
+            self._problem(res.H, res.zncc, visible),
+            res.converged,
+            res.cells_zncc,
+        )
+        if fit.problem is None:
+            fit.doubt = self._doubt(fit)
+        return fit
 
-    def _initialise(self, gray: NDArray[Any]) -> tuple[FloatArray, float, int, str | None]:
+    def _keypoints(self, gray: NDArray[Any]) -> tuple[_Fit, FloatArray, FloatArray, int]:
+        """Keypoints matched in this frame: the fit refined from their homography over the whole
+        pyramid (or the bare homography for ``keypoints``), the matches (target px, frame px) and
+        the RANSAC inlier count. A failed match is a fit with the matcher's message as problem."""
+        empty = np.zeros((0, 2))
         try:
-            H0, _ = self.matcher.match(_gray(gray))
+            H0, inliers, src, dst = self.matcher.match_points(_gray(gray))
         except TrackingError as err:
-            return np.full((3, 3), np.nan), float("nan"), 0, str(err)
+            return _Fit(np.full((3, 3), np.nan), float("nan"), 0, str(err)), empty, empty, 0
         if self.config.method == "keypoints" or not self.config.keypoints.refine:
-            return H0, float("nan"), 0, self._problem(H0, float("nan"), None)
-        return self._refine(gray, H0)
+            return _Fit(H0, float("nan"), 0, self._problem(H0, float("nan"), None)), src, dst, inliers
+        fit = self._refine(gray, H0)
+        fit.from_keypoints = True
+        return fit, src, dst, inliers
+
+    def _verified(self, gray: NDArray[Any], fits: list[_Fit]) -> tuple[_Fit, str | None]:
+        """The best verified fit of this frame and None, or the best candidate and why it is lost.
+
+        A fit that verifies itself (:meth:`_doubt`) is kept at once; otherwise keypoints are
+        matched in the same frame, the fit refined from them joins the candidates, and a doubted
+        candidate is verified when the keypoint matches support it (at least ``min_inliers`` and
+        ``min_support_ratio`` of the best support). Among verified fits the highest ZNCC wins."""
+        cfg = self.config
+        for fit in fits:
+            if fit.problem is None and fit.doubt is None:
+                return fit, None
+        if cfg.verify == "score":
+            for fit in fits:
+                if fit.problem is None:
+                    return fit, None
+            return fits[0], fits[0].problem
+        kp_fit, src, dst, inliers = self._keypoints(gray)
+        if not any(f.from_keypoints for f in fits):
+            fits = [*fits, kp_fit]
+        if kp_fit.problem is None and kp_fit.doubt is None:
+            return kp_fit, None
+        tol = cfg.keypoints.support_tolerance_px
+        support = [keypoint_support(f.H, src, dst, tol) for f in fits]
+        need = max(cfg.keypoints.min_inliers, cfg.keypoints.min_support_ratio * max([inliers, *support]))
+        good = [
+            (f.zncc if np.isfinite(f.zncc) else -1.0, -i, f)
+            for i, (f, n) in enumerate(zip(fits, support, strict=True))
+            if f.problem is None and n >= need
+        ]
+        if good:
+            return max(good, key=lambda g: (g[0], g[1]))[2], None
+        first = next((f for f in fits if f.problem is None), fits[0])
+        if kp_fit.problem is not None:
+            why_kp = (
+                f"keypoints: {kp_fit.problem}"
+                if not len(src)
+                else f"the fit from keypoints: {kp_fit.problem}"
+            )
+        else:
+            why_kp = f"keypoint support {max(support)} of {len(src)} matches, need {need:.0f}"
+        if first.problem is not None:
+            return first, f"{first.problem}; {why_kp}"
+        return first, f"unverified: {first.doubt}; {why_kp}"
 
     def step(self, frame: Frame) -> FrameTrack:
         """Track the template in ``frame``; returns the homography, score, 3D features."""
@@ -224,45 +333,65 @@ class Tracker:
         with single_thread_blas():
             return self._step(frame, start)
 
+    def _track(self, gray: NDArray[Any]) -> _Fit:
+        """Align from the prediction; on a problem or a doubt, the whole pyramid, then the last
+        estimate (the retries that need no keypoints); returns the best fit found."""
+        assert self.H is not None
+        cfg = self.config
+        pred = self.H
+        if cfg.motion_model == "constant-velocity" and self._H_prev is not None:
+            pred = self.H @ np.linalg.solve(self._H_prev, self.H)
+            pred = pred / pred[2, 2]
+        first_level = self._start_level(pred)
+        fit = self._refine(gray, pred, first_level)
+        retries = [(pred, None)] if first_level is not None else []
+        if pred is not self.H:
+            retries.append((self.H, None))
+        for H_start, level in retries:
+            if fit.problem is None and fit.doubt is None:
+                break
+            again = self._refine(gray, H_start, level)
+            again.iterations += fit.iterations
+            if _rank(again) > _rank(fit):
+                fit = again
+            else:
+                fit.iterations = again.iterations
+        return fit
+
     def _step(self, frame: Frame, started: float) -> FrameTrack:
         cfg = self.config
         rgb = np.asarray(frame.rgb)
+        self._check_size(rgb, frame.stamp_ns)
         # the template aligners convert only the region they read; keypoints and ECC need it all
         gray = rgb if isinstance(self.aligner, TemplateAligner) else _gray(rgb)
         reinit = False
         problem: str | None
+        fit: _Fit | None = None
         if cfg.method == "keypoints":
-            H, zncc, its, problem = self._initialise(gray)
+            fit = self._keypoints(gray)[0]
+            problem = fit.problem
         elif self.H is not None:
-            pred = self.H
-            if cfg.motion_model == "constant-velocity" and self._H_prev is not None:
-                pred = self.H @ np.linalg.solve(self._H_prev, self.H)
-                pred = pred / pred[2, 2]
-            first_level = self._start_level(pred)
-            H, zncc, its, problem = self._refine(gray, pred, first_level)
-            # fall back to the whole pyramid, then to the last estimate, before declaring a loss
-            retries = [(pred, None)] if first_level is not None else []
-            if pred is not self.H:
-                retries.append((self.H, None))
-            for H_start, level in retries:
-                if problem is None:
-                    break
-                H2, zncc2, its2, problem2 = self._refine(gray, H_start, level)
-                its += its2
-                if problem2 is None:
-                    H, zncc, problem = H2, zncc2, None
+            fit, problem = self._verified(gray, [self._track(gray)])
+            reinit = problem is None and fit.from_keypoints
         else:
             attempt = not self._ever_tracked or (
                 cfg.reinit == "auto" and self._lost_frames % cfg.reinit_interval == 0
             )
             if attempt:
-                H, zncc, its, problem = self._initialise(gray)
+                kp_fit = self._keypoints(gray)[0]
+                fit, problem = (
+                    self._verified(gray, [kp_fit]) if kp_fit.problem is None else (kp_fit, kp_fit.problem)
+                )
                 reinit = self._ever_tracked and problem is None
             else:
-                H, zncc, its, problem = np.full((3, 3), np.nan), float("nan"), 0, "lost"
+                problem = "lost"
+        H = fit.H if fit is not None else np.full((3, 3), np.nan)
+        zncc = fit.zncc if fit is not None else float("nan")
+        its = fit.iterations if fit is not None else 0
+        from_keypoints = fit is not None and fit.from_keypoints
         ok = problem is None
         if ok:
-            self._H_prev = self.H if (self.H is not None and not reinit) else None
+            self._H_prev = self.H if (self.H is not None and not from_keypoints) else None
             self.H = H
             self._ever_tracked = True
             self._lost_frames = 0

@@ -233,13 +233,17 @@ def _pyramid(image: NDArray[Any], levels: int, sigma: float) -> list[NDArray[np.
 class AlignResult:
     """Outcome of one alignment. ``H`` (3, 3) maps target-image pixels to frame pixels (h22 = 1);
     ``zncc`` is the final ZNCC over the template pixels in view; ``visible_fraction`` the fraction
-    of template pixels inside the frame; ``iterations`` the total over pyramid levels."""
+    of template pixels inside the frame; ``iterations`` the total over pyramid levels;
+    ``converged``: the full-resolution level stopped on its tolerance (not on its iteration cap
+    nor on the damping limit); ``cells_zncc``: the ZNCC of each textured quadrant of the template
+    (split at its centre) at the final fit, for the consistency check of the tracker."""
 
     H: FloatArray
     zncc: float
     iterations: int
     visible_fraction: float
     converged: bool
+    cells_zncc: tuple[float, ...] = ()
 
 
 @dataclass
@@ -271,6 +275,7 @@ class _Level:
     # the template on its sampling grid (rows, cols) and its mask (None: every cell), for the search
     T_grid: NDArray[np.float32] = field(default_factory=lambda: np.zeros((1, 1), np.float32))
     mask_grid: NDArray[np.uint8] | None = None
+    cell: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, np.intp))  # (n,) quadrant 0..3
 
     @property
     def n(self) -> int:
@@ -416,6 +421,7 @@ class TemplateAligner:
             {},
             T_grid,
             None if mask.all() else mask.astype(np.uint8),
+            ((u > float(np.mean(corners[:, 0]))).astype(np.intp) + 2 * (v > float(np.mean(corners[:, 1])))),
         )
 
     # ------------------------------------------------------------------------------------------
@@ -465,6 +471,7 @@ class TemplateAligner:
         if not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12:
             return AlignResult(np.full((3, 3), np.nan), -1.0, 0, 0.0, False)
         H = H / H[2, 2]
+        self._last_eval: tuple[NDArray[np.float32], NDArray[np.bool_]] | None = None
         # Work on the frame region around the predicted template only: the coarse levels from a
         # crop with the margin the coarsest level can recover, the (blurred) full-resolution
         # level from a tighter crop around the estimate the coarse levels leave.
@@ -514,6 +521,7 @@ class TemplateAligner:
             # ZNCC mostly means misalignment, and IRLS weights would slow convergence there
             self._robust_now = None
             self._robust_kind = self.robust if lvl == 0 else "huber"
+            self._last_eval = None
             A, its, converged, zncc, visible = self._align_level(level, img, A)
             iterations += its
             H = from_level @ A @ level.to_target
@@ -522,7 +530,30 @@ class TemplateAligner:
             H = H / H[2, 2]
             if visible == 0.0:
                 break
-        return AlignResult(H, float(zncc), iterations, float(visible), converged)
+        cells = self._cells_zncc(self.levels[0], *self._last_eval) if self._last_eval is not None else ()
+        return AlignResult(H, float(zncc), iterations, float(visible), converged, cells)
+
+    @staticmethod
+    def _cells_zncc(level: _Level, Iw: NDArray[np.float32], valid: NDArray[np.bool_]) -> tuple[float, ...]:
+        """ZNCC of each template quadrant with enough texture and pixels in view (at least a
+        quarter of the template's grey-level variance, 32 pixels): a converged fit matches every
+        quadrant alike, a fit stalled on part of the template does not."""
+        if len(Iw) != level.n:
+            return ()
+        lab, t, i = level.cell, level.T.astype(np.float64), Iw.astype(np.float64)
+        if valid is not _ALL_VALID:
+            lab, t, i = lab[valid], t[valid], i[valid]
+        if len(t) < _MIN_PIXELS:
+            return ()
+        n = np.bincount(lab, minlength=4).astype(np.float64)
+        st, si = np.bincount(lab, t, 4), np.bincount(lab, i, 4)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            vt = np.bincount(lab, t * t, 4) - st * st / n
+            vi = np.bincount(lab, i * i, 4) - si * si / n
+            cov = np.bincount(lab, t * i, 4) - st * si / n
+            z = cov / np.sqrt(vt * vi)
+            textured = (n >= _MIN_PIXELS) & (vt / n >= 0.25 * float(np.var(t))) & (vi > 0)
+        return tuple(float(x) for x in z[textured])
 
     def _window(self, shape: tuple[int, ...], H: FloatArray, top: int) -> tuple[int, int, int, int] | None:
         """The frame region (x0, y0, x1, y1) around the template mapped by ``H``, with a margin for
@@ -726,9 +757,12 @@ class TemplateAligner:
                 lam *= 10.0
                 Hh, b = best_step
                 if lam > 1e6:
+                    # no step improves the score any more: a (local) optimum, judged by the score
+                    converged = True
                     break
             else:
                 best_A, best_score, best_step = A, score, (Hh, b)
+                self._last_eval = (Iw, valid)
                 zncc = (
                     self._zncc(level, Iw, valid) if self.residual == "ssd" and level.scale == 1.0 else plain
                 )
