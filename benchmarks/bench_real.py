@@ -104,11 +104,11 @@ def _target(image: np.ndarray, poly: np.ndarray) -> Target:
     return Target(image=image, template_px=poly, features_px=poly.mean(axis=0, keepdims=True))
 
 
-def pair_cases(root: Path = SHARED) -> list[Case]:
+def pair_cases(root: Path = SHARED, names: tuple[str, ...] = PAIRS) -> list[Case]:
     """``homography-pairs``: [A, B], template on A's annotated points, truth inv(model)."""
     out = []
     folder = root / "homography-pairs"
-    for name in PAIRS:
+    for name in names:
         files = {p.stem[len(name) :]: p for p in folder.glob(f"{name}[AB].*")}
         if set(files) != {"A", "B"}:
             continue
