@@ -57,6 +57,7 @@ _MIN_PIXELS = 32
 _TRIU = np.triu_indices(8)
 _DIAG = np.diag_indices(8)
 _COARSE_PIXELS = 1500
+_CELL_PIXELS = 2048  # pixels sampled for the per-quadrant ZNCC of the final fit
 _COARSE_TOLERANCE = 0.1  # level px: a coarse level only brings the next one into its basin
 _MIN_RHO = 0.1
 # coarse levels: IRLS weights (Huber) only from a really poor start, where they widen the basin;
@@ -107,6 +108,12 @@ def _sym(upper: NDArray[np.floating]) -> FloatArray:
     out = np.zeros((8, 8))
     out[_TRIU] = upper
     return out + np.triu(out, 1).T
+
+
+def _quadrants(right: NDArray[np.bool_], below: NDArray[np.bool_]) -> NDArray[np.float32]:
+    """(4, n) one-hot rows of the template quadrant of each pixel (left/right x above/below)."""
+    label = right.astype(np.intp) + 2 * below.astype(np.intp)
+    return np.ascontiguousarray((label[None, :] == np.arange(4)[:, None]).astype(np.float32))
 
 
 def homography_from_params(p: FloatArray) -> FloatArray:
@@ -275,7 +282,12 @@ class _Level:
     # the template on its sampling grid (rows, cols) and its mask (None: every cell), for the search
     T_grid: NDArray[np.float32] = field(default_factory=lambda: np.zeros((1, 1), np.float32))
     mask_grid: NDArray[np.uint8] | None = None
-    cell: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, np.intp))  # (n,) quadrant 0..3
+    # quadrant check on a regular sub-sample of at most _CELL_PIXELS pixels: their indices (m,)
+    # and (4, m) one-hot quadrant rows
+    cell_index: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, np.intp))
+    cell_onehot: NDArray[np.float32] = field(default_factory=lambda: np.zeros((4, 0), np.float32))
+    cell_t: NDArray[np.float32] = field(default_factory=lambda: np.zeros(0, np.float32))  # (m,) template
+    cell_stats: list[list[float]] = field(default_factory=list)  # per quadrant: count, Σ T, Σ T²
 
     @property
     def n(self) -> int:
@@ -389,6 +401,8 @@ class TemplateAligner:
         corners = np.c_[poly, np.ones(len(poly))] @ norm.T
         PT = np.ascontiguousarray((G[:, _TRIU[0]] * G[:, _TRIU[1]]).T.astype(np.float32))
         n = len(T)
+        sub = np.arange(0, n, max(1, n // _CELL_PIXELS))
+        onehot = _quadrants(u[sub] > float(np.mean(corners[:, 0])), v[sub] > float(np.mean(corners[:, 1])))
         T_flat = np.zeros(rows * cols, np.float32)
         T_flat[index] = T
         T_grid = T_flat.reshape(rows, cols)
@@ -421,7 +435,10 @@ class TemplateAligner:
             {},
             T_grid,
             None if mask.all() else mask.astype(np.uint8),
-            ((u > float(np.mean(corners[:, 0]))).astype(np.intp) + 2 * (v > float(np.mean(corners[:, 1])))),
+            sub,
+            onehot,
+            T[sub].astype(np.float32),
+            (onehot @ np.stack((np.ones(len(sub)), T[sub], T[sub] ** 2), axis=1)).T.tolist(),
         )
 
     # ------------------------------------------------------------------------------------------
@@ -540,20 +557,30 @@ class TemplateAligner:
         quadrant alike, a fit stalled on part of the template does not."""
         if len(Iw) != level.n:
             return ()
-        lab, t, i = level.cell, level.T.astype(np.float64), Iw.astype(np.float64)
-        if valid is not _ALL_VALID:
-            lab, t, i = lab[valid], t[valid], i[valid]
-        if len(t) < _MIN_PIXELS:
+        sub = level.cell_index
+        x = Iw[sub]
+        if valid is _ALL_VALID:
+            onehot, t, stats = level.cell_onehot, level.cell_t, level.cell_stats
+        else:
+            seen = valid[sub]
+            onehot, t, x = level.cell_onehot[:, seen], level.cell_t[seen], x[seen]
+            stats = (onehot @ np.stack((np.ones_like(t), t, t * t), axis=1)).T.tolist()
+        if len(x) < _MIN_PIXELS:
             return ()
-        n = np.bincount(lab, minlength=4).astype(np.float64)
-        st, si = np.bincount(lab, t, 4), np.bincount(lab, i, 4)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            vt = np.bincount(lab, t * t, 4) - st * st / n
-            vi = np.bincount(lab, i * i, 4) - si * si / n
-            cov = np.bincount(lab, t * i, 4) - st * si / n
-            z = cov / np.sqrt(vt * vi)
-            textured = (n >= _MIN_PIXELS) & (vt / n >= 0.25 * float(np.var(t))) & (vi > 0)
-        return tuple(float(x) for x in z[textured])
+        # per-quadrant sums in one small product, the rest on Python floats (4 cells)
+        sums = (np.stack((x, x * x, t * x)) @ onehot.T).tolist()
+        n, st, stt = stats
+        out = []
+        var_all = sum(stt) / sum(n) - (sum(st) / sum(n)) ** 2
+        for k in range(4):
+            if n[k] < _MIN_PIXELS:
+                continue
+            vt = stt[k] - st[k] * st[k] / n[k]
+            vi = sums[1][k] - sums[0][k] ** 2 / n[k]
+            if vt / n[k] < 0.25 * var_all or vi <= 0 or vt <= 0:
+                continue
+            out.append((sums[2][k] - st[k] * sums[0][k] / n[k]) / math.sqrt(vt * vi))
+        return tuple(out)
 
     def _window(self, shape: tuple[int, ...], H: FloatArray, top: int) -> tuple[int, int, int, int] | None:
         """The frame region (x0, y0, x1, y1) around the template mapped by ``H``, with a margin for
