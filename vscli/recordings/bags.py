@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from vscli.errors import RecordingError, VscliError
+from vscli.recordings.camera import check_distortion, check_intrinsics
 from vscli.recordings.config import RecordingConfig
 from vscli.recordings.sequence import CameraIntrinsics, Frame, PoseTrack, Sequence, TwistTrack
 from vscli.recordings.timing import associate, check_increasing, format_stamp
@@ -698,18 +699,22 @@ def _intrinsics(source: _Source, config: RecordingConfig, width: int, height: in
         msg = source.decode(topic, raw)
         k = np.asarray(getattr(msg, "k", None) if hasattr(msg, "k") else msg.K, dtype=np.float64).reshape(-1)
         d = np.asarray(getattr(msg, "d", None) if hasattr(msg, "d") else msg.D, dtype=np.float64).reshape(-1)
-        if len(k) != 9 or k[0] <= 0 or k[4] <= 0:
-            raise RecordingError(f"{source.path}: {topic}: expected a camera matrix K with fx, fy > 0")
-        dist = [*d[:5].tolist(), *([0.0] * max(0, 5 - len(d)))]
+        where = f"{source.path}: {topic}"
+        if len(k) != 9 or not np.all(np.isfinite(k)):
+            raise RecordingError(f"{where}: expected a camera matrix K of 9 finite numbers")
+        distortion = check_distortion(d.tolist(), where)
         w, h = int(msg.width) or width, int(msg.height) or height
-        return CameraIntrinsics(
-            fx=float(k[0]),
-            fy=float(k[4]),
-            cx=float(k[2]),
-            cy=float(k[5]),
-            width=w,
-            height=h,
-            distortion=(dist[0], dist[1], dist[2], dist[3], dist[4]),
+        return check_intrinsics(
+            CameraIntrinsics(
+                fx=float(k[0]),
+                fy=float(k[4]),
+                cx=float(k[2]),
+                cy=float(k[5]),
+                width=w,
+                height=h,
+                distortion=distortion,
+            ),
+            where,
         )
     raise RecordingError(f"{source.path}: {topic}: no camera_info message")
 
@@ -780,9 +785,16 @@ def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Se
         depth_keys = [d_keys[j] for j in ib]
     sel_keys = [rgb_keys[j] for j in keep]
 
+    expected: list[tuple[int, int]] = []  # the camera's size, once known
+
     def load(i: int) -> Frame:
         raw = source.read(rgb_topic, sel_keys[i])
         rgb = decode_rgb(source.decode(rgb_topic, raw), rgb_type, rgb_topic)
+        if expected and (rgb.shape[1], rgb.shape[0]) != expected[0]:
+            raise RecordingError(
+                f"{path}: {rgb_topic}: frame {i} ({int(stamps[i]) * 1e-9:.6f} s) is {rgb.shape[1]}x"
+                f"{rgb.shape[0]}, expected {expected[0][0]}x{expected[0][1]} (camera_info)"
+            )
         depth = None
         if depth_keys is not None:
             assert depth_topic is not None
@@ -813,6 +825,7 @@ def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Se
             f"{path}: {rgb_topic}: image is {w}x{h}, "
             f"expected {intrinsics.width}x{intrinsics.height} (camera_info)"
         )
+    expected.append((w, h))
     camera_poses, object_poses, labels = _ground_truth(gt, config)
     for name, track in (("camera_poses", camera_poses), ("object_poses", object_poses)):
         if track is not None:

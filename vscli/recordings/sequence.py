@@ -34,7 +34,8 @@ FloatArray = NDArray[np.float64]
 @dataclass(frozen=True)
 class CameraIntrinsics:
     """Pinhole intrinsics in pixels; ``depth_scale`` converts 16-bit depth PNG units to metres
-    (5000 = 1 m, the TUM convention). ``distortion`` is OpenCV's (k1, k2, p1, p2, k3)."""
+    (5000 = 1 m, the TUM convention). ``distortion`` is OpenCV's vector (k1, k2, p1, p2[, k3[, k4,
+    k5, k6[, s1..s4[, τx, τy]]]]): 4, 5, 8, 12 or 14 values, all zero for an ideal pinhole."""
 
     fx: float
     fy: float
@@ -42,13 +43,18 @@ class CameraIntrinsics:
     cy: float
     width: int
     height: int
-    distortion: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+    distortion: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
     depth_scale: float = 5000.0
 
     @property
     def K(self) -> FloatArray:
         """The 3x3 camera matrix."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def distorted(self) -> bool:
+        """True when the distortion vector is not all zero (frames need undistorting)."""
+        return any(d != 0.0 for d in self.distortion)
 
     @classmethod
     def d435i(cls) -> CameraIntrinsics:

@@ -19,6 +19,7 @@ import yaml
 from numpy.typing import NDArray
 
 from vscli.errors import RecordingError
+from vscli.recordings.camera import check_distortion, check_intrinsics
 from vscli.recordings.config import RecordingConfig
 from vscli.recordings.sequence import CameraIntrinsics, Frame, PoseTrack, Sequence, TwistTrack
 from vscli.recordings.target import load_target, write_target
@@ -155,23 +156,24 @@ def read_intrinsics(path: Path) -> CameraIntrinsics:
         value = data[key]
         if not (math.isfinite(value) and value == int(value) and value >= 1):
             raise RecordingError(f"{path}: {key}: expected a whole number of pixels >= 1, got {data[key]}")
-    dist = data.get("distortion", [0.0] * 5) or [0.0] * 5
-    if not isinstance(dist, list) or len(dist) > 5 or not all(isinstance(d, int | float) for d in dist):
-        raise RecordingError(f"{path}: distortion: expected up to 5 numbers k1 k2 p1 p2 k3")
-    dist = [float(d) for d in dist] + [0.0] * (5 - len(dist))
+    dist = data.get("distortion", []) or []
+    if not isinstance(dist, list):
+        raise RecordingError(f"{path}: distortion: expected a list of 4, 5, 8, 12 or 14 numbers")
+    distortion = check_distortion(dist, str(path))
     scale = data.get("depth_scale", 5000.0)
     if not isinstance(scale, int | float) or scale <= 0:
         raise RecordingError(f"{path}: depth_scale: expected a number > 0 (5000 = 1 m)")
-    return CameraIntrinsics(
+    intrinsics = CameraIntrinsics(
         fx=float(data["fx"]),
         fy=float(data["fy"]),
         cx=float(data["cx"]),
         cy=float(data["cy"]),
         width=int(data["width"]),
         height=int(data["height"]),
-        distortion=(dist[0], dist[1], dist[2], dist[3], dist[4]),
+        distortion=distortion,
         depth_scale=float(scale),
     )
+    return check_intrinsics(intrinsics, str(path))
 
 
 def _intrinsics_for(folder: Path, config: RecordingConfig) -> CameraIntrinsics:
@@ -236,10 +238,19 @@ def read_depth_png(path: Path, depth_scale: float) -> NDArray[np.float32]:
 
 
 def _frame_loader(
-    rgb_paths: list[Path], depth_paths: list[Path] | None, stamps: NDArray[np.int64], scale: float
+    rgb_paths: list[Path],
+    depth_paths: list[Path] | None,
+    stamps: NDArray[np.int64],
+    scale: float,
+    size: tuple[int, int] | None = None,
 ) -> Callable[[int], Frame]:
     def load(i: int) -> Frame:
         rgb = read_rgb(rgb_paths[i])
+        if size is not None and (rgb.shape[1], rgb.shape[0]) != size:
+            raise RecordingError(
+                f"{rgb_paths[i]}: image is {rgb.shape[1]}x{rgb.shape[0]}, expected {size[0]}x{size[1]} "
+                "(camera intrinsics)"
+            )
         depth = None
         if depth_paths is not None:
             depth = read_depth_png(depth_paths[i], scale)
@@ -290,14 +301,10 @@ def read_tum(folder: Path, config: RecordingConfig | None = None) -> Sequence:
         stamps = rgb_stamps[ia]
         rgb_paths = [rgb_paths[i] for i in ia]
         depth_paths = [all_depth[i] for i in ib]
-    load = _frame_loader(rgb_paths, depth_paths, stamps, intrinsics.depth_scale)
-    first = load(0)
-    h, w = first.rgb.shape[:2]
-    if (w, h) != (intrinsics.width, intrinsics.height):
-        raise RecordingError(
-            f"{rgb_paths[0]}: image is {w}x{h}, expected {intrinsics.width}x{intrinsics.height} "
-            "(camera intrinsics)"
-        )
+    load = _frame_loader(
+        rgb_paths, depth_paths, stamps, intrinsics.depth_scale, (intrinsics.width, intrinsics.height)
+    )
+    load(0)  # every frame's size is checked against the camera as it is loaded
 
     def optional(name: str, reader: Callable[[Path], Any]) -> Any:
         path = folder / name
