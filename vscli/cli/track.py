@@ -13,10 +13,16 @@ _METHODS = ("zncc-ic", "ssd-ic", "ecc", "keypoints")
 
 
 def track(
-    sequence: Annotated[Path, typer.Argument(help="A sequence (TUM folder, bag or MCAP file).")],
+    sequence: Annotated[
+        Path, typer.Argument(help="A sequence (TUM folder, bag, MCAP file or video: mp4, avi, mkv).")
+    ],
     target: Annotated[
         Path | None,
         typer.Option("--target", "-t", help="target.yaml; the sequence's own target.yaml when omitted."),
+    ] = None,
+    camera: Annotated[
+        Path | None,
+        typer.Option("--camera", help="camera.yaml replacing the sequence's intrinsics (e.g. for a video)."),
     ] = None,
     out: OutOption = Path("reports/track"),
     method: Annotated[
@@ -44,6 +50,8 @@ def track(
         update: dict[str, object] = {"sequence": sequence}
         if target is not None:
             update["target"] = target
+        if camera is not None:
+            update["camera"] = camera
         if method is not None:
             update["method"] = method
         cfg = TrackConfig.model_validate({**cfg.model_dump(), **update})

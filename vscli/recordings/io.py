@@ -44,7 +44,7 @@ def _bag_children(folder: Path) -> list[Path]:
 
 
 def detect_format(path: Path) -> tuple[str, Path]:
-    """The kind of recording at ``path`` (``tum``, ``rosbag1``, ``rosbag2``, ``mcap``) and the
+    """The kind of recording at ``path`` (``tum``, ``rosbag1``, ``rosbag2``, ``mcap``, ``video``) and the
     file or folder to read; raises RecordingError naming what was expected."""
     path = Path(path)
     if not path.exists():
@@ -60,8 +60,13 @@ def detect_format(path: Path) -> tuple[str, Path]:
             return "rosbag2", path.parent
         if path.suffix == ".db3":
             return "rosbag2", path.parent
+        from vscli.recordings.video import VIDEO_SUFFIXES
+
+        if path.suffix.lower() in VIDEO_SUFFIXES:
+            return "video", path
         raise RecordingError(
-            f"{path}: unknown recording file (expected .bag, .mcap or a ROS 2 metadata.yaml)"
+            f"{path}: unknown recording file (expected .bag, .mcap, a ROS 2 metadata.yaml or a video:"
+            f" {', '.join(VIDEO_SUFFIXES)})"
         )
     if (path / "rgb.txt").is_file():
         return "tum", path
@@ -93,6 +98,10 @@ def open_sequence(path: Path, config: RecordingConfig | None = None) -> Sequence
     kind, inner = detect_format(path)
     if kind == "tum":
         return read_tum(inner, config)
+    if kind == "video":
+        from vscli.recordings.video import read_video
+
+        return read_video(inner, config)
     from vscli.recordings.bags import read_bag
 
     seq = read_bag(inner, kind, config)

@@ -77,9 +77,15 @@ class TrackConfig(ConfigModel):
     """Homography tracking of the target template and 3D features (MODEL.md section 3, eqs. 17-18)."""
 
     sequence: Path | None = Field(
-        default=None, description="sequence to track (TUM folder, bag or MCAP); the CLI's SEQUENCE argument"
+        default=None,
+        description="sequence to track (TUM folder, bag, MCAP or video file); the CLI's SEQUENCE argument",
     )
     target: Path | None = Field(default=None, description="target.yaml; the sequence's own target when null")
+    camera: Path | None = Field(
+        default=None,
+        description="camera.yaml (fx fy cx cy width height distortion) replacing the sequence's own"
+        " intrinsics, e.g. for a video; the sequence's when null",
+    )
     method: Method = Field(
         default="zncc-ic",
         description="zncc-ic (the paper's tracker), ssd-ic, ecc (OpenCV findTransformECC) or keypoints"
