@@ -58,6 +58,7 @@ _TRIU = np.triu_indices(8)
 _DIAG = np.diag_indices(8)
 _COARSE_PIXELS = 1500
 _CELL_PIXELS = 2048  # pixels sampled for the per-quadrant ZNCC of the final fit
+_CELLS_BELOW_ZNCC = 0.99  # ... computed only for fits ending below this ZNCC
 _COARSE_TOLERANCE = 0.1  # level px: a coarse level only brings the next one into its basin
 _MIN_RHO = 0.1
 # coarse levels: IRLS weights (Huber) only from a really poor start, where they widen the basin;
@@ -243,7 +244,8 @@ class AlignResult:
     of template pixels inside the frame; ``iterations`` the total over pyramid levels;
     ``converged``: the full-resolution level stopped on its tolerance (not on its iteration cap
     nor on the damping limit); ``cells_zncc``: the ZNCC of each textured quadrant of the template
-    (split at its centre) at the final fit, for the consistency check of the tracker."""
+    (split at its centre) at the final fit, for the consistency check of the tracker (empty when
+    the fit ends at ZNCC >= 0.99, where it is not needed)."""
 
     H: FloatArray
     zncc: float
@@ -547,7 +549,13 @@ class TemplateAligner:
             H = H / H[2, 2]
             if visible == 0.0:
                 break
-        cells = self._cells_zncc(self.levels[0], *self._last_eval) if self._last_eval is not None else ()
+        # near-perfect fits need no quadrant check (a wrong fit stalled on part of the template
+        # scores far lower, docs/tracking.md), which keeps clean frames at full speed
+        cells = (
+            self._cells_zncc(self.levels[0], *self._last_eval)
+            if self._last_eval is not None and zncc < _CELLS_BELOW_ZNCC
+            else ()
+        )
         return AlignResult(H, float(zncc), iterations, float(visible), converged, cells)
 
     @staticmethod
