@@ -8,9 +8,10 @@ with mild realistic defects. Units are SI (m, s, rad) unless a suffix says other
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
-from pydantic import Field, PositiveFloat, model_validator
+from pydantic import Field, PositiveFloat, field_validator, model_validator
 
 from vscli.config.base import ConfigModel
 from vscli.recordings.sequence import CameraIntrinsics
@@ -47,6 +48,18 @@ class CameraConfig(ConfigModel):
         gt=0,
         description="16-bit depth units per metre (5000 = TUM); depths are quantised to it",
     )
+    distortion: tuple[float, ...] = Field(
+        default=(),
+        description="lens distortion the frames are rendered with, OpenCV order k1 k2 p1 p2 [k3 ...]"
+        " (4, 5, 8, 12 or 14 values; empty = ideal pinhole); written to camera.yaml",
+    )
+
+    @field_validator("distortion")
+    @classmethod
+    def _check_distortion(cls, value: tuple[float, ...]) -> tuple[float, ...]:
+        if len(value) not in (0, 4, 5, 8, 12, 14) or not all(math.isfinite(v) for v in value):
+            raise ValueError("expected 4, 5, 8, 12 or 14 finite numbers (k1 k2 p1 p2 [k3 ...]) or none")
+        return value
 
     def intrinsics(self) -> CameraIntrinsics:
         """These intrinsics as the :class:`CameraIntrinsics` every sequence carries."""
@@ -57,6 +70,7 @@ class CameraConfig(ConfigModel):
             cy=self.cy,
             width=self.width,
             height=self.height,
+            distortion=tuple(self.distortion) if self.distortion else (0.0,) * 5,
             depth_scale=self.depth_scale,
         )
 

@@ -126,12 +126,20 @@ def synthesise(config: SceneConfig, *, progress: ProgressCallback | None = None)
         progress(n, n)
     renderer = scene.renderer
     cam, obj = world_from_camera[:n], world_from_object[:n]
+    lens = None
+    if config.camera.intrinsics().distorted:
+        from vscli.scene.lens import Lens
+
+        lens = Lens(config.camera.intrinsics())
 
     def load_frame(index: int) -> Frame:
         if not 0 <= index < n:
             raise IndexError(f"frame {index}: expected 0 <= index < {n}")
         rng = np.random.default_rng([config.seed, _STREAM_FRAME, index])
         out = renderer.render(cam[index], obj[index], float(times[index]), relative[index], rng=rng)
+        if lens is not None:  # ground-truth homographies stay those of the ideal pinhole
+            depth = None if out.depth_m is None else lens.depth(out.depth_m)
+            return Frame(stamp_ns=int(stamps_ns[index]), rgb=lens.rgb(out.rgb), depth_m=depth)
         return Frame(stamp_ns=int(stamps_ns[index]), rgb=out.rgb, depth_m=out.depth_m)
 
     return Sequence(

@@ -173,6 +173,17 @@ class Tracker:
         step = max(1, len(xs) // 500)
         self._samples = np.c_[xs[::step], ys[::step]].astype(float)
         self._gray_target = gray
+        # lens distortion: every frame is undistorted (to the same K) with maps computed once
+        self._undistort: tuple[NDArray[Any], NDArray[Any]] | None = None
+        if intrinsics.distorted:
+            self._undistort = cv2.initUndistortRectifyMap(
+                intrinsics.K,
+                np.asarray(intrinsics.distortion, np.float64),
+                None,
+                intrinsics.K,
+                (intrinsics.width, intrinsics.height),
+                cv2.CV_32FC1,
+            )
         self.reset()
 
     def reset(self) -> None:
@@ -362,6 +373,17 @@ class Tracker:
         cfg = self.config
         rgb = np.asarray(frame.rgb)
         self._check_size(rgb, frame.stamp_ns)
+        depth_m = frame.depth_m
+        if self._undistort is not None:
+            mx, my = self._undistort
+            rgb = np.asarray(cv2.remap(rgb, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT))
+            if depth_m is not None:
+                depth_m = np.asarray(
+                    cv2.remap(
+                        depth_m, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan
+                    ),
+                    np.float32,
+                )
         # the template aligners convert only the region they read; keypoints and ECC need it all
         gray = rgb if isinstance(self.aligner, TemplateAligner) else _gray(rgb)
         reinit = False
@@ -406,7 +428,7 @@ class Tracker:
         if ok:
             pixels = map_pixels(H, self.features)
             region = map_pixels(H, self.polygon)
-            points, valid = lift_features(pixels, frame.depth_m, self.intrinsics, region, cfg.lift)
+            points, valid = lift_features(pixels, depth_m, self.intrinsics, region, cfg.lift)
         else:
             pixels = np.full((n, 2), np.nan)
             points = np.full((n, 3), np.nan)
