@@ -58,7 +58,7 @@ _TRIU = np.triu_indices(8)
 _DIAG = np.diag_indices(8)
 _COARSE_PIXELS = 1500
 _CELL_PIXELS = 2048  # pixels sampled for the per-quadrant ZNCC of the final fit
-_CELLS_BELOW_ZNCC = 0.99  # ... computed only for fits ending below this ZNCC
+_CELLS_BELOW_ZNCC = 0.95  # ... computed only for fits ending below this ZNCC
 _COARSE_TOLERANCE = 0.1  # level px: a coarse level only brings the next one into its basin
 _MIN_RHO = 0.1
 # coarse levels: IRLS weights (Huber) only from a really poor start, where they widen the basin;
@@ -245,7 +245,7 @@ class AlignResult:
     ``converged``: the full-resolution level stopped on its tolerance (not on its iteration cap
     nor on the damping limit); ``cells_zncc``: the ZNCC of each textured quadrant of the template
     (split at its centre) at the final fit, for the consistency check of the tracker (empty when
-    the fit ends at ZNCC >= 0.99, where it is not needed)."""
+    the fit ends at ZNCC >= 0.95, where it is not needed)."""
 
     H: FloatArray
     zncc: float
