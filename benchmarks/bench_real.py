@@ -192,7 +192,7 @@ def cabinet_cases(root: Path = SHARED, keyframes: tuple[int, ...] = (1, 2, 3)) -
     keep = np.ones(len(pts), bool)
     for _ in range(3):
         c = pts[keep].mean(axis=0)
-        n = np.linalg.svd(pts[keep] - c)[2][2]
+        n = np.linalg.svd(pts[keep] - c, full_matrices=False)[2][2]
         keep = np.abs((pts - c) @ n) < 0.01
     d = float(n @ c)  # plane n·X = d in camera 0
     del inner
