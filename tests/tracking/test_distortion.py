@@ -83,6 +83,7 @@ def test_a_frame_of_another_size_is_an_error_naming_the_frame(distorted: Path, t
     rgb_lines = [ln.split() for ln in (seq / "rgb.txt").read_text().splitlines() if not ln.startswith("#")]
     name = rgb_lines[2][1]
     img = cv2.imread(str(seq / name))
+    assert img is not None
     cv2.imwrite(str(seq / name), cv2.resize(img, (480, 640)))  # portrait frame in a landscape camera
     with pytest.raises(RecordingError, match=rf"{name}: image is 480x640, expected 640x480"):
         open_sequence(seq).frame(2)
