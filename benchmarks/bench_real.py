@@ -388,7 +388,7 @@ def totals(results: dict[str, Any], methods: tuple[str, ...]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for method in (*methods, "opencv"):
         silent, lost_ref_ok, worse, succ, frames = 0, 0, 0, [], 0
-        for name, per in results.items():
+        for per in results.values():
             if method not in per:
                 continue
             ref = per.get("opencv")
@@ -404,7 +404,6 @@ def totals(results: dict[str, Any], methods: tuple[str, ...]) -> dict[str, Any]:
                     lost_ref_ok += 1
                 if ref_ok and row["ok"] and row["e_al"] > ref[k]["e_al"] + 0.5:
                     worse += 1
-                del name
         out[method] = {
             "frames": frames,
             "silent_wrong": silent,
@@ -436,6 +435,8 @@ def main() -> None:
     cols = (*methods, "opencv")
     print(f"{'case':<18}" + "".join(f"{m:<32}" for m in cols), flush=True)
     results = evaluate(cases, methods, verbose=True)
+    if args.json:  # the per-case results first, whatever happens next
+        args.json.write_text(json.dumps({"results": results}, indent=1))
     tot = totals(results, methods)
     print(json.dumps(tot, indent=1))
     meta = {
