@@ -42,6 +42,8 @@ class EccAligner:
         self.template = np.ascontiguousarray(gray[lo[1] : hi[1] + 1, lo[0] : hi[0] + 1])
         self.mask = polygon_mask(poly, self.template.shape, (lo[0], lo[1])).astype(np.uint8) * 255
         self.offset = np.array([[1.0, 0, lo[0]], [0, 1.0, lo[1]], [0, 0, 1.0]])
+        # the template's centre in crop pixels: the quadrants of the consistency check split there
+        self.centre = (float(np.mean(poly[:, 0]) - lo[0]), float(np.mean(poly[:, 1]) - lo[1]))
         self.criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, int(iterations), float(epsilon))
         self.gauss_filt_size = int(gauss_filt_size)
         self.multiscale = multiscale and hasattr(cv2, "findTransformECCMultiScale")
@@ -76,4 +78,34 @@ class EccAligner:
             return AlignResult(np.full((3, 3), np.nan), -1.0, self.criteria[1], 0.0, False)
         H = warp.astype(np.float64) @ np.linalg.inv(self.offset)
         H /= H[2, 2]
-        return AlignResult(H, float(rho), -1, 1.0, True)
+        return AlignResult(H, float(rho), -1, 1.0, True, self._cells_zncc(frame, warp))
+
+    def _cells_zncc(self, frame: NDArray[np.float32], warp: NDArray[np.float32]) -> tuple[float, ...]:
+        """ZNCC of each textured template quadrant at the final warp (as the template aligner's
+        :attr:`AlignResult.cells_zncc`), on a sub-sample of the template crop."""
+        h, w = self.template.shape
+        seen = cv2.warpPerspective(
+            frame, warp, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderValue=float("nan")
+        )
+        step = max(1, int(np.sqrt(h * w / 4096)))
+        t = self.template[::step, ::step]
+        i = np.asarray(seen, np.float32)[::step, ::step]
+        inside = (self.mask[::step, ::step] > 0) & np.isfinite(i)
+        ys, xs = np.nonzero(inside)
+        if len(xs) < 64:
+            return ()
+        cu, cv = self.centre
+        label = (xs * step > cu).astype(int) + 2 * (ys * step > cv)
+        tv, iv = t[ys, xs].astype(np.float64), i[ys, xs].astype(np.float64)
+        var_all = float(np.var(tv))
+        out = []
+        for k in range(4):
+            sel = label == k
+            if sel.sum() < 32:
+                continue
+            a, b = tv[sel] - tv[sel].mean(), iv[sel] - iv[sel].mean()
+            va, vb = float(a @ a), float(b @ b)
+            if va / sel.sum() < 0.25 * var_all or vb <= 0:
+                continue
+            out.append(float(a @ b) / float(np.sqrt(va * vb)))
+        return tuple(out)
