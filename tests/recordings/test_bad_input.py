@@ -209,7 +209,11 @@ def test_folder_with_two_recordings_is_ambiguous(tmp_path: Path, small_sequence:
 
 
 def test_unknown_file_kind(tmp_path: Path) -> None:
-    (tmp_path / "x.avi").write_bytes(b"\0")
+    (tmp_path / "x.flv").write_bytes(b"\0")
     with pytest.raises(RecordingError) as err:
+        open_sequence(tmp_path / "x.flv")
+    assert "unknown recording file (expected .bag, .mcap, a ROS 2 metadata.yaml or a video" in one_line(err)
+    # a file named as a video but not one is a one-line error too
+    (tmp_path / "x.avi").write_bytes(b"\0")
+    with pytest.raises(RecordingError, match=r"x\.avi: cannot open as a video"):
         open_sequence(tmp_path / "x.avi")
-    assert "unknown recording file (expected .bag, .mcap or a ROS 2 metadata.yaml)" in one_line(err)
