@@ -80,7 +80,7 @@ class EccAligner:
         H /= H[2, 2]
         return AlignResult(H, float(rho), -1, 1.0, True, self._cells_zncc(frame, warp))
 
-    def _cells_zncc(self, frame: NDArray[np.float32], warp: NDArray[np.float32]) -> tuple[float, ...]:
+    def _cells_zncc(self, frame: NDArray[np.float32], warp: NDArray[Any]) -> tuple[float, ...]:
         """ZNCC of each textured template quadrant at the final warp (as the template aligner's
         :attr:`AlignResult.cells_zncc`), on a sub-sample of the template crop."""
         h, w = self.template.shape
