@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from vscli.errors import ConfigError, TargetError, TrackingError
+from vscli.errors import ConfigError, RecordingError, TargetError, TrackingError
 from vscli.recordings.sequence import Sequence, Target
 from vscli.runs import atomic_write_bytes, run_folder, write_csv, write_json
 from vscli.tracking.config import TrackConfig
@@ -30,7 +30,8 @@ def tracking_table(
     tracks: list[FrameTrack], extra: dict[str, NDArray[np.float64]] | None = None
 ) -> pd.DataFrame:
     """tracking.csv (CONTRACTS.md): ``stamp_ns, h00 … h22, ok, zncc, iterations, time_ms``, then per
-    feature ``u{i} v{i} x{i} y{i} z{i}``, then ``reinit``, ``valid{i}`` and any ``extra`` columns."""
+    feature ``u{i} v{i} x{i} y{i} z{i}``, then ``reinit``, ``reason`` (why a frame is lost, empty when
+    tracked), ``valid{i}`` and any ``extra`` columns."""
     n_feat = len(tracks[0].pixels) if tracks else 0
     data: dict[str, Any] = {"stamp_ns": np.array([t.stamp_ns for t in tracks], dtype=np.int64)}
     H = np.stack([t.H for t in tracks]).reshape(-1, 9) if tracks else np.zeros((0, 9))
@@ -47,6 +48,7 @@ def tracking_table(
         data[f"y{i}"] = np.array([t.points[i, 1] for t in tracks])
         data[f"z{i}"] = np.array([t.points[i, 2] for t in tracks])
     data["reinit"] = np.array([int(t.reinitialised) for t in tracks], dtype=np.int64)
+    data["reason"] = [t.message if not t.ok else "" for t in tracks]
     for i in range(n_feat):
         data[f"valid{i}"] = np.array([int(t.valid[i]) for t in tracks], dtype=np.int64)
     for name, values in (extra or {}).items():
@@ -136,6 +138,17 @@ def run_tracking(
     if config.sequence is None:
         raise ConfigError("sequence: expected the path of a sequence to track")
     sequence = open_sequence(Path(config.sequence))
+    if config.camera is not None:
+        from vscli.recordings.tum import read_intrinsics
+
+        camera = read_intrinsics(Path(config.camera))
+        own = sequence.intrinsics
+        if (camera.width, camera.height) != (own.width, own.height):
+            raise RecordingError(
+                f"{config.camera}: width, height: expected the sequence's frame size "
+                f"{own.width}x{own.height}, got {camera.width}x{camera.height}"
+            )
+        sequence.intrinsics = camera
     if config.target is not None:
         target = load_target(Path(config.target))
     elif sequence.target is not None:
@@ -150,7 +163,7 @@ def run_tracking(
         if config.strip_frames
         else set()
     )
-    inputs = [Path(config.sequence)] + ([Path(config.target)] if config.target is not None else [])
+    inputs = [Path(config.sequence)] + [Path(p) for p in (config.target, config.camera) if p is not None]
     with run_folder(Path(out), command="track", config=config, inputs=inputs) as run:
         tracks, drawn = track_sequence(sequence, target, config, progress=progress, keep=keep)
         metrics, columns = tracking_metrics(

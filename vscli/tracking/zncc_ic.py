@@ -57,6 +57,8 @@ _MIN_PIXELS = 32
 _TRIU = np.triu_indices(8)
 _DIAG = np.diag_indices(8)
 _COARSE_PIXELS = 1500
+_CELL_PIXELS = 2048  # pixels sampled for the per-quadrant ZNCC of the final fit
+_CELLS_BELOW_ZNCC = 0.95  # ... computed only for fits ending below this ZNCC
 _COARSE_TOLERANCE = 0.1  # level px: a coarse level only brings the next one into its basin
 _MIN_RHO = 0.1
 # coarse levels: IRLS weights (Huber) only from a really poor start, where they widen the basin;
@@ -107,6 +109,12 @@ def _sym(upper: NDArray[np.floating]) -> FloatArray:
     out = np.zeros((8, 8))
     out[_TRIU] = upper
     return out + np.triu(out, 1).T
+
+
+def _quadrants(right: NDArray[np.bool_], below: NDArray[np.bool_]) -> NDArray[np.float32]:
+    """(4, n) one-hot rows of the template quadrant of each pixel (left/right x above/below)."""
+    label = right.astype(np.intp) + 2 * below.astype(np.intp)
+    return np.ascontiguousarray((label[None, :] == np.arange(4)[:, None]).astype(np.float32))
 
 
 def homography_from_params(p: FloatArray) -> FloatArray:
@@ -233,13 +241,18 @@ def _pyramid(image: NDArray[Any], levels: int, sigma: float) -> list[NDArray[np.
 class AlignResult:
     """Outcome of one alignment. ``H`` (3, 3) maps target-image pixels to frame pixels (h22 = 1);
     ``zncc`` is the final ZNCC over the template pixels in view; ``visible_fraction`` the fraction
-    of template pixels inside the frame; ``iterations`` the total over pyramid levels."""
+    of template pixels inside the frame; ``iterations`` the total over pyramid levels;
+    ``converged``: the full-resolution level stopped on its tolerance (not on its iteration cap
+    nor on the damping limit); ``cells_zncc``: the ZNCC of each textured quadrant of the template
+    (split at its centre) at the final fit, for the consistency check of the tracker (empty when
+    the fit ends at ZNCC >= 0.95, where it is not needed)."""
 
     H: FloatArray
     zncc: float
     iterations: int
     visible_fraction: float
     converged: bool
+    cells_zncc: tuple[float, ...] = ()
 
 
 @dataclass
@@ -271,6 +284,12 @@ class _Level:
     # the template on its sampling grid (rows, cols) and its mask (None: every cell), for the search
     T_grid: NDArray[np.float32] = field(default_factory=lambda: np.zeros((1, 1), np.float32))
     mask_grid: NDArray[np.uint8] | None = None
+    # quadrant check on a regular sub-sample of at most _CELL_PIXELS pixels: their indices (m,)
+    # and (4, m) one-hot quadrant rows
+    cell_index: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, np.intp))
+    cell_onehot: NDArray[np.float32] = field(default_factory=lambda: np.zeros((4, 0), np.float32))
+    cell_t: NDArray[np.float32] = field(default_factory=lambda: np.zeros(0, np.float32))  # (m,) template
+    cell_stats: list[list[float]] = field(default_factory=list)  # per quadrant: count, Σ T, Σ T²
 
     @property
     def n(self) -> int:
@@ -384,6 +403,8 @@ class TemplateAligner:
         corners = np.c_[poly, np.ones(len(poly))] @ norm.T
         PT = np.ascontiguousarray((G[:, _TRIU[0]] * G[:, _TRIU[1]]).T.astype(np.float32))
         n = len(T)
+        sub = np.arange(0, n, max(1, n // _CELL_PIXELS))
+        onehot = _quadrants(u[sub] > float(np.mean(corners[:, 0])), v[sub] > float(np.mean(corners[:, 1])))
         T_flat = np.zeros(rows * cols, np.float32)
         T_flat[index] = T
         T_grid = T_flat.reshape(rows, cols)
@@ -416,6 +437,10 @@ class TemplateAligner:
             {},
             T_grid,
             None if mask.all() else mask.astype(np.uint8),
+            sub,
+            onehot,
+            T[sub].astype(np.float32),
+            (onehot @ np.stack((np.ones(len(sub)), T[sub], T[sub] ** 2), axis=1)).T.tolist(),
         )
 
     # ------------------------------------------------------------------------------------------
@@ -465,6 +490,7 @@ class TemplateAligner:
         if not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12:
             return AlignResult(np.full((3, 3), np.nan), -1.0, 0, 0.0, False)
         H = H / H[2, 2]
+        self._last_eval: tuple[NDArray[np.float32], NDArray[np.bool_]] | None = None
         # Work on the frame region around the predicted template only: the coarse levels from a
         # crop with the margin the coarsest level can recover, the (blurred) full-resolution
         # level from a tighter crop around the estimate the coarse levels leave.
@@ -514,6 +540,7 @@ class TemplateAligner:
             # ZNCC mostly means misalignment, and IRLS weights would slow convergence there
             self._robust_now = None
             self._robust_kind = self.robust if lvl == 0 else "huber"
+            self._last_eval = None
             A, its, converged, zncc, visible = self._align_level(level, img, A)
             iterations += its
             H = from_level @ A @ level.to_target
@@ -522,7 +549,46 @@ class TemplateAligner:
             H = H / H[2, 2]
             if visible == 0.0:
                 break
-        return AlignResult(H, float(zncc), iterations, float(visible), converged)
+        # near-perfect fits need no quadrant check (a wrong fit stalled on part of the template
+        # scores far lower, docs/tracking.md), which keeps clean frames at full speed
+        cells = (
+            self._cells_zncc(self.levels[0], *self._last_eval)
+            if self._last_eval is not None and zncc < _CELLS_BELOW_ZNCC
+            else ()
+        )
+        return AlignResult(H, float(zncc), iterations, float(visible), converged, cells)
+
+    @staticmethod
+    def _cells_zncc(level: _Level, Iw: NDArray[np.float32], valid: NDArray[np.bool_]) -> tuple[float, ...]:
+        """ZNCC of each template quadrant with enough texture and pixels in view (at least a
+        quarter of the template's grey-level variance, 32 pixels): a converged fit matches every
+        quadrant alike, a fit stalled on part of the template does not."""
+        if len(Iw) != level.n:
+            return ()
+        sub = level.cell_index
+        x = Iw[sub]
+        if valid is _ALL_VALID:
+            onehot, t, stats = level.cell_onehot, level.cell_t, level.cell_stats
+        else:
+            seen = valid[sub]
+            onehot, t, x = level.cell_onehot[:, seen], level.cell_t[seen], x[seen]
+            stats = (onehot @ np.stack((np.ones_like(t), t, t * t), axis=1)).T.tolist()
+        if len(x) < _MIN_PIXELS:
+            return ()
+        # per-quadrant sums in one small product, the rest on Python floats (4 cells)
+        sums = (np.stack((x, x * x, t * x)) @ onehot.T).tolist()
+        n, st, stt = stats
+        out = []
+        var_all = sum(stt) / sum(n) - (sum(st) / sum(n)) ** 2
+        for k in range(4):
+            if n[k] < _MIN_PIXELS:
+                continue
+            vt = stt[k] - st[k] * st[k] / n[k]
+            vi = sums[1][k] - sums[0][k] ** 2 / n[k]
+            if vt / n[k] < 0.25 * var_all or vi <= 0 or vt <= 0:
+                continue
+            out.append((sums[2][k] - st[k] * sums[0][k] / n[k]) / math.sqrt(vt * vi))
+        return tuple(out)
 
     def _window(self, shape: tuple[int, ...], H: FloatArray, top: int) -> tuple[int, int, int, int] | None:
         """The frame region (x0, y0, x1, y1) around the template mapped by ``H``, with a margin for
@@ -726,9 +792,12 @@ class TemplateAligner:
                 lam *= 10.0
                 Hh, b = best_step
                 if lam > 1e6:
+                    # no step improves the score any more: a (local) optimum, judged by the score
+                    converged = True
                     break
             else:
                 best_A, best_score, best_step = A, score, (Hh, b)
+                self._last_eval = (Iw, valid)
                 zncc = (
                     self._zncc(level, Iw, valid) if self.residual == "ssd" and level.scale == 1.0 else plain
                 )
