@@ -35,15 +35,16 @@ def simulate(
         else "no time after the approach (t_f) to measure"
     )
     line = (
-        f"{summary['status']}: {summary['simulated_s']:.2f} s simulated, final RMSE "
+        f"{summary['simulated_s']:.2f} s simulated ({summary['status']}), final RMSE "
         f"{summary.get('rmse', float('nan')) * 1e3:.3f} mm, {after_text}, "
         f"{summary.get('real_time_factor', float('nan')):.1f}x real time -> {out}"
     )
     if summary["reason"]:
         line += f" ({summary['reason']})"
-    typer.echo(line)
     outcome = summary.get("outcome", "")
     cause = summary.get("outcome_cause")
+    # the verdict first: "completed" alone would read as success for a run that diverged
     typer.echo(f"outcome: {outcome}" + (f" ({cause})" if cause else ""))
+    typer.echo(line)
     if outcome in ("diverged", "stopped"):
         raise typer.Exit(2)
