@@ -32,7 +32,7 @@ def export(
     ] = True,
 ) -> None:
     """Export runs to an MCAP file for Foxglove, or one run's trajectories as TUM files for evo."""
-    with user_errors():
+    with user_errors(inputs=runs):
         from vscli.errors import ConfigError
 
         if format_ not in ("mcap", "tum"):

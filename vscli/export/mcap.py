@@ -32,7 +32,7 @@ from vscli.export.runs import ExportError, RunStreams, expand_batches, load_run,
 from vscli.geometry import tq_from_pose
 from vscli.runs import atomic_write_text
 
-__all__ = ["SCHEMAS", "ExportResult", "check_output", "export_mcap", "topics_of"]
+__all__ = ["SCHEMAS", "ExportResult", "check_output", "export_mcap"]
 
 FloatArray = NDArray[np.float64]
 ProgressCallback = Callable[[int, int], None]
@@ -427,27 +427,6 @@ def _scene(run: RunStreams, k: int, ts: Any, frame: Callable[[str], str]) -> Any
                 )
             )
     return m.SceneUpdate(entities=entities)
-
-
-def topics_of(run: RunStreams) -> dict[str, str]:
-    """Topic -> schema name that :func:`export_mcap` writes for ``run`` (without counts)."""
-    out: dict[str, str] = {}
-    p = f"/{run.name}"
-    if run.images is not None:
-        out[f"{p}/camera/image"] = SCHEMAS["camera/image"]
-    if run.intrinsics is not None:
-        out[f"{p}/camera/calibration"] = SCHEMAS["camera/calibration"]
-    if run.features_px is not None or run.outline_px is not None:
-        out[f"{p}/camera/annotations"] = SCHEMAS["camera/annotations"]
-    if run.poses:
-        out[f"{p}/tf"] = SCHEMAS["tf"]
-    if run.features_3d is not None:
-        out[f"{p}/scene"] = SCHEMAS["scene"]
-    for table in run.tables:
-        out[f"{p}/{table.name}"] = table.name
-    if run.summary:
-        out[f"{p}/summary"] = "summary"
-    return out
 
 
 def export_mcap(

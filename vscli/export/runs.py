@@ -26,9 +26,9 @@ from typing import Any
 import cv2
 import numpy as np
 import pandas as pd
-import yaml
 from numpy.typing import NDArray
 
+from vscli.config.base import load_yaml
 from vscli.errors import VscliError
 from vscli.export.poses import fit_rigid_series, project
 from vscli.geometry import invert_pose
@@ -134,9 +134,10 @@ def _read_yaml(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise ExportError(f"{path}: missing; expected the run's resolved config")
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as err:
-        raise ExportError(f"{path}: not valid YAML") from err
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise ExportError(f"{path}: cannot read the resolved config ({err})") from err
+    data = load_yaml(text, str(path))
     if not isinstance(data, dict):
         raise ExportError(f"{path}: expected a mapping of config keys")
     return data

@@ -30,7 +30,7 @@ from vscli.export.runs import ExportError, RunStreams, load_run
 from vscli.geometry import invert_pose, tq_from_pose
 from vscli.recordings.sequence import PoseTrack
 from vscli.recordings.tum import write_pose_file
-from vscli.runs import run_folder, write_json
+from vscli.runs import check_out, run_folder, write_json
 
 __all__ = ["TumResult", "export_tum", "trajectories_of"]
 
@@ -107,11 +107,7 @@ def export_tum(run_dir: Path, out: Path) -> TumResult:
     """Write the trajectories of run folder ``run_dir`` as TUM files into the folder ``out``
     (written as a run folder: staged, then moved into place)."""
     run_dir, out = Path(run_dir), Path(out)
-    src, dst = run_dir.resolve(), out.resolve()
-    if dst == src or src in dst.parents or dst in src.parents:
-        raise ExportError(
-            f"{out}: --out: overlaps the input run folder {run_dir}; expected a folder outside it"
-        )
+    check_out(out, kind="export", inputs=[run_dir], error=ExportError)  # before reading the run
     run = load_run(run_dir, images=False)
     trajectories = trajectories_of(run)
     if not trajectories:
