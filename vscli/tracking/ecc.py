@@ -105,7 +105,7 @@ class EccAligner:
                 continue
             a, b = tv[sel] - tv[sel].mean(), iv[sel] - iv[sel].mean()
             va, vb = float(a @ a), float(b @ b)
-            if va / sel.sum() < 0.25 * var_all or vb <= 0:
+            if va / sel.sum() < 0.25 * var_all or vb <= 0 or va <= 0:  # as the template aligner's
                 continue
             out.append(float(a @ b) / float(np.sqrt(va * vb)))
         return tuple(out)

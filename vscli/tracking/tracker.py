@@ -103,6 +103,10 @@ def _rank(fit: _Fit) -> tuple[int, float]:
     return level, fit.zncc if np.isfinite(fit.zncc) else -2.0
 
 
+
+#: What :meth:`Tracker._keypoints` gives: the fit, the matches (target px, frame px), RANSAC inliers.
+_Matched = tuple[_Fit, FloatArray, FloatArray, int]
+
 class _Aligner(Protocol):
     def align(self, frame_gray: NDArray[np.generic], H_init: FloatArray) -> AlignResult: ...
 
@@ -279,7 +283,7 @@ class Tracker:
             fit.doubt = self._doubt(fit)
         return fit
 
-    def _keypoints(self, gray: NDArray[Any]) -> tuple[_Fit, FloatArray, FloatArray, int]:
+    def _keypoints(self, gray: NDArray[Any]) -> _Matched:
         """Keypoints matched in this frame: the fit refined from their homography over the whole
         pyramid (or the bare homography for ``keypoints``), the matches (target px, frame px) and
         the RANSAC inlier count. A failed match is a fit with the matcher's message as problem."""
@@ -294,13 +298,16 @@ class Tracker:
         fit.from_keypoints = True
         return fit, src, dst, inliers
 
-    def _verified(self, gray: NDArray[Any], fits: list[_Fit]) -> tuple[_Fit, str | None]:
+    def _verified(
+        self, gray: NDArray[Any], fits: list[_Fit], matched: _Matched | None = None
+    ) -> tuple[_Fit, str | None]:
         """The best verified fit of this frame and None, or the best candidate and why it is lost.
 
         A fit that verifies itself (:meth:`_doubt`) is kept at once; otherwise keypoints are
         matched in the same frame, the fit refined from them joins the candidates, and a doubted
         candidate is verified when the keypoint matches support it (at least ``min_inliers`` and
-        ``min_support_ratio`` of the best support). Among verified fits the highest ZNCC wins."""
+        ``min_support_ratio`` of the best support). Among verified fits the highest ZNCC wins.
+        ``matched``: what :meth:`_keypoints` already gave for this frame (not matched again)."""
         cfg = self.config
         for fit in fits:
             if fit.problem is None and fit.doubt is None:
@@ -310,7 +317,7 @@ class Tracker:
                 if fit.problem is None:
                     return fit, None
             return fits[0], fits[0].problem
-        kp_fit, src, dst, inliers = self._keypoints(gray)
+        kp_fit, src, dst, inliers = matched if matched is not None else self._keypoints(gray)
         if not any(f.from_keypoints for f in fits):
             fits = [*fits, kp_fit]
         if kp_fit.problem is None and kp_fit.doubt is None:
@@ -400,9 +407,12 @@ class Tracker:
                 cfg.reinit == "auto" and self._lost_frames % cfg.reinit_interval == 0
             )
             if attempt:
-                kp_fit = self._keypoints(gray)[0]
+                matched = self._keypoints(gray)
+                kp_fit = matched[0]
                 fit, problem = (
-                    self._verified(gray, [kp_fit]) if kp_fit.problem is None else (kp_fit, kp_fit.problem)
+                    self._verified(gray, [kp_fit], matched)
+                    if kp_fit.problem is None
+                    else (kp_fit, kp_fit.problem)
                 )
                 reinit = self._ever_tracked and problem is None
             else:
