@@ -15,6 +15,7 @@ from vscli.control.gain import (
     _error_terms_fast,
     _select_gain,
     cost_pi,
+    dv_bound,
     saturate,
 )
 from vscli.model.sampled_data import check_points, check_twist
@@ -135,7 +136,7 @@ class ClassicController:
             saturated=scale < 1.0,
             command=command,
             v_cl=v_cl,
-            dV_bound=float(-x * (2.0 - terms.alpha * w1 * x - x) * terms.e_I_norm**2),
+            dV_bound=dv_bound(x, terms.alpha, w1, terms.e_I_norm),
             e_norm=terms.e_norm,
             e_I_norm=terms.e_I_norm,
             limited=False,

@@ -24,6 +24,7 @@ __all__ = [
     "GainStep",
     "VelocityLimits",
     "cost_pi",
+    "dv_bound",
     "error_terms",
     "feasible_interval",
     "saturate",
@@ -211,6 +212,11 @@ def cost_pi(x: float, land: float, alpha: float, omega1_norm: float) -> float:
     return -x * (2.0 * land - alpha * omega1_norm * x - x)
 
 
+def dv_bound(x: float, alpha: float, omega1_norm: float, e_I_norm: float) -> float:
+    """The right side of (34), ``-x (2 - α‖ω1‖x - x) ‖e_I‖²`` (m²), at the gain ``x = λT``."""
+    return float(-x * (2.0 - alpha * omega1_norm * x - x) * e_I_norm**2)
+
+
 def feasible_interval(a: FloatArray, b: FloatArray, limit: float) -> tuple[float, float] | None:
     """The x with ``‖a + x b‖ <= limit`` as a closed interval ``(lo, hi)`` (maybe unbounded), or None."""
     if math.isinf(limit):
@@ -307,7 +313,7 @@ def _select_gain(
         saturated=not feasible,
         command=command,
         v_cl=v_cl,
-        dV_bound=float(-x * (2.0 - alpha * w1 * x - x) * terms.e_I_norm**2),
+        dV_bound=dv_bound(x, alpha, w1, terms.e_I_norm),
         e_norm=terms.e_norm,
         e_I_norm=terms.e_I_norm,
         limited=bool(feasible and x < x_star),

@@ -226,6 +226,16 @@ class RobotModel:
         """:meth:`camera_limits` and the DLS damping ``μ²`` at ``q`` (:meth:`damping_factor`), from
         one Jacobian and one SVD ``J = U Σ Vᵀ``: the DLS inverse is ``V Σ (Σ² + μ²)⁻¹ Uᵀ``
         (equal to :meth:`pseudo_inverse` up to round-off)."""
+        lim, mu2, _ = self.camera_limits_damping_sigma(
+            q, speed_fraction=speed_fraction, linear_share=linear_share
+        )
+        return lim, mu2
+
+    def camera_limits_damping_sigma(
+        self, q: ArrayLike, *, speed_fraction: float = 1.0, linear_share: float = 0.5
+    ) -> tuple[CameraLimits, float, float]:
+        """:meth:`camera_limits_and_damping` and the smallest singular value ``σ_min`` of the
+        camera Jacobian it was computed from (the manipulability the closed loop logs)."""
         jac = self.camera_jacobian(q)
         u, sig, vt = np.linalg.svd(jac, full_matrices=False)
         sigma_min = float(sig[-1])
@@ -250,7 +260,7 @@ class RobotModel:
             with np.errstate(divide="ignore"):
                 v_max = float(np.min(np.where(lin > 0, linear_share * budget / lin, np.inf)))
                 w_max = float(np.min(np.where(ang > 0, (1.0 - linear_share) * budget / ang, np.inf)))
-        return CameraLimits(v_max=v_max, w_max=w_max), mu2
+        return CameraLimits(v_max=v_max, w_max=w_max), mu2, sigma_min
 
     def joint_velocity_loop(
         self,

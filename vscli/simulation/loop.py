@@ -29,6 +29,7 @@ from vscli.control import (
     ProposedController,
     VelocityLimits,
 )
+from vscli.control import dv_bound as bound_34
 from vscli.estimation.ekf import EkfStep, VelocityEKF
 from vscli.geometry import TWIST_COMPONENTS, se3_log
 from vscli.recordings.sequence import CameraIntrinsics
@@ -466,13 +467,8 @@ class ClosedLoop:
         with the gain law (31) (the reference (13) starts at the first measured features)."""
         t0 = time.perf_counter()
         lim = self.plant.limits()
-        arm = self.arm
         # manipulability: the smallest singular value of the camera Jacobian at the period's start
-        sigma_min = (
-            float(np.linalg.svd(arm.robot.camera_jacobian(arm.q), compute_uv=False)[-1])
-            if arm is not None
-            else math.nan
-        )
+        sigma_min = self.arm.sigma_min() if self.arm is not None else math.nan
         t1 = time.perf_counter()
         self.spent["limits"] += t1 - t0
         if lim is not self.lim_prev:  # the free camera returns the same caps every period
@@ -537,11 +533,7 @@ class ClosedLoop:
         err_true = meas.s_true - step.s_ref
         short = vcam - command
         x_applied = gain.x * gain.scale  # a saturated step scales the whole twist by gain.scale
-        dv_bound = (
-            gain.dV_bound
-            if gain.scale == 1.0
-            else -x_applied * (2.0 - gain.alpha * gain.omega1_norm * x_applied - x_applied) * gain.e_I_norm**2
-        )
+        dv_bound = bound_34(x_applied, gain.alpha, gain.omega1_norm, gain.e_I_norm)  # at the applied gain
         log = self.log_table
         log.scalars(
             k,

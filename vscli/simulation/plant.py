@@ -138,7 +138,7 @@ class ArmPlant:
         self.world_from_base = np.eye(4) if world_from_base is None else np.asarray(world_from_base, float)
         self._base_is_identity = bool(np.array_equal(self.world_from_base, np.eye(4)))
         self._pose: FloatArray | None = None  # world_from_camera at self.q, once computed
-        self._damping: tuple[FloatArray, float] | None = None  # (q, μ²) from limits()
+        self._damping: tuple[FloatArray, float, float] | None = None  # (q, μ², σ_min) from limits()
 
     def camera_pose(self) -> FloatArray:
         if self._pose is None:
@@ -146,11 +146,19 @@ class ArmPlant:
         return self._pose.copy()
 
     def limits(self) -> CameraLimits:
-        joint, mu2 = self.robot.camera_limits_and_damping(
+        joint, mu2, sigma_min = self.robot.camera_limits_damping_sigma(
             self.q, speed_fraction=self.speed_fraction, linear_share=self.linear_share
         )
-        self._damping = (self.q.copy(), mu2)
+        self._damping = (self.q.copy(), mu2, sigma_min)
         return CameraLimits(min(joint.v_max, self.caps.v_max), min(joint.w_max, self.caps.w_max))
+
+    def sigma_min(self) -> float:
+        """Smallest singular value of the camera Jacobian at the current ``q`` (from the SVD of
+        :meth:`limits` when it ran at this ``q``)."""
+        cached = self._damping
+        if cached is not None and np.array_equal(cached[0], self.q):
+            return cached[2]
+        return float(np.linalg.svd(self.robot.camera_jacobian(self.q), compute_uv=False)[-1])
 
     def apply(self, twist: ArrayLike, T: float, substeps: int) -> PeriodMotion:
         tw = np.asarray(twist, dtype=float).reshape(6)
