@@ -119,16 +119,6 @@ def _run_inputs(config: Any) -> list[Path]:
     return found
 
 
-def _check_dir(out: Path, inputs: Iterable[Path] = ()) -> Path:
-    """The real sweep folder ``out``; refuses an ``out`` that is or holds anything but a sweep."""
-    return check_out(out, kind=BATCH_KIND, inputs=inputs, error=BatchError)
-
-
-def _remove_stale_partials(out: Path) -> None:
-    # Staging folders of runs killed mid-way (vscli.runs.run_folder names them .<name>.partial-*).
-    remove_stale_stages(out)
-
-
 def _row(run: SweepRun, result: Mapping[str, Any]) -> dict[str, Any]:
     row: dict[str, Any] = {"run_id": run.run_id, "status": result["status"], "error": result["error"]}
     # the run's outcome beside its status (empty for a failed run or a kind without one)
@@ -273,9 +263,9 @@ def run_sweep(
         guarded.append(Path(sweep.base))
     for run in runs:
         guarded.extend(_run_inputs(run.config))
-    out = _check_dir(Path(out), guarded).resolve()
+    out = check_out(Path(out), kind=BATCH_KIND, inputs=guarded, error=BatchError).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    _remove_stale_partials(out)
+    remove_stale_stages(out)  # staging folders of runs killed mid-way
     write_yaml(out / SWEEP_FILE, sweep.model_dump(mode="json"))
     if not (out / "meta.json").exists():
         write_json(out / "meta.json", {"command": "batch", "kind": BATCH_KIND, "origin": origin})

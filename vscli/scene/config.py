@@ -14,6 +14,7 @@ from typing import Literal
 from pydantic import Field, PositiveFloat, field_validator, model_validator
 
 from vscli.config.base import ConfigModel
+from vscli.recordings.camera import DISTORTION_LENGTHS
 from vscli.recordings.sequence import CameraIntrinsics
 
 __all__ = [
@@ -57,7 +58,7 @@ class CameraConfig(ConfigModel):
     @field_validator("distortion")
     @classmethod
     def _check_distortion(cls, value: tuple[float, ...]) -> tuple[float, ...]:
-        if len(value) not in (0, 4, 5, 8, 12, 14) or not all(math.isfinite(v) for v in value):
+        if len(value) not in (0, *DISTORTION_LENGTHS) or not all(math.isfinite(v) for v in value):
             raise ValueError("expected 4, 5, 8, 12 or 14 finite numbers (k1 k2 p1 p2 [k3 ...]) or none")
         return value
 
