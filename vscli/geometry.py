@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.transform import Rotation
+
+# scipy.spatial.transform is imported in the functions that use it: importing it loads all of
+# scipy.spatial (~0.3-0.6 s), which a report or `vscli --help` never needs (docs/performance.md).
 
 __all__ = [
     "body_twist_between",
@@ -45,6 +47,8 @@ def check_pose(pose: ArrayLike, name: str = "pose", atol: float = 1e-6) -> Float
 
 def pose_from_tq(t: ArrayLike, q_xyzw: ArrayLike) -> FloatArray:
     """Pose(s) from translation (..., 3) in m and quaternion (..., 4) in xyzw order -> (..., 4, 4)."""
+    from scipy.spatial.transform import Rotation
+
     t = np.asarray(t, dtype=float)
     q = np.asarray(q_xyzw, dtype=float)
     batch = t.shape[:-1]
@@ -57,6 +61,8 @@ def pose_from_tq(t: ArrayLike, q_xyzw: ArrayLike) -> FloatArray:
 
 def tq_from_pose(pose: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """Translation (..., 3) in m and quaternion (..., 4) xyzw of pose(s) (..., 4, 4)."""
+    from scipy.spatial.transform import Rotation
+
     arr = np.asarray(pose, dtype=float)
     batch = arr.shape[:-2]
     q = Rotation.from_matrix(arr[..., :3, :3].reshape(-1, 3, 3)).as_quat().reshape((*batch, 4))
@@ -102,6 +108,8 @@ def se3_exp(twist: ArrayLike, dt: float = 1.0) -> FloatArray:
 
 def se3_log(pose: ArrayLike) -> FloatArray:
     """Body twist (6,) ``[v; w]`` with ``se3_exp(twist) == pose`` (rotation angle below pi)."""
+    from scipy.spatial.transform import Rotation
+
     arr = np.asarray(pose, dtype=float)
     w = Rotation.from_matrix(arr[:3, :3]).as_rotvec()
     theta = float(np.linalg.norm(w))

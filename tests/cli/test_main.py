@@ -170,3 +170,23 @@ def test_a_run_shorter_than_the_approach_prints_no_nan(tmp_path: Path) -> None:
     assert result.exit_code == 0, result.output
     assert "nan" not in result.output.lower()
     assert "no time after the approach" in result.output
+
+
+_IMPORTS_PROBE = """
+import json, sys
+import vscli.cli.main
+cli = sorted(m for m in ("pydantic", "scipy", "numpy", "pandas", "matplotlib") if m in sys.modules)
+from vscli.report import make_report
+report = sorted(m for m in ("pydantic", "scipy.spatial", "scipy.stats", "filterpy") if m in sys.modules)
+print(json.dumps([cli, report]))
+"""
+
+
+def test_start_up_imports_only_what_the_command_needs() -> None:
+    """The CLI's own start-up (help, dispatch) loads no numerical library and no pydantic; the
+    report loads no pydantic, scipy.spatial, scipy.stats or filterpy (docs/performance.md: these
+    are seconds of imports a report never uses)."""
+    out = subprocess.run([sys.executable, "-c", _IMPORTS_PROBE], capture_output=True, text=True, check=True)
+    cli, report = json.loads(out.stdout)
+    assert cli == []
+    assert report == []

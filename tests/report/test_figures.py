@@ -305,3 +305,21 @@ def test_figure_matches_its_reference_image(items: dict[str, FigureItem], name: 
     assert expected.is_file(), f"no reference image {expected}; run with VSCLI_UPDATE_REFERENCE=1"
     result = compare_images(str(expected), str(actual), tol=3.0)
     assert result is None, result
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["estimate__estimate__consistency"])
+def test_log_axes_label_without_mathtext(items: dict[str, FigureItem], name: str) -> None:
+    """Log axes label their ticks in plain text (mathtext parsing was half of such a figure's
+    drawing time, docs/performance.md) and still carry at least two labels."""
+    fig = items[name].figure
+    assert fig is not None
+    _drawn(fig)
+    log_axes = [ax for ax in fig.axes if ax.get_yscale() == "log"]
+    assert log_axes, f"{name}: expected a log axis in the fixture"
+    for ax in log_axes:
+        lo, hi = ax.get_ylim()
+        ticks = ax.get_yticklabels(which="both")
+        labels = [t.get_text() for t in ticks if t.get_text() and lo <= t.get_position()[1] <= hi]
+        assert len(labels) >= 2, labels
+        assert not any("$" in label for label in labels), labels

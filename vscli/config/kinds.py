@@ -6,9 +6,12 @@ Each entry is ``"module:Class"`` so that dumping one kind imports only its domai
 from __future__ import annotations
 
 import importlib
+from typing import TYPE_CHECKING
 
-from vscli.config.base import ConfigModel
 from vscli.errors import ConfigError
+
+if TYPE_CHECKING:
+    from vscli.config.base import ConfigModel
 
 __all__ = ["KINDS", "config_kind"]
 
@@ -26,6 +29,8 @@ def config_kind(kind: str) -> type[ConfigModel]:
     """The config model class of ``kind`` (one of :data:`KINDS`)."""
     if kind not in KINDS:
         raise ConfigError(f"config kind {kind!r}: expected one of {', '.join(KINDS)}")
+    from vscli.config.base import ConfigModel
+
     module_name, _, class_name = KINDS[kind].partition(":")
     cls = getattr(importlib.import_module(module_name), class_name)
     assert issubclass(cls, ConfigModel)

@@ -160,7 +160,10 @@ def _sections(
     results: dict[int, Section] = {}
     # fork: the workers start with matplotlib and the runs already in memory (no import, no pickling in)
     with ProcessPoolExecutor(max_workers=min(jobs, len(work)), mp_context=context) as pool:
-        futures = {pool.submit(_build_and_draw, job, svg): i for i, job in enumerate(work)}
+        # heaviest first (longest-processing-time order): the last section to start is a light one,
+        # so the workers finish together instead of one drawing a closed loop's eight figures alone
+        order = sorted(range(len(work)), key=lambda i: -weights[i])
+        futures = {pool.submit(_build_and_draw, work[i], svg): i for i in order}
         for future in as_completed(futures):
             i = futures[future]
             results[i] = future.result()

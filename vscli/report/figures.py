@@ -499,6 +499,37 @@ def _log_x(ax: Axes, lo: float, hi: float) -> None:
     ax.xaxis.set_minor_formatter(NullFormatter())
 
 
+def _log_y(ax: Axes) -> None:
+    """A log y axis with plain labels (1, 2, 5 × 10^k when it spans under three decades; every
+    decade's 1..9 under one decade), unlabelled minor ticks.
+
+    The default log formatter writes mathtext (``$10^{2}$``): parsing it cost ~0.3 s of a 0.6 s
+    figure (docs/performance.md). Call after plotting: the span is read from the autoscaled limits.
+    """
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    ax.set_yscale("log")
+    lo, hi = ax.get_ylim()
+    decades = math.log10(hi / lo) if 0 < lo < hi else 3.0
+    subs: tuple[float, ...] = (1.0,)
+    if decades < 1:
+        subs = tuple(float(k) for k in range(1, 10))
+    elif decades < 3:
+        subs = (1.0, 2.0, 5.0)
+    ax.yaxis.set_major_locator(LogLocator(base=10, subs=subs))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: _log_label(v)))
+    ax.yaxis.set_minor_formatter(NullFormatter())
+
+
+def _log_label(value: float) -> str:
+    """``0.01``, ``20``, ``1000``; a power of ten outside [0.001, 10⁴] as ``10⁻⁵`` (no mathtext)."""
+    if value > 0:
+        k = round(math.log10(value))
+        if math.isclose(value, 10.0**k, rel_tol=1e-9) and not -3 <= k <= 4:
+            return _pow10(k)
+    return f"{value:g}"
+
+
 def tracking_section(run: Run) -> Section:
     """e_AL over time, precision curve, success rate, strip, 3D feature errors."""
     slug = _slug(run.label)
@@ -519,7 +550,7 @@ def tracking_section(run: Run) -> Section:
         else:
             ax_err.set_ylim(0, 1.3 * peak if peak > 0 else 1.0)
         if peak > 50 * max(threshold, 1.0):
-            ax_err.set_yscale("log")
+            _log_y(ax_err)
     else:
         section.notes.append("No ground-truth homography for this sequence: e_AL is not available.")
     if ok is not None:
@@ -786,7 +817,7 @@ def _consistency(run: Run, t: FloatArray, slug: str) -> list[FigureItem | TableI
                 }
             )
         if np.nanmax(values, initial=0) > 0:
-            ax.set_yscale("log")
+            _log_y(ax)
         _finish(ax, f"{name} (dimensionless)")
     items: list[FigureItem | TableItem] = [
         FigureItem(
