@@ -9,6 +9,8 @@ tree on PYTHONPATH for a before/after ratio in the same session.
 from __future__ import annotations
 
 import argparse
+import os
+import resource
 import shutil
 import tempfile
 import time
@@ -34,12 +36,21 @@ def main() -> None:
     kwargs = {"svg": True} if args.svg and "svg" in inspect.signature(make_report).parameters else {}
     for _ in range(args.repeat):
         out = Path(tempfile.mkdtemp()) / "report"
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu()
         make_report(runs, out, **kwargs)
-        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        wall, cpu, workers = time.perf_counter() - t0, time.process_time() - c0, _children_cpu() - k0
         figures = len(list((out / "figures").glob("*.png")))
-        print(f"report: {wall:.2f} s wall, {cpu:.2f} s CPU, {figures} PNG figures, svg={bool(kwargs)}")
+        print(
+            f"report: {wall:.2f} s wall, {cpu:.2f} s CPU here + {workers:.2f} s in the workers, "
+            f"{figures} PNG figures, svg={bool(kwargs)}, load {os.getloadavg()[0]:.2f}"
+        )
         shutil.rmtree(out.parent)
+
+
+def _children_cpu() -> float:
+    """User + system CPU of the finished worker processes (reaped when the pool shuts down)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 if __name__ == "__main__":

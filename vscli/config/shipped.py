@@ -9,6 +9,7 @@ without the suffix, its purpose the first comment line of the file.
 from __future__ import annotations
 
 import difflib
+import functools
 from pathlib import Path
 from typing import Any
 
@@ -37,13 +38,26 @@ class ShippedConfig:
     def __init__(self, path: Path) -> None:
         self.path = path
         self.name = path.stem
-        text = path.read_text(encoding="utf-8")
-        self.purpose = _purpose(text)
+
+    # Read when asked for: resolving a name (`vscli simulate paper_exp2`) needs only the path, and
+    # guessing every shipped config's kind imports every domain's config module (docs/performance.md).
+    @functools.cached_property
+    def _text(self) -> str:
+        return self.path.read_text(encoding="utf-8")
+
+    @functools.cached_property
+    def purpose(self) -> str:
+        """The first sentence of the file's leading comment block."""
+        return _purpose(self._text)
+
+    @functools.cached_property
+    def kind(self) -> str | None:
+        """The config kind (see :func:`guess_kind`), None when the file does not parse as a mapping."""
         try:
-            data = yaml.safe_load(text)
+            data = yaml.safe_load(self._text)
         except yaml.YAMLError:
             data = None
-        self.kind = guess_kind(data) if isinstance(data, dict) else None
+        return guess_kind(data) if isinstance(data, dict) else None
 
     def __repr__(self) -> str:
         return f"ShippedConfig({self.name!r}, kind={self.kind!r})"

@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import least_squares
 
 from vscli.model.sampled_data import (
     _coefficient_derivatives,
@@ -193,6 +192,8 @@ def feedforward_least_squares(
 
 
 def _scipy_solve(pts: FloatArray, target: FloatArray, T: float, start: FloatArray) -> FloatArray:
+    from scipy.optimize import least_squares  # the fallback only: scipy.optimize takes ~0.2 s to import
+
     def residual(v: FloatArray) -> FloatArray:
         return _residual(pts, target, T, v)
 

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from vscli.evaluation.stats import stats_block
 from vscli.geometry import TWIST_COMPONENTS
-from vscli.report.runs import Run, config_differences, flatten, get_path
+from vscli.report.runs import Run, config_differences, flatten, get_path, safe_load_yaml
 
 __all__ = [
     "DPI",
@@ -404,8 +404,6 @@ def _read_timed_rows(path: Path, width: int) -> tuple[NDArray[np.int64], FloatAr
 
 
 def _template_corners(run: Run) -> FloatArray | None:
-    import yaml
-
     sequence = run.config.get("sequence")
     candidates = [run.config.get("target")]
     if sequence:
@@ -413,7 +411,7 @@ def _template_corners(run: Run) -> FloatArray | None:
     for candidate in candidates:
         if not candidate or not Path(candidate).is_file():
             continue
-        data = yaml.safe_load(Path(candidate).read_text(encoding="utf-8")) or {}
+        data = safe_load_yaml(Path(candidate).read_text(encoding="utf-8")) or {}
         template = data.get("template") if isinstance(data, dict) else None
         if template:
             return np.asarray(template, dtype=float).reshape(-1, 2)

@@ -72,11 +72,21 @@ def _read_json(path: Path) -> dict[str, Any]:
     return data if isinstance(data, dict) else {}
 
 
+# libyaml's parser when PyYAML was built with it (the same safe constructor): the pure-Python one
+# took ~0.1 s per resolved config, 0.4 s of a four-run report before any figure (docs/performance.md)
+_SAFE_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def safe_load_yaml(text: str) -> Any:
+    """``yaml.safe_load`` through libyaml when available (same values, a fraction of the time)."""
+    return yaml.load(text, Loader=_SAFE_LOADER)
+
+
 def _read_yaml(path: Path) -> dict[str, Any]:
     if not path.is_file():
         return {}
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        data = safe_load_yaml(path.read_text(encoding="utf-8"))
     except yaml.YAMLError as err:
         raise ReportError(f"{path}: expected YAML, the file does not parse") from err
     return data if isinstance(data, dict) else {}
