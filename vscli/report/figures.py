@@ -155,12 +155,29 @@ def _figure(
             },
         )
     for ax in axes.ravel():  # fewer ticks: each costs a few artists to make and draw
-        ax.xaxis.set_major_locator(MaxNLocator(nbins=6, steps=[1, 2, 5, 10]))
-        ax.yaxis.set_major_locator(MaxNLocator(nbins=4))
+        ax.xaxis.set_major_locator(_InViewLocator(nbins=6, steps=[1, 2, 5, 10]))
+        ax.yaxis.set_major_locator(_InViewLocator(nbins=4))
     if sharex:
         for ax in axes[:-1].ravel():
             ax.tick_params(labelbottom=False)  # one time axis per column: fewer labels to draw
     return fig
+
+
+class _InViewLocator(MaxNLocator):
+    """:class:`MaxNLocator` that returns only the ticks inside the view interval.
+
+    MaxNLocator also returns the step beyond each end; matplotlib makes a tick (three lines, two
+    texts) for each location and then draws only those in view: a third of the report's ticks were
+    made to be thrown away (docs/performance.md). The ticks drawn are the same.
+    """
+
+    def __call__(self) -> Any:
+        locs = super().__call__()
+        if self.axis is None:
+            return locs
+        lo, hi = sorted(self.axis.get_view_interval())
+        tol = 1e-10 * max(abs(hi - lo), abs(hi), abs(lo), 1e-300)
+        return locs[(locs >= lo - tol) & (locs <= hi + tol)]
 
 
 def _axes(fig: Figure) -> list[Axes]:
