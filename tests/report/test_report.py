@@ -255,3 +255,19 @@ def test_figures_drawn_in_worker_processes_equal_those_drawn_here(
     assert names == sorted(p.name for p in there.glob("*.png")) and len(names) >= 4
     for name in names:
         assert (here / name).read_bytes() == (there / name).read_bytes(), name
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_progress_moves_with_each_figure_drawn(runs: dict[str, Path], tmp_path: Path, jobs: int) -> None:
+    """The progress bar advances per figure, also while the workers draw (not once per section:
+    the heaviest sections go first, so per-section progress sat at 0 for most of the report)."""
+    calls: list[tuple[int, int]] = []
+    folders = [runs["estimate"], runs["tracking"]]
+    out = make_report(folders, tmp_path / "report", jobs=jobs, progress=lambda d, t: calls.append((d, t)))
+    figures = len(list((out.parent / "figures").glob("*.png")))
+    done = [d for d, _ in calls]
+    totals = {t for _, t in calls}
+    assert len(totals) == 1 and done[0] == 0 and done[-1] == totals.pop()
+    assert done == sorted(done), "never backwards"
+    assert len(set(done)) >= 4 and figures >= 4  # 0, then several steps: more than one per section

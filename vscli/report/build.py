@@ -8,7 +8,7 @@ import multiprocessing
 import os
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
@@ -121,14 +121,56 @@ def _section_jobs(runs: list[Run]) -> list[SectionJob]:
     return jobs
 
 
-def _build_and_draw(job: SectionJob, svg: bool) -> Section:
-    """Build one section and draw each of its figures once (in a worker process when parallel)."""
+# In a worker process: where to tell the parent (by section index) that a figure was drawn.
+_FIGURE_DONE: Any = None
+
+
+def _init_worker(queue: Any) -> None:
+    global _FIGURE_DONE
+    _FIGURE_DONE = queue
+
+
+def _build_and_draw(
+    job: SectionJob, svg: bool, index: int = -1, on_figure: Callable[[int], None] | None = None
+) -> Section:
+    """Build one section and draw each of its figures once (in a worker process when parallel);
+    ``on_figure(index)`` (or the worker's queue) is told after each figure, for the progress bar."""
     builder, args = job
     section = builder(*args)
     for item in section.items:
         if isinstance(item, FigureItem):
             item.draw(svg=svg)
+            if on_figure is not None:
+                on_figure(index)
+            elif _FIGURE_DONE is not None:
+                _FIGURE_DONE.put(index)
     return section
+
+
+class _Tally:
+    """Progress in figures: a section counts its figures drawn so far, up to its weight, and its
+    whole weight once finished (so the bar moves while the workers draw, never backwards)."""
+
+    def __init__(self, weights: list[int], progress: Progress | None) -> None:
+        self.weights, self.progress = weights, progress
+        self.drawn = [0] * len(weights)
+        self.finished = [False] * len(weights)
+
+    def figure(self, index: int) -> None:
+        self.drawn[index] += 1
+        self._report()
+
+    def section(self, index: int) -> None:
+        self.finished[index] = True
+        self._report()
+
+    def _report(self) -> None:
+        if self.progress is None:
+            return
+        done = sum(
+            w if f else min(d, w) for w, d, f in zip(self.weights, self.drawn, self.finished, strict=True)
+        )
+        self.progress(done, sum(self.weights))
 
 
 def _jobs_default() -> int:
@@ -141,9 +183,9 @@ def _sections(
     """Every section, built and drawn; sections are spread over ``jobs`` forked processes."""
     work = _section_jobs(runs)
     weights = [_weight(job) for job in work]
-    total, done = sum(weights), 0
+    tally = _Tally(weights, progress)
     if progress is not None:
-        progress(0, total)
+        progress(0, sum(weights))
     jobs = _jobs_default() if jobs is None else jobs
     context = (
         multiprocessing.get_context("fork") if "fork" in multiprocessing.get_all_start_methods() else None
@@ -151,25 +193,29 @@ def _sections(
     daemon = multiprocessing.current_process().daemon  # a daemon (e.g. a pool worker) has no children
     if jobs <= 1 or len(work) <= 1 or context is None or daemon:
         sections = []
-        for job, weight in zip(work, weights, strict=True):
-            sections.append(_build_and_draw(job, svg))
-            done += weight
-            if progress is not None:
-                progress(done, total)
+        for i, job in enumerate(work):
+            sections.append(_build_and_draw(job, svg, i, tally.figure))
+            tally.section(i)
         return sections
     results: dict[int, Section] = {}
+    queue = context.SimpleQueue() if progress is not None else None
     # fork: the workers start with matplotlib and the runs already in memory (no import, no pickling in)
-    with ProcessPoolExecutor(max_workers=min(jobs, len(work)), mp_context=context) as pool:
+    with ProcessPoolExecutor(
+        max_workers=min(jobs, len(work)), mp_context=context, initializer=_init_worker, initargs=(queue,)
+    ) as pool:
         # heaviest first (longest-processing-time order): the last section to start is a light one,
         # so the workers finish together instead of one drawing a closed loop's eight figures alone
         order = sorted(range(len(work)), key=lambda i: -weights[i])
-        futures = {pool.submit(_build_and_draw, work[i], svg): i for i in order}
-        for future in as_completed(futures):
-            i = futures[future]
-            results[i] = future.result()
-            done += weights[i]
-            if progress is not None:
-                progress(done, total)
+        futures = {pool.submit(_build_and_draw, work[i], svg, i): i for i in order}
+        pending: set[Future[Section]] = set(futures)
+        while pending:
+            finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+            while queue is not None and not queue.empty():
+                tally.figure(queue.get())
+            for future in finished:
+                i = futures[future]
+                results[i] = future.result()
+                tally.section(i)
     return [results[i] for i in range(len(work))]
 
 
