@@ -53,6 +53,21 @@ def test_paper_exp1_config_runs_end_to_end(
     assert "replay" in resolved and "freiburg1_xyz" in resolved
 
 
+def test_paper_exp1_by_name_outside_the_repository_says_where_the_trajectory_comes_from(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The shipped config replays a TUM ground-truth file by a relative path; run by name from a
+    folder without it, the error names the file, the key, the working folder and the source."""
+    monkeypatch.chdir(tmp_path)
+    result = runner.invoke(app, ["estimate", "paper_exp1", "--out", str(tmp_path / "out")])
+    assert result.exit_code == 1
+    line = _error_line(result)
+    assert line.startswith("error: ../shared/data/trajectories/freiburg1_xyz-groundtruth.txt: ")
+    assert "camera_motion.trajectory: pose file not found" in line
+    assert str(tmp_path) in line and "freiburg1_xyz" in line and "cvg.cit.tum.de" in line
+    assert not (tmp_path / "out").exists()
+
+
 def test_model_option_selects_euler(tmp_path: Path) -> None:
     out = tmp_path / "run"
     config = tmp_path / "est.yaml"

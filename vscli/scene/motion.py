@@ -267,7 +267,16 @@ def read_tum_poses(path: Path) -> PoseTrack:
     """A TUM pose file ``t tx ty tz qx qy qz qw`` (``#`` comments, t in s) as a :class:`PoseTrack`."""
     path = Path(path)
     if not path.is_file():
-        raise ConfigError(f"{path}: camera_motion.trajectory: pose file not found")
+        hint = ""
+        if not path.is_absolute():
+            hint = f" (relative paths are read from the working folder, here {Path.cwd()})"
+        if path.name == "freiburg1_xyz-groundtruth.txt":
+            hint += (
+                "; this is the TUM RGB-D freiburg1_xyz ground truth (groundtruth.txt of"
+                " rgbd_dataset_freiburg1_xyz, https://cvg.cit.tum.de/data/datasets/rgbd-dataset):"
+                " set camera_motion.trajectory to where it is"
+            )
+        raise ConfigError(f"{path}: camera_motion.trajectory: pose file not found{hint}")
     try:
         rows = np.loadtxt(path, comments="#", ndmin=2)
     except ValueError as err:
