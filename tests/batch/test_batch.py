@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 
 from vscli.batch import SweepConfig, load_sweep, plan_sweep, run_sweep
 from vscli.cli.main import app
-from vscli.errors import BatchError
+from vscli.errors import BatchError, ConfigError
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
@@ -63,6 +63,21 @@ def test_base_path_is_relative_to_the_sweep_file(tmp_path: Path) -> None:
     assert [r.config.duration_s for r in runs] == [0.5, 0.5]
 
 
+def test_a_bare_base_name_is_a_shipped_config_unless_a_file_beside_the_sweep(tmp_path: Path) -> None:
+    """``base: paper_exp2`` names the shipped config, as on the command line; a file of that name
+    beside the sweep wins; an unknown name is one line naming the sweep file and the key."""
+    sweep_file = tmp_path / "sweep.yaml"
+    sweep_file.write_text(yaml.safe_dump({"kind": "simulate", "base": "paper_exp2", "seeds": [1]}))
+    runs = plan_sweep(load_sweep(sweep_file))
+    assert runs[0].config.robot.kind == "iiwa7" and runs[0].config.duration_s == 16.0
+    (tmp_path / "paper_exp2").write_text("duration_s: 0.5\n")
+    assert plan_sweep(load_sweep(sweep_file))[0].config.duration_s == 0.5
+    sweep_file.write_text(yaml.safe_dump({"kind": "simulate", "base": "paper_exp3"}))
+    expected = r"sweep\.yaml: base: paper_exp3: config file not found; did you mean paper_exp2\?$"
+    with pytest.raises(ConfigError, match=expected):
+        load_sweep(sweep_file)
+
+
 @pytest.mark.parametrize(
     ("sweep", "message"),
     [
@@ -72,7 +87,10 @@ def test_base_path_is_relative_to_the_sweep_file(tmp_path: Path) -> None:
         ({"grid": {}}, "grid: expected at least one key"),
         ({"grid": {"oscillator.omega": []}}, "grid.oscillator.omega: expected a non-empty list"),
         ({"zip": {"oscillator.omega": [1.0, 2.0], "seed": [1]}}, "zip: expected lists of the same length"),
-        ({"grid": {"oscillator.omega": [-1.0]}}, "oscillator.omega: Input should be greater than 0"),
+        (
+            {"grid": {"oscillator.omega": [-1.0]}},
+            "run-000__oscillator.omega=-1.0: oscillator.omega: expected a value greater than 0, got -1.0",
+        ),
         ({"kind": "nope", "seeds": [1]}, "kind: expected one of"),
     ],
 )

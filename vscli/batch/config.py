@@ -8,6 +8,7 @@ from typing import Any
 from pydantic import Field
 
 from vscli.config.base import ConfigModel, load_config
+from vscli.errors import ConfigError
 
 __all__ = ["SweepConfig", "load_sweep"]
 
@@ -38,12 +39,19 @@ class SweepConfig(ConfigModel):
 
 
 def load_sweep(path: Path, overrides: list[str] | tuple[str, ...] = ()) -> SweepConfig:
-    """Load a sweep YAML; a relative ``base`` path is resolved against the sweep file's folder."""
+    """Load a sweep YAML; a relative ``base`` path is resolved against the sweep file's folder, and
+    a bare name that is no file there names a shipped config (``base: paper_exp2``)."""
     from vscli.config.shipped import resolve_config_path
 
     path = resolve_config_path(Path(path))  # a file, or a shipped sweep by name
     sweep = load_config(SweepConfig, path, overrides)
     if isinstance(sweep.base, str) and not Path(sweep.base).is_absolute():
         resolved = (path.resolve().parent / sweep.base).resolve()
+        if not resolved.is_file() and len(Path(sweep.base).parts) == 1:
+            # a bare name that is not a file beside the sweep: a shipped config, as on the command line
+            try:
+                resolved = resolve_config_path(Path(sweep.base))
+            except ConfigError as err:
+                raise ConfigError(f"{path}: base: {err}") from None
         sweep = sweep.model_copy(update={"base": str(resolved)})
     return sweep

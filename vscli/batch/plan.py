@@ -19,7 +19,7 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from vscli.batch.config import SweepConfig
-from vscli.config.base import ConfigModel, load_config, set_dotted
+from vscli.config.base import ConfigModel, format_validation_error, load_config, set_dotted
 from vscli.errors import BatchError, ConfigError
 from vscli.limits import check_count
 
@@ -233,8 +233,6 @@ def plan_sweep(sweep: SweepConfig, origin: str = "sweep") -> list[SweepRun]:
         try:
             config = model.model_validate(data)
         except ValidationError as err:
-            first = err.errors(include_url=False)[0]
-            loc = ".".join(str(p) for p in first["loc"]) or "(top level)"
-            raise BatchError(f"{origin}: {rid}: {loc}: {first['msg']}") from err
+            raise BatchError(format_validation_error(f"{origin}: {rid}", err, model)) from err
         runs.append(SweepRun(index=index, run_id=rid, overrides=dict(overrides), config=config))
     return runs

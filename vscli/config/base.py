@@ -319,7 +319,9 @@ def wrong_kind_message(model: type[BaseModel], raw: Mapping[str, Any]) -> str | 
     return f"this is a {theirs} config, not a {mine} config{use}"
 
 
-def _format_validation_error(origin: str, err: ValidationError, model: type[BaseModel] | None = None) -> str:
+def format_validation_error(origin: str, err: ValidationError, model: type[BaseModel] | None = None) -> str:
+    """One line ``origin: key: what was expected, got …`` for the first error of ``err`` (and how
+    many more), with a typo suggestion for an unknown key of ``model``."""
     errors = err.errors(include_url=False)
     first = errors[0]
     key = ".".join(str(part) for part in first["loc"]) or "(top level)"
@@ -390,7 +392,7 @@ def load_config(
         else:
             if overridden and not loc:  # a whole-config check (e.g. a workload cap)
                 origin = f"{origin} with --set {', '.join(overridden)}"
-        raise ConfigError(_format_validation_error(origin, err, model)) from err
+        raise ConfigError(format_validation_error(origin, err, model)) from err
 
 
 def to_yaml(config: BaseModel) -> str:
