@@ -304,35 +304,25 @@ def _points2(px: FloatArray) -> list[Any]:
 def _annotations(run: RunStreams, k: int, ts: Any) -> Any:
     kind = m.PointsAnnotationType
     points = []
+
+    def draw(shape: Any, pts: list[Any], colour: tuple[float, float, float, float], thickness: float) -> None:
+        points.append(
+            m.PointsAnnotation(
+                timestamp=ts, type=shape, points=pts, outline_color=_color(colour), thickness=thickness
+            )
+        )
+
     ok = True if run.ok is None else bool(run.ok[k])
     if run.outline_px is not None and ok:
         outline = _points2(run.outline_px[k])
         if len(outline) >= 3:
-            points.append(
-                m.PointsAnnotation(
-                    timestamp=ts,
-                    type=kind.LineLoop,
-                    points=outline,
-                    outline_color=_color(_GREEN),
-                    thickness=2.0,
-                )
-            )
+            draw(kind.LineLoop, outline, _GREEN, 2.0)
     for px, colour, size in (
         (run.reference_px, _GREEN, 7.0),
         (run.truth_px, _BLUE, 5.0),
     ):
-        if px is not None:
-            pts = _points2(px[k])
-            if pts:
-                points.append(
-                    m.PointsAnnotation(
-                        timestamp=ts,
-                        type=kind.Points,
-                        points=pts,
-                        outline_color=_color(colour),
-                        thickness=size,
-                    )
-                )
+        if px is not None and (pts := _points2(px[k])):
+            draw(kind.Points, pts, colour, size)
     if run.features_px is not None:
         valid = (
             run.features_valid[k]
@@ -340,17 +330,8 @@ def _annotations(run: RunStreams, k: int, ts: Any) -> Any:
             else np.ones(len(run.features_px[k]), bool)
         )
         for sel, colour in ((valid, _RED), (~valid, _YELLOW)):
-            pts = _points2(run.features_px[k][sel])
-            if pts:
-                points.append(
-                    m.PointsAnnotation(
-                        timestamp=ts,
-                        type=kind.Points,
-                        points=pts,
-                        outline_color=_color(colour),
-                        thickness=6.0,
-                    )
-                )
+            if pts := _points2(run.features_px[k][sel]):
+                draw(kind.Points, pts, colour, 6.0)
     texts = []
     if run.labels is not None:
         texts.append(

@@ -181,6 +181,14 @@ def expand_batches(paths: Iterable[Path]) -> list[Path]:
     return out
 
 
+def _run_table(path: Path, name: str, what: str) -> tuple[Path, pd.DataFrame]:
+    """The run's own table ``path / name`` and its path; one line naming it when it is missing."""
+    table_path = path / name
+    if not table_path.is_file():
+        raise ExportError(f"{table_path}: missing; expected {what}")
+    return table_path, _read_table(table_path)
+
+
 def _read_table(path: Path) -> pd.DataFrame:
     try:
         table = pd.read_csv(path)
@@ -253,10 +261,7 @@ def load_run(path: Path, *, name: str | None = None, images: bool = True) -> Run
 
 
 def _load_estimate(path: Path, label: str) -> RunStreams:
-    table_path = path / "estimate.csv"
-    if not table_path.is_file():
-        raise ExportError(f"{table_path}: missing; expected the estimate run's table")
-    table = _read_table(table_path)
+    table_path, table = _run_table(path, "estimate.csv", "the estimate run's table")
     stamps = _stamps_column(table, table_path)
     return RunStreams(
         path=path,
@@ -278,12 +283,13 @@ def _feature_count(table: pd.DataFrame) -> int:
     return n
 
 
-def _stack(table: pd.DataFrame, patterns: tuple[str, ...], n: int) -> FloatArray:
-    """(N, n, len(patterns)) from columns ``pattern.format(i)``; NaN where a column is missing."""
+def _stack(table: pd.DataFrame, patterns: tuple[str, ...], n: int, first: int = 0) -> FloatArray:
+    """(N, n, len(patterns)) from columns ``pattern.format(first + i)``; NaN where a column is
+    missing (``first = 1`` for the simulator's 1-based ``s1_x`` columns)."""
     out = np.full((len(table), n, len(patterns)), np.nan)
     for i in range(n):
         for j, pattern in enumerate(patterns):
-            name = pattern.format(i)
+            name = pattern.format(first + i)
             if name in table.columns:
                 out[:, i, j] = table[name].to_numpy(dtype=float, na_value=np.nan)
     return out
@@ -377,10 +383,7 @@ def _load_track(path: Path, label: str, images: bool) -> RunStreams:
     from vscli.tracking.features import map_pixels
     from vscli.tracking.metrics import target_points_object
 
-    table_path = path / "tracking.csv"
-    if not table_path.is_file():
-        raise ExportError(f"{table_path}: missing; expected the tracking run's table")
-    table = _read_table(table_path)
+    table_path, table = _run_table(path, "tracking.csv", "the tracking run's table")
     stamps = _stamps_column(table, table_path)
     n = _feature_count(table)
     N = len(table)
@@ -492,27 +495,13 @@ def _load_track(path: Path, label: str, images: bool) -> RunStreams:
 # --- simulate ------------------------------------------------------------------------------
 
 
-def _sim_points(table: pd.DataFrame, prefix: str, n: int) -> FloatArray:
-    """(N, n, 3) from the 1-based columns ``{prefix}{i}_x/_y/_z``."""
-    out = np.full((len(table), n, 3), np.nan)
-    for i in range(n):
-        for j, axis in enumerate("xyz"):
-            name = f"{prefix}{i + 1}_{axis}"
-            if name in table.columns:
-                out[:, i, j] = table[name].to_numpy(dtype=float, na_value=np.nan)
-    return out
-
-
 def _load_simulate(path: Path, label: str, images: bool) -> RunStreams:
     from vscli.config import load_config
     from vscli.simulation import SimulationConfig
     from vscli.simulation.motion_batch import object_poses_at
     from vscli.simulation.scenario import build_scenario
 
-    table_path = path / "timeseries.csv"
-    if not table_path.is_file():
-        raise ExportError(f"{table_path}: missing; expected the simulation's table")
-    table = _read_table(table_path)
+    table_path, table = _run_table(path, "timeseries.csv", "the simulation's table")
     if "t" not in table.columns:
         raise ExportError(f"{table_path}: t: missing column; expected the time of each period in s")
     cfg = load_config(SimulationConfig, path / "config.resolved.yaml")
@@ -528,9 +517,9 @@ def _load_simulate(path: Path, label: str, images: bool) -> RunStreams:
     stamps = np.round(times * 1e9).astype(np.int64)
     pts_obj = np.asarray(scenario.points_object, float)
     n = len(pts_obj)
-    measured = _sim_points(table, "s", n)
-    reference = _sim_points(table, "sref", n)
-    truth = _sim_points(table, "strue", n)
+    measured = _stack(table, ("s{}_x", "s{}_y", "s{}_z"), n, first=1)
+    reference = _stack(table, ("sref{}_x", "sref{}_y", "sref{}_z"), n, first=1)
+    truth = _stack(table, ("strue{}_x", "strue{}_y", "strue{}_z"), n, first=1)
     if not np.isfinite(truth).any():
         raise ExportError(f"{table_path}: strue1_x …: missing true features; expected a vscli simulate run")
     cam_from_obj = fit_rigid_series(pts_obj, truth)
