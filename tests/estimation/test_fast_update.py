@@ -105,3 +105,32 @@ def test_velocity_ekf_run_equals_one_on_filterpys_update() -> None:
         np.testing.assert_allclose(fast.P, ref.P, rtol=0, atol=1e-12)
         assert a.nis == pytest.approx(b.nis, rel=1e-8, nan_ok=True)
         assert a.reset == b.reset
+
+
+def test_a_feature_far_wider_than_its_noise_takes_the_joseph_form() -> None:
+    """A re-appearing feature (prior variance 1 m², noise 1e-7 m²): the update keeps filterpy's
+    Joseph form there, equal to it to round-off, where ``P - K H P`` would cancel (its error on
+    that feature's posterior variance is far larger)."""
+    rng = np.random.default_rng(17)
+    n = 4
+    dim = 6 + 3 * n
+    fast = _random_filter(rng, n)
+    fast.P *= 1e-6
+    fast.P[6:9, :] = 0.0
+    fast.P[:, 6:9] = 0.0
+    fast.P[6:9, 6:9] = np.eye(3)  # feature 0 unknown: _UNKNOWN_FEATURE_VAR
+    ref = copy.deepcopy(fast)
+    R = np.kron(np.eye(n), 1e-7 * np.eye(3))
+    z = fast.x[6:] + rng.normal(scale=3e-4, size=3 * n)
+    H = np.hstack([np.zeros((3 * n, 6)), np.eye(3 * n)])
+    prior = fast.P.copy()
+    fast.update_features(z, slice(6, dim), R)
+    ref.update(z, HJacobian=lambda _x: H, Hx=lambda x: H @ x, R=R)
+    _compare(fast, ref)
+    # the short form on the same prior: the unknown feature's variance (≈ 1e-7) loses digits
+    K = ref.K
+    short = prior - K @ prior[6:]
+    joseph_err = abs(fast.P[6, 6] - ref.P[6, 6]) / ref.P[6, 6]
+    short_err = abs(short[6, 6] - ref.P[6, 6]) / ref.P[6, 6]
+    assert joseph_err < 1e-12
+    assert short_err > 100 * max(joseph_err, 1e-16)

@@ -123,3 +123,37 @@ def test_jacobian_property_over_random_states(
     analytic = process_jacobian(x, v_c, T)
     numeric = _central_differences(x, v_c, T, "exact")
     assert np.abs(analytic - numeric).max() <= 1e-6 * max(np.abs(analytic).max(), 1.0)
+
+
+def _jacobian_via_dp3(x: np.ndarray, v_c: np.ndarray, T: float) -> np.ndarray:
+    """The Jacobian (22) by the route the filter used before its closed forms: ∂f/∂ζ_j =
+    ∂P/∂ω_j L(s) v + P L(s) [0; e_j] with ∂P/∂ω from the model's ``dp3_domega``."""
+    n = (x.size - 6) // 3
+    s = x[6:].reshape(n, 3)
+    tw = v_c + x[:6]
+    w = tw[3:]
+    p, e = p3(w, T), exp_neg_skew(w, T)
+    dp = dp3_domega(w, T)  # [a, b, j] = ∂P_ab/∂ω_j
+    lv = np.cross(s, w) - tw[:3]  # L(s) v per point
+    jac = np.eye(x.size)
+    for i in range(n):
+        rows = slice(6 + 3 * i, 9 + 3 * i)
+        skew_s = np.array([[0, -s[i, 2], s[i, 1]], [s[i, 2], 0, -s[i, 0]], [-s[i, 1], s[i, 0], 0]])
+        jac[rows, :3] = -p
+        jac[rows, 3:6] = np.einsum("abj,b->aj", dp, lv[i]) + p @ skew_s
+        jac[rows, rows] = e
+    return jac
+
+
+def test_closed_form_jacobian_equals_the_dp3_route_to_rounding() -> None:
+    """The filter's closed forms (∂(E s)/∂ω = E S(s) Pᵀ, ∂(P t)/∂ω from (23)) against the ∂P/∂ω
+    route, on both branches of (23) (series below |ω| T = 0.5, closed form above)."""
+    rng = np.random.default_rng(21)
+    for trial in range(200):
+        n = int(rng.integers(1, 7))
+        omega_scale = [0.0, 1e-9, 1e-3, 0.3, 3.0, 20.0][trial % 6]
+        T = [1 / 30, 0.1][trial % 2]
+        x, v_c = _random_state(rng, n, omega_scale)
+        got = process_jacobian(x, v_c, T)
+        want = _jacobian_via_dp3(x, v_c, T)
+        assert np.abs(got - want).max() <= 1e-13 * np.abs(want).max(), (trial, omega_scale, T)

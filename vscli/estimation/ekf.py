@@ -27,9 +27,12 @@ from numpy.lib.stride_tricks import as_strided
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg.lapack import dpotrf as _potrf
 from scipy.linalg.lapack import dpotrs as _potrs
+from scipy.linalg.lapack import dtrtrs as _trtrs
 
 from vscli.estimation.config import EstimateConfig
 from vscli.model import p3
+
+_add_reduce = np.add.reduce  # ndarray.sum without its Python-level wrapper
 
 __all__ = [
     "EkfHistory",
@@ -48,6 +51,10 @@ MotionModel = Literal["random_walk", "constant_acceleration"]
 # Variance (m²) given to a feature never measured yet: its position is effectively unknown.
 _UNKNOWN_FEATURE_VAR = 1.0
 _DEFAULT_PERIOD_S = 1.0 / 30.0
+# The update drops the Joseph form's correction term (zero but for rounding, see update_features)
+# unless an innovation variance exceeds the smallest measurement variance this many times: then
+# P - K H P loses about log10 of that ratio digits to cancellation, and the Joseph form keeps them.
+_JOSEPH_ABOVE = 1e4
 
 
 def _split_state(x: ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -155,20 +162,126 @@ def _zoh_blocks(w: FloatArray, T: float) -> tuple[FloatArray, FloatArray, FloatA
     return p, e, dp
 
 
-# The same tensors laid out [b, (a, j)] for ∂f_i/∂ζ = lv_i · ∂p3/∂ω (see _propagate).
-_G_T = _G.transpose(2, 1, 0).reshape(3, 9)
-_SYM_T = _SYM.reshape(3, 3, 3, 3).transpose(2, 1, 0, 3).reshape(27, 3)
-# [_SYM_T | _G_T] so that (_SYM_G_T @ [b ω; -a]) = b (_SYM_T @ ω) - a _G_T in one product
-_SYM_G_T = np.hstack([_SYM_T, _G_T.reshape(27, 1)])
+# The rows of _SERIES as Python floats, for the unrolled Horner evaluation in _zoh_scalars.
+_SERIES_ROWS = tuple(tuple(row) for row in _SERIES.tolist())
+
+
+def _horner9(c: tuple[float, ...], x2: float) -> float:
+    c0, c1, c2, c3, c4, c5, c6, c7, c8 = c
+    return c0 + x2 * (c1 + x2 * (c2 + x2 * (c3 + x2 * (c4 + x2 * (c5 + x2 * (c6 + x2 * (c7 + x2 * c8)))))))
+
+
+def _zoh_scalars(x2: float) -> tuple[float, float, float, float, float]:
+    """sinc(x), f(x), g(x), f'(x)/x, g'(x)/x of (23) at ``x² = |ω|² T²``, as Python floats (the
+    series of _SERIES below x = 0.5, the closed forms above, as in _zoh_core)."""
+    if x2 < _SERIES_BELOW**2:
+        r0, r1, r2, r3, r4 = _SERIES_ROWS
+        return _horner9(r0, x2), _horner9(r1, x2), _horner9(r2, x2), _horner9(r3, x2), _horner9(r4, x2)
+    x = math.sqrt(x2)
+    sx, cx = math.sin(x), math.cos(x)
+    return (
+        sx / x,
+        (1.0 - cx) / x2,
+        (x - sx) / (x2 * x),
+        (x * sx - 2.0 * (1.0 - cx)) / (x2 * x2),
+        (1.0 - cx) / (x2 * x2) - 3.0 * (x - sx) / (x2 * x2 * x),
+    )
+
+
+def _propagate_exact(
+    x: FloatArray, v_c: FloatArray, T: float, jac: _Jacobian
+) -> tuple[FloatArray, FloatArray]:
+    """f(x) of (19)-(20) with the exact model and its Jacobian (22) written into ``jac.F``.
+
+    The same model and Jacobian as the generic path of :func:`_propagate`, in closed forms that
+    need few array operations (the filter calls this once per vision period):
+    (20) is ``s_i+ = E s_i - P t`` with ``E = e^{-S(ω)T} = I - P S(ω)`` and ``t`` the linear part
+    of ``v_c + v_d`` (``L(s) v = -(S(ω) s + t)``); its derivative in ω is
+    ``∂(E s_i)/∂ω = E S(s_i) Pᵀ = S(E s_i) E Pᵀ`` (``T J_r(-ωT) = Pᵀ``, ``J_r`` the right Jacobian
+    of SO(3)) minus ``D = ∂(P t)/∂ω`` from (23): ``a S(t) + b ((ω·t) I + ω tᵀ - 2 t ωᵀ) +
+    (T⁵ g'/x S(ω)² t - T⁴ f'/x S(ω) t) ωᵀ``. The 3x3 blocks are Python floats (P, E and E Pᵀ are
+    polynomials ``μ0 I + μ1 S + μ2 S²`` in ``S = S(ω)``, ``S³ = -|ω|² S``); the n features take
+    two products. Tests hold the Jacobian equal to central differences and to the model's
+    ``step_jacobian_twist``.
+    """
+    vx, vy, vz, wx, wy, wz = (v_c + x[:6]).tolist()
+    s = x[6:].reshape(-1, 3)
+    n2 = wx * wx + wy * wy + wz * wz
+    sinc, f, g, df, dg = _zoh_scalars(n2 * T * T)
+    T2 = T * T
+    a, b, c = T2 * f, T2 * T * g, T * sinc
+    c1, c2 = -(T2 * T2) * df, T2 * T2 * T * dg
+    xy, xz, yz = wx * wy, wx * wz, wy * wz
+    q0, q1, q2 = wx * wx - n2, wy * wy - n2, wz * wz - n2  # diagonal of S² = ωωᵀ - |ω|² I
+    # P = T I - a S + b S² (23) and E = I - c S + a S², c = T sinc(|ω| T)
+    p00, p11, p22 = T + b * q0, T + b * q1, T + b * q2
+    p01, p10 = a * wz + b * xy, -a * wz + b * xy
+    p02, p20 = -a * wy + b * xz, a * wy + b * xz
+    p12, p21 = a * wx + b * yz, -a * wx + b * yz
+    e00, e11, e22 = 1.0 + a * q0, 1.0 + a * q1, 1.0 + a * q2
+    e01, e10 = c * wz + a * xy, -c * wz + a * xy
+    e02, e20 = -c * wy + a * xz, c * wy + a * xz
+    e12, e21 = c * wx + a * yz, -c * wx + a * yz
+    # M = E Pᵀ = T I + μ1 S + μ2 S²  ((1, -c, a) times (T, a, b) in the basis I, S, S²)
+    mu1 = a - c * T - n2 * (a * a - c * b)
+    mu2 = b - c * a + a * T - n2 * a * b
+    m00, m11, m22 = T + mu2 * q0, T + mu2 * q1, T + mu2 * q2
+    m01, m10 = -mu1 * wz + mu2 * xy, mu1 * wz + mu2 * xy
+    m02, m20 = mu1 * wy + mu2 * xz, -mu1 * wy + mu2 * xz
+    m12, m21 = -mu1 * wx + mu2 * yz, mu1 * wx + mu2 * yz
+    # D = ∂(P t)/∂ω
+    wt = wx * vx + wy * vy + wz * vz
+    r0 = c1 * (wy * vz - wz * vy) + c2 * (wx * wt - n2 * vx)
+    r1 = c1 * (wz * vx - wx * vz) + c2 * (wy * wt - n2 * vy)
+    r2 = c1 * (wx * vy - wy * vx) + c2 * (wz * wt - n2 * vz)
+    bwt = b * wt
+    blocks = np.array(
+        [
+            # Eᵀ (rows: s @ Eᵀ = (E s_i)ᵀ)
+            e00, e10, e20, e01, e11, e21, e02, e12, e22,
+            # -P = ∂f_i/∂η
+            -p00, -p01, -p02, -p10, -p11, -p12, -p20, -p21, -p22,
+            # P t
+            p00 * vx + p01 * vy + p02 * vz,
+            p10 * vx + p11 * vy + p12 * vz,
+            p20 * vx + p21 * vy + p22 * vz,
+            # D[a, j]
+            bwt - b * vx * wx + r0 * wx,
+            -a * vz + b * (wx * vy - 2.0 * vx * wy) + r0 * wy,
+            a * vy + b * (wx * vz - 2.0 * vx * wz) + r0 * wz,
+            a * vz + b * (wy * vx - 2.0 * vy * wx) + r1 * wx,
+            bwt - b * vy * wy + r1 * wy,
+            -a * vx + b * (wy * vz - 2.0 * vy * wz) + r1 * wz,
+            -a * vy + b * (wz * vx - 2.0 * vz * wx) + r2 * wx,
+            a * vx + b * (wz * vy - 2.0 * vz * wy) + r2 * wy,
+            bwt - b * vz * wz + r2 * wz,
+            # G M (3, 9), [k, (a, j)] = (S(e_k) M)[a, j], so that S(u) M = Σ_k u_k (G M)[k]
+            0.0, 0.0, 0.0, -m20, -m21, -m22, m10, m11, m12,
+            m20, m21, m22, 0.0, 0.0, 0.0, -m00, -m01, -m02,
+            -m10, -m11, -m12, m00, m01, m02, 0.0, 0.0, 0.0,
+        ]
+    )  # fmt: skip
+    n = s.shape[0]
+    x_next = x.copy()  # v_d,k+1 = v_d,k (19); the features are overwritten below
+    es = s @ blocks[:9].reshape(3, 3)  # (E s_i)ᵀ
+    np.subtract(es, blocks[18:21], out=x_next[6:].reshape(n, 3))
+    jac.d_eta[...] = blocks[9:18].reshape(3, 3)
+    jac.d_s[...] = blocks[:9].reshape(3, 3).T
+    # ∂f_i/∂ζ = S(E s_i) E Pᵀ - D, [i, a, j]
+    np.subtract(
+        (es @ blocks[30:].reshape(3, 9)).reshape(n, 3, 3), blocks[21:30].reshape(3, 3), out=jac.d_zeta
+    )
+    return x_next, jac.F
 
 
 def _propagate(
     x: FloatArray, v_c: FloatArray, T: float, model: ProcessModel, jac: _Jacobian | None
 ) -> tuple[FloatArray, FloatArray | None]:
     """f(x) of (19)-(20) and, when ``jac`` is given, its Jacobian (22) at x written into ``jac.F``."""
+    if model == "exact" and jac is not None:
+        return _propagate_exact(x, v_c, T, jac)
     vd = x[:6]
     s = x[6:].reshape(-1, 3)
-    n = s.shape[0]
     tw = v_c + vd
     w = tw[3:]
     # L(s) (v_c + v_d) = s × ω - v per point (n, 3); s_i × ω = S(ω)ᵀ s_i, i.e. rows s @ S(ω)
@@ -183,19 +296,9 @@ def _propagate(
         d_eta = -T * _EYE3
         d_s = _EYE3 - T * _skew3(w)
         d_zeta = T * _batch_skew(s)  # L(s)[0; e_j] = S(s_i) e_j
-    elif jac is None:
+    else:  # the exact model without a Jacobian (the Jacobian's case is _propagate_exact)
         x_next[6:] = (s + lv @ p3(w, T).T).ravel()
         return x_next, None
-    else:
-        p, d_s, radial, a, b = _zoh_core(w, T, sw)
-        x_next[6:] = (s + lv @ p.T).ravel()
-        # ∂f/∂η = -P (1_n ⊗ I3); ∂f/∂s = I - P S̄(ω) = e^{-S̄(ω) T} (the printed (22) drops the T);
-        # ∂f/∂ζ_j = ∂P/∂ω_j L(s) v + P L(s) [0; e_j], with ∂P/∂ω_j differentiated from (23)
-        # (as in _zoh_blocks, laid out [b, (a, j)]) and P L(s_i) [0; e_j] = Σ_k s_ik (P G_k) e_j.
-        d_eta = -p
-        dp_t = (_SYM_G_T @ np.array([b * w[0], b * w[1], b * w[2], -a])).reshape(3, 9)
-        dp_t += (radial.T[:, :, None] * w).reshape(3, 9)
-        d_zeta = (lv @ dp_t + s @ (p @ _G).reshape(3, 9)).reshape(n, 3, 3)  # [i, a, j] = ∂f_ia/∂ζ_j
 
     jac.d_eta[:] = d_eta
     jac.d_zeta[:] = d_zeta
@@ -302,7 +405,8 @@ class EkfHistory:
     """What the Rauch-Tung-Striebel smoother needs, one row per :meth:`VelocityEKF.step`.
 
     ``F[k]`` (6+3n, 6+3n) is the Jacobian (22) of the prediction into row k (evaluated at the
-    posterior of row k-1), ``x_prior[k]``, ``P_prior[k]`` the predicted state and covariance,
+    posterior of row k-1), ``FP[k]`` the product ``F[k] P_post[k-1]`` the prediction computed
+    (the smoother's gain needs it), ``x_prior[k]``, ``P_prior[k]`` the predicted state and covariance,
     ``x_post[k]``, ``P_post[k]`` those after the update (equal to the prior on a predicted-only
     row). ``start[k]``: the filter (re)started at row k (no prediction into it; ``F`` is the
     identity and the prior the posterior); ``active[k]``: the filter had started by row k (False
@@ -313,6 +417,7 @@ class EkfHistory:
         self.dim = dim
         self.rows = 0
         self._F = np.empty((0, dim, dim))
+        self._FP = np.empty((0, dim, dim))
         self._x_prior = np.empty((0, dim))
         self._P_prior = np.empty((0, dim, dim))
         self._x_post = np.empty((0, dim))
@@ -322,7 +427,7 @@ class EkfHistory:
 
     def _grow(self) -> None:
         cap = max(64, 2 * len(self._start))
-        for name in ("_F", "_x_prior", "_P_prior", "_x_post", "_P_post", "_start", "_active"):
+        for name in ("_F", "_FP", "_x_prior", "_P_prior", "_x_post", "_P_post", "_start", "_active"):
             old = getattr(self, name)
             new = np.zeros((cap, *old.shape[1:]), dtype=old.dtype)
             new[: self.rows] = old[: self.rows]
@@ -338,10 +443,12 @@ class EkfHistory:
         self._P_post[k] = kf.P
         if start or not active:
             self._F[k] = np.eye(self.dim)
+            self._FP[k] = kf.P
             self._x_prior[k] = kf.x
             self._P_prior[k] = kf.P
         else:
             self._F[k] = kf.F
+            self._FP[k] = kf.FP
             self._x_prior[k] = kf.x_prior
             self._P_prior[k] = kf.P_prior
         self.rows = k + 1
@@ -349,6 +456,10 @@ class EkfHistory:
     @property
     def F(self) -> FloatArray:
         return self._F[: self.rows]
+
+    @property
+    def FP(self) -> FloatArray:
+        return self._FP[: self.rows]
 
     @property
     def x_prior(self) -> FloatArray:
@@ -386,6 +497,9 @@ class _SampledDataEKF(ExtendedKalmanFilter):
         self, dim_x: int, dim_z: int, model: ProcessModel, motion: MotionModel = "random_walk"
     ) -> None:
         self._si: FloatArray | None = None  # S⁻¹ (filterpy's SI), None: not computed yet
+        self._k: FloatArray | None = None  # the gain (filterpy's K), None: not computed yet
+        self._hp = np.zeros((dim_z, dim_x))  # H P of the last update, for K
+        self._nis = math.nan  # uᵀu of the last update, NaN: compute from the factor
         super().__init__(dim_x=dim_x, dim_z=dim_z)
         self.x = np.zeros(dim_x)
         self.P: FloatArray = np.eye(dim_x)  # filterpy's default, typed
@@ -393,6 +507,15 @@ class _SampledDataEKF(ExtendedKalmanFilter):
         self.model: ProcessModel = model
         self.motion: MotionModel = motion
         self._jacobian = _Jacobian(dim_z // 3)
+        self.FP = np.eye(dim_x)  # F P of the last prediction (before adding Q and Fᵀ)
+        self._r_seen: object = None
+        self._r_min_value = 0.0
+
+    def _r_min(self, R: NDArray[np.floating[Any]]) -> float:
+        """The smallest measurement variance of ``R``, cached for the last ``R`` object seen."""
+        if R is not self._r_seen:
+            self._r_seen, self._r_min_value = R, float(np.diagonal(R).min())
+        return self._r_min_value
 
     @property
     def SI(self) -> FloatArray:
@@ -405,8 +528,21 @@ class _SampledDataEKF(ExtendedKalmanFilter):
     def SI(self, value: FloatArray) -> None:
         self._si = value
 
+    @property
+    def K(self) -> FloatArray:
+        """The Kalman gain ``P Hᵀ S⁻¹`` of the last :meth:`update_features`, solved when first asked for."""
+        if self._k is None:
+            self._k = _potrs(self._chol, self._hp, lower=0)[0].T
+        return self._k
+
+    @K.setter
+    def K(self, value: FloatArray) -> None:
+        self._k = value
+
     def nis(self) -> float:
         """``yᵀ S⁻¹ y`` of the last update (the squared Mahalanobis distance of the innovation)."""
+        if not math.isnan(self._nis):
+            return self._nis
         y = self.y
         if self._si is None:
             return float(y @ _potrs(self._chol, y, lower=0)[0])
@@ -420,6 +556,19 @@ class _SampledDataEKF(ExtendedKalmanFilter):
         else:
             self.x, self.F = _propagate(self.x, v_c, T, self.model, self._jacobian)
 
+    def predict(self, u: Any = 0) -> None:
+        """filterpy's :meth:`ExtendedKalmanFilter.predict`: ``x, F`` from :meth:`predict_x`,
+        ``P = F P Fᵀ + Q``, ``x_prior``, ``P_prior`` copies; the same products, fewer temporaries."""
+        self.predict_x(u)
+        F = self.F
+        assert F is not None  # set by predict_x
+        self.FP = FP = np.matmul(F, self.P)  # F P of the posterior, kept for the smoother
+        P = np.matmul(FP, F.T)
+        P += self.Q
+        self.P = P
+        self.x_prior = self.x.copy()
+        self.P_prior = P.copy()
+
     def update_features(
         self, z: FloatArray, rows: NDArray[np.intp] | slice, R: NDArray[np.floating[Any]]
     ) -> None:
@@ -427,12 +576,15 @@ class _SampledDataEKF(ExtendedKalmanFilter):
         coordinates ``rows`` of the state), ``z`` (m,), ``R`` (m, m).
 
         The same equations as :meth:`ExtendedKalmanFilter.update` with ``H`` a row selection, so
-        ``H P`` and ``P Hᵀ`` are slices of ``P``: ``S = P[r, r] + R``, ``K = P Hᵀ S⁻¹`` from a
-        Cholesky factor of S (LAPACK potrf/potrs, instead of ``scipy.linalg.inv``),
-        ``x += K y``, and filterpy's Joseph form ``P = (I - KH) P (I - KH)ᵀ + K R Kᵀ`` expanded
-        as ``A - A[:, r] Kᵀ + K R Kᵀ`` with ``A = P - K P[r, :]``. Sets ``S``, ``SI``, ``K``,
-        ``y``, ``z``, ``x``, ``P``, ``x_post``, ``P_post`` (``SI`` on demand) and clears the
-        cached likelihoods, as filterpy does. Falls back to filterpy's own update when S is not
+        ``H P`` and ``P Hᵀ`` are slices of ``P`` and ``S = P[r, r] + R``. With the Cholesky
+        factor ``S = Uᵀ U`` (LAPACK potrf), ``W = U⁻ᵀ H P`` and ``u = U⁻ᵀ y`` (two triangular
+        solves): ``x += K y = Wᵀ u``, ``P -= K H P = Wᵀ W`` and the NIS is ``uᵀ u``. filterpy's
+        Joseph form ``(I - KH) P (I - KH)ᵀ + K R Kᵀ`` differs from this by a term that vanishes
+        but for rounding; it is used when an innovation variance exceeds ``_JOSEPH_ABOVE`` times
+        the smallest measurement variance (a feature whose prior is far wider than its noise, as
+        after a loss), where ``P - KHP`` cancels. Sets ``S``, ``SI``, ``K``, ``y``, ``z``, ``x``,
+        ``P``, ``x_post``, ``P_post`` (``SI`` and ``K`` on demand) and clears the cached
+        likelihoods, as filterpy does. Falls back to filterpy's own update when S is not
         positive definite.
         """
         P = self.P
@@ -442,15 +594,25 @@ class _SampledDataEKF(ExtendedKalmanFilter):
         if info != 0:
             H = np.eye(self.dim_x)[rows]
             self.update(z, HJacobian=lambda _x: H, Hx=lambda x: x[rows], R=R)
+            self._nis = math.nan
             return
-        kt, _ = _potrs(chol, hp, lower=0)  # Kᵀ = S⁻¹ H P (S and P symmetric)
-        K = kt.T
         y = z - self.x[rows]
-        self.x = self.x + K @ y
-        a = P - K @ hp  # (I - KH) P
-        self.P = a - (a[:, rows] - K @ R) @ kt  # = A - A[:, r] Kᵀ + K R Kᵀ
-        self.S, self.K, self.y = S, K, y
-        self._chol, self._si = chol, None  # SI = S⁻¹ computed on demand
+        self._chol, self._si, self._hp, self._k = chol, None, hp, None  # SI, K on demand
+        if max(S.diagonal().tolist()) > _JOSEPH_ABOVE * self._r_min(R):
+            kt, _ = _potrs(chol, hp, lower=0)  # Kᵀ = S⁻¹ H P (S and P symmetric)
+            K = self._k = kt.T
+            self.x = self.x + K @ y
+            a = P - K @ hp  # (I - KH) P
+            self.P = a - (a[:, rows] - K @ R) @ kt  # = A - A[:, r] Kᵀ + K R Kᵀ
+            self._nis = math.nan  # computed by nis() from the factor
+        else:
+            w, _ = _trtrs(chol, hp, lower=0, trans=1)
+            u, _ = _trtrs(chol, y, lower=0, trans=1)
+            wt = w.T
+            self.x = self.x + wt @ u
+            self.P = P - wt @ w
+            self._nis = float(u @ u)
+        self.S, self.y = S, y
         self._log_likelihood = None
         self._likelihood = None
         self._mahalanobis = None
@@ -576,7 +738,8 @@ class VelocityEKF:
         if meas is not None and meas.shape != (self.n, 3):
             raise ValueError(f"y: expected shape ({self.n}, 3), got {meas.shape}")
         if meas is not None:
-            if math.isfinite(float(meas.sum())) and float(meas[:, 2].min()) > 0.0:
+            flat = meas.ravel().tolist()  # n x 3 floats: Python's sum and min beat two reductions
+            if math.isfinite(sum(flat)) and min(flat[2::3]) > 0.0:
                 valid, n_meas = self._all_valid, self.n  # the usual frame: every feature measured
             else:
                 valid = np.isfinite(meas).all(axis=1) & (meas[:, 2] > 0.0)
@@ -617,12 +780,15 @@ class VelocityEKF:
         else:
             rows = self._o + np.flatnonzero(valid.repeat(3))
             self.kf.update_features(meas[valid].ravel(), rows, np.kron(np.eye(n_meas), self._chi))
-        # keep P symmetric over long runs (the Joseph form is symmetric only up to rounding)
-        self.kf.P = 0.5 * (self.kf.P + self.kf.P.T)
-        self.kf.P_post = self.kf.P.copy()
-        innov = np.asarray(self.kf.y, dtype=float)
+        # keep P symmetric over long runs (the update is symmetric only up to rounding)
+        P = self.kf.P
+        P_sym = P + P.T
+        P_sym *= 0.5
+        self.kf.P = P_sym
+        self.kf.P_post = P_sym.copy()
+        innov = self.kf.y  # float64 (3 n_meas,), set by update_features
         nis = self.kf.nis()
-        innovation_norm = float(np.sqrt(innov @ innov))
+        innovation_norm = math.sqrt(float(innov @ innov))
         if n_meas == self.n:
             self._last_seen[:] = meas
         else:
@@ -659,7 +825,7 @@ class VelocityEKF:
 
     def _finite(self) -> bool:
         # a sum is NaN or infinite as soon as one entry is (or when the filter blew up anyway)
-        return math.isfinite(float(self.kf.x.sum())) and math.isfinite(float(self.kf.P.sum()))
+        return math.isfinite(sum(self.kf.x.tolist())) and math.isfinite(float(_add_reduce(self.kf.P, None)))
 
     def _restart(
         self,

@@ -30,12 +30,15 @@ def rts_smooth(
     x_prior: FloatArray,
     P_prior: FloatArray,
     F: FloatArray,
+    FP: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """RTS backward pass over one segment of K filtered rows.
 
     ``x_post`` (K, d), ``P_post`` (K, d, d): filtered (posterior) states and covariances;
     ``x_prior``, ``P_prior``: the predictions into each row (row 0 unused); ``F`` (K, d, d): the
-    transition Jacobian into each row (row 0 unused). Returns the smoothed states (K, d) and
+    transition Jacobian into each row (row 0 unused); ``FP`` (K, d, d), optional: the products
+    ``F[k] P_post[k-1]`` when the filter kept them (its prediction computes them anyway), else
+    they are formed here. Returns the smoothed states (K, d) and
     covariances (K, d, d). The gains ``C_k`` do not depend on the smoothed values, so they are
     solved for all rows at once; only the recursion itself is sequential.
     """
@@ -45,7 +48,7 @@ def rts_smooth(
     # The gains do not depend on the smoothed values: solve them for all rows at once, and fold
     # the terms that do not either, x_k|N = m_k + C_k x_{k+1|N}, P_k|N = M_k + C_k P_{k+1|N} C_kᵀ
     # with m_k = x_k|k - C_k x_{k+1|k}, M_k = P_k|k - C_k P_{k+1|k} C_kᵀ = P_k|k - C_k F_{k+1} P_k|k.
-    fp = F[1:] @ P_post[:-1]
+    fp = F[1:] @ P_post[:-1] if FP is None else FP[1:]
     gains_t = np.linalg.solve(P_prior[1:], fp)  # C_kᵀ = P_{k+1|k}⁻¹ F_{k+1} P_k|k (symmetric P)
     # One recursion for both: Z = [[P, x], [xᵀ, 0]] obeys Z_k = A_k + C'_k Z_{k+1} C'_kᵀ with
     # C' = diag(C, 1) and A_k = [[M_k, m_k], [m_kᵀ, 0]] (two small products per row).
@@ -80,7 +83,8 @@ def smooth_history(history: EkfHistory) -> tuple[FloatArray, FloatArray]:
     dim = history.dim
     xs = np.full((n_rows, dim), np.nan)
     Ps = np.full((n_rows, dim, dim), np.nan)
-    starts = [k for k in range(n_rows) if active[k] and (start[k] or k == 0 or not active[k - 1])]
+    after_inactive = np.concatenate([[True], ~active[:-1]])
+    starts = np.flatnonzero(active & (start | after_inactive)).tolist()
     for i, a in enumerate(starts):
         b = starts[i + 1] if i + 1 < len(starts) else n_rows
         xs[a:b], Ps[a:b] = rts_smooth(
@@ -89,5 +93,6 @@ def smooth_history(history: EkfHistory) -> tuple[FloatArray, FloatArray]:
             history.x_prior[a:b],
             history.P_prior[a:b],
             history.F[a:b],
+            history.FP[a:b],
         )
     return xs, Ps
