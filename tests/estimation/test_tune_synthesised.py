@@ -97,9 +97,13 @@ def test_handheld_nees_and_the_smoother_halves_the_error_again(runs: dict[str, A
 
 @pytest.mark.xfail(
     strict=True,
-    reason="piecewise-constant teach-pendant motion: NEES inside 58% (not 60%), and the smoother, "
-    "whose random walk spreads each step over both sides, gives 0.15 / 0.17 against the tuned "
-    "0.22 / 0.24 (not half); docs/estimation.md, known limits",
+    reason="piecewise-constant teach-pendant motion: the random walk (19) misfits velocity steps. "
+    "NEES inside 59% (not 60%): 0.5 s or more after a step 41% of it lies below the interval and "
+    "none above (Γ is tuned to the steps' average rate), within 0.5 s of a step 22% above; the "
+    "smoother, with the same random walk, spreads each step over both sides: 0.15 / 0.17 against "
+    "the tuned 0.22 / 0.24 (0.69, not 0.5). With ideal features (white noise, NIS inside 93%) the "
+    "same: NEES 48%, smoother 0.55 of the filter, so the tracker is not the cause; "
+    "docs/estimation.md, known limits",
 )
 def test_piecewise_nees_and_the_smoother_halves_the_error_again(runs: dict[str, Any]) -> None:
     tuned = runs["piecewise"]["tuned"]
