@@ -193,16 +193,16 @@ def _propagate_exact(
 ) -> tuple[FloatArray, FloatArray]:
     """f(x) of (19)-(20) with the exact model and its Jacobian (22) written into ``jac.F``.
 
-    The same model and Jacobian as the generic path of :func:`_propagate`, in closed forms that
-    need few array operations (the filter calls this once per vision period):
+    The model (20) and Jacobian (22) in closed forms that need few array operations (the filter
+    calls this once per vision period):
     (20) is ``s_i+ = E s_i - P t`` with ``E = e^{-S(ω)T} = I - P S(ω)`` and ``t`` the linear part
     of ``v_c + v_d`` (``L(s) v = -(S(ω) s + t)``); its derivative in ω is
     ``∂(E s_i)/∂ω = E S(s_i) Pᵀ = S(E s_i) E Pᵀ`` (``T J_r(-ωT) = Pᵀ``, ``J_r`` the right Jacobian
     of SO(3)) minus ``D = ∂(P t)/∂ω`` from (23): ``a S(t) + b ((ω·t) I + ω tᵀ - 2 t ωᵀ) +
     (T⁵ g'/x S(ω)² t - T⁴ f'/x S(ω) t) ωᵀ``. The 3x3 blocks are Python floats (P, E and E Pᵀ are
     polynomials ``μ0 I + μ1 S + μ2 S²`` in ``S = S(ω)``, ``S³ = -|ω|² S``); the n features take
-    two products. Tests hold the Jacobian equal to central differences and to the model's
-    ``step_jacobian_twist``.
+    two products. Tests hold the Jacobian equal to central differences, to the model's
+    ``step_jacobian_twist`` and to the ``∂P/∂ω`` route (``dp3_domega``) of docs/estimation.md.
     """
     vx, vy, vz, wx, wy, wz = (v_c + x[:6]).tolist()
     s = x[6:].reshape(-1, 3)
@@ -429,7 +429,7 @@ class EkfHistory:
         cap = max(64, 2 * len(self._start))
         for name in ("_F", "_FP", "_x_prior", "_P_prior", "_x_post", "_P_post", "_start", "_active"):
             old = getattr(self, name)
-            new = np.zeros((cap, *old.shape[1:]), dtype=old.dtype)
+            new = np.empty((cap, *old.shape[1:]), dtype=old.dtype)  # rows >= self.rows unread
             new[: self.rows] = old[: self.rows]
             setattr(self, name, new)
 
