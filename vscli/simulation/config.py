@@ -103,6 +103,12 @@ class RobotConfig(ConfigModel):
         gt=0,
         description="task cap on the camera's angular speed ‖ω‖ (rad/s), on top of joint limits",
     )
+    compiled_joint_loop: bool = Field(
+        True,
+        description="run the low-level joint loop through the compiled kernel (numba; same arithmetic to "
+        "round-off, ~30x faster; loading it costs ~1 s of CPU once per process); false = pinocchio "
+        "per substep",
+    )
     check_path: bool = Field(
         True,
         description="before the run, follow the reference's camera path by inverse kinematics from q0 "

@@ -127,6 +127,7 @@ def build_scenario(cfg: SimulationConfig) -> Scenario:
         flange_frame=cfg.robot.flange_frame,
         damping=cfg.robot.dls_damping,
         damping_threshold=cfg.robot.dls_threshold,
+        compiled=cfg.robot.compiled_joint_loop,
     )
     q0 = robot.check_configuration(cfg.robot.q0)
     sigma_min = float(np.linalg.svd(robot.camera_jacobian(q0), compute_uv=False)[-1])
