@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
+from vscli.control.gain import _error_terms_fast
 from vscli.model.sampled_data import (
     _coefficient_derivatives,
     _coefficients,
@@ -180,6 +181,77 @@ def _gauss_newton(pts: FloatArray, target: FloatArray, T: float, start: FloatArr
     return None
 
 
+# The rigid fit below needs the second singular value of the cross-covariance above this share
+# of the first (points not nearly collinear: the rotation about their line is determined) and a
+# rotation per period below this angle (rad; the logarithm near π is left to Gauss-Newton).
+_MIN_SPREAD = 1e-6
+_MAX_FIT_ANGLE = 3.0
+_MAX_POLISH_ANGLE = 0.1  # rad per period (3 rad/s at 30 Hz); the correction gains > 20x per step
+
+
+def _rigid_fit(pts: FloatArray, ds: FloatArray, T: float) -> tuple[FloatArray, float] | None:
+    """The minimiser of (26) in closed form and its rotation angle per period (rad), or None
+    when the fit is degenerate.
+
+    The exact step (10) is the rigid motion ``s⁺ = Rᵀ(s - p)`` with ``(R, p) = exp(T v^)``
+    (MODEL.md section 1), so ``‖P(ω) L(s) v - Δs*‖² = Σ ‖s_i - p - R t_i‖²`` with
+    ``t_i = s_i + Δs*_i``: the least-squares rigid registration of t onto s, solved by the SVD of
+    the 3x3 cross-covariance (Kabsch/Horn, the reflection excluded), then ``v = log(R, p) / T``.
+    As exp covers SE(3) this is the global minimiser over v (Gauss-Newton finds it as the local
+    one from ``L^† Δs*/T``: equal to ~1e-13 relative, tests/control/test_feedforward_closed_form.py).
+    None for fewer than 3 points, nearly collinear points, or a rotation above 3 rad per period.
+    """
+    n = pts.shape[0]
+    if n < 3:
+        return None
+    both = np.concatenate((pts + ds, pts), axis=1)  # (n, 6): [t_i, s_i]
+    mean = np.add.reduce(both, 0) / n
+    centred = both - mean
+    cov = centred[:, :3].T @ centred[:, 3:]  # Σ (t_i - t̄)(s_i - s̄)ᵀ
+    u, sig, vt = np.linalg.svd(cov)
+    if not sig[1] > _MIN_SPREAD * sig[0]:
+        return None
+    rot = vt.T @ u.T  # maximises tr(R · cov): R t_i ≈ s_i
+    if np.linalg.det(rot) < 0.0:
+        vt[2] = -vt[2]
+        rot = vt.T @ u.T
+    t0, t1, t2, s0, s1, s2 = mean.tolist()
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot.tolist()
+    # p = s̄ - R t̄
+    p0 = s0 - (r00 * t0 + r01 * t1 + r02 * t2)
+    p1 = s1 - (r10 * t0 + r11 * t1 + r12 * t2)
+    p2 = s2 - (r20 * t0 + r21 * t1 + r22 * t2)
+    # log of (R, p): ω θ-scaled from the skew part, v = V⁻¹ p (as vscli.simulation.loop._log_small)
+    cos = min(1.0, max(-1.0, 0.5 * (r00 + r11 + r22 - 1.0)))
+    theta = math.acos(cos)
+    if theta > _MAX_FIT_ANGLE:
+        return None
+    k0, k1, k2 = r21 - r12, r02 - r20, r10 - r01
+    if theta < 1e-5:
+        f = 0.5 * (1.0 + theta * theta / 6.0)
+        coef = 1.0 / 12.0 + theta * theta / 720.0
+    else:
+        f = 0.5 * theta / math.sin(theta)
+        half = 0.5 * theta
+        coef = (1.0 - half * math.cos(half) / math.sin(half)) / (theta * theta)
+    w0, w1, w2 = k0 * f, k1 * f, k2 * f
+    # W p and W² p with W = S(ω)
+    a0, a1, a2 = w1 * p2 - w2 * p1, w2 * p0 - w0 * p2, w0 * p1 - w1 * p0
+    b0, b1, b2 = w1 * a2 - w2 * a1, w2 * a0 - w0 * a2, w0 * a1 - w1 * a0
+    inv_t = 1.0 / T
+    twist = np.array(
+        [
+            (p0 - 0.5 * a0 + coef * b0) * inv_t,
+            (p1 - 0.5 * a1 + coef * b1) * inv_t,
+            (p2 - 0.5 * a2 + coef * b2) * inv_t,
+            w0 * inv_t,
+            w1 * inv_t,
+            w2 * inv_t,
+        ]
+    )
+    return twist, theta
+
+
 def feedforward_least_squares(
     s: ArrayLike, delta_s_star: ArrayLike, T: float, x0: ArrayLike | None = None
 ) -> FloatArray:
@@ -213,18 +285,62 @@ def _check(s: ArrayLike, delta_s_star: ArrayLike) -> tuple[FloatArray, FloatArra
 
 
 def feedforward(s: ArrayLike, delta_s_star: ArrayLike, T: float, x0: ArrayLike | None = None) -> FloatArray:
-    """v_f (6,) = argmin ‖P(ω_f) L(s) v_f - Δs*‖² (26) by damped Gauss-Newton with the exact Jacobian.
+    """v_f (6,) = argmin ‖P(ω_f) L(s) v_f - Δs*‖² (26).
 
     ``s`` (n, 3) m: current features (``L_e = L(e_k + s*_k) = L(s_k)``); ``delta_s_star`` (n, 3) m:
-    ``s*_{k+1} - s*_k``; ``T`` s. Starts from ``x0`` (e.g. the previous period's v_f) when given
-    and its residual is lower, else from ``L^† Δs* / T``. Converges in 2-3 iterations on a
-    reachable Δs* (residual at round-off); falls back to SciPy's ``least_squares``
-    (:func:`feedforward_least_squares`) if Gauss-Newton does not converge or the problem has
-    fewer equations than unknowns (n < 2).
+    ``s*_{k+1} - s*_k``; ``T`` s. In closed form by the rigid fit of :func:`_rigid_fit` (the exact
+    step is a rigid motion); where that is degenerate (n < 3, nearly collinear points, rotations
+    near π per period) by damped Gauss-Newton with the exact Jacobian, started from ``x0`` (e.g.
+    the previous period's v_f) when given and its residual is lower, else from ``L^† Δs* / T``;
+    SciPy's ``least_squares`` (:func:`feedforward_least_squares`) if Gauss-Newton does not
+    converge or the problem has fewer equations than unknowns (n < 2).
     """
     pts, ds = _check(s, delta_s_star)
+    warm = None if x0 is None else check_twist(x0, "x0")
     if not np.any(ds):
         return np.zeros(6)
+    return _feedforward(pts, ds, T, warm)
+
+
+def _feedforward(pts: FloatArray, ds: FloatArray, T: float, x0: ArrayLike | None = None) -> FloatArray:
+    """:func:`feedforward` for validated (n, 3) arrays with ``Δs* != 0``.
+
+    The rigid fit's twist carries the rounding of R (~eps absolute in ωT, ~1e-13 relative for a
+    period's small rotation); one correction step polishes it to the model's round-off: with
+    the residual ``r = s⁺(v) - (s + Δs*)``, the further camera motion ``δ = -L(s⁺)^† r`` (27)
+    cancels its part in Im L, and ``v + δ/T`` composes the two motions to first order in δ (the
+    neglected term is ~θ/2 of δ, θ the rotation per period; above ``_MAX_POLISH_ANGLE``, far
+    beyond a reference's rotation per period, the iterative solver is used as before).
+    """
+    fit = _rigid_fit(pts, ds, T)
+    if fit is None:
+        return _feedforward_iterative(pts, ds, T, x0)
+    v, theta = fit
+    if theta > _MAX_POLISH_ANGLE:
+        return _feedforward_iterative(pts, ds, T, x0)
+    s_next = _step_points(pts, T, v)
+    r = s_next - (pts + ds)
+    return v - _error_terms_fast(r, s_next, 0.0).lpinv_e / T
+
+
+def _step_points(pts: FloatArray, T: float, v: FloatArray) -> FloatArray:
+    """The exact step (10) ``s + P(ω) L(s) v`` (n, 3), with P as in :meth:`_Problem._terms`."""
+    w = v[3:]
+    ww = float(w @ w)
+    _, f, g = _coefficients(math.sqrt(ww) * T)
+    a, b = T * T * f, T**3 * g
+    sw = _skew(w)
+    block = np.outer(w * b, w) - a * sw
+    block.flat[::4] += T - b * ww
+    out: FloatArray = pts + (pts @ sw - v[:3]) @ block.T
+    return out
+
+
+def _feedforward_iterative(
+    pts: FloatArray, ds: FloatArray, T: float, x0: ArrayLike | None = None
+) -> FloatArray:
+    """(26) by damped Gauss-Newton (:func:`_gauss_newton`), SciPy as the last resort (the
+    solver before the closed form, kept for the degenerate fits and as the tests' oracle)."""
     target = ds.reshape(-1)
     start = interaction_pinv_apply(pts, ds) / T
     if x0 is not None:
