@@ -118,9 +118,8 @@ def test_a_singular_gram_falls_back_to_the_reference_loop() -> None:
     twist = np.array([0.01, 0.0, 0.0, 0.0, 0.0, 0.02])
     chain = kernel.chain_of(robot._model, robot._camera_id)
     lim = robot.limits
-    *_, done = kernel.joint_loop(
-        chain, q, np.zeros(7), twist, T / 33, 33, 1.0, 0.0, lim.lower, lim.upper, 1 / lim.velocity, True
-    )
+    bounds = kernel.bounds_of(lim.lower, lim.upper, lim.velocity)
+    *_, done = kernel.joint_loop(chain, q, np.zeros(7), twist, T / 33, 33, 1.0, 0.0, bounds)
     assert not done
     fast = robot.joint_velocity_loop(q, np.zeros(7), twist, T / 33, 33, 1.0, 0.0)
     ref = robot.joint_velocity_loop_reference(q, np.zeros(7), twist, T / 33, 33, 1.0, 0.0)
@@ -136,3 +135,25 @@ def test_the_compiled_loop_can_be_switched_off() -> None:
     out = robot.joint_velocity_loop(q, np.zeros(7), twist, T / 33, 33, 1.0, 0.0)
     ref = robot.joint_velocity_loop_reference(q, np.zeros(7), twist, T / 33, 33, 1.0, 0.0)
     np.testing.assert_array_equal(out[0], ref[0])
+
+
+def test_kernel_camera_limits_equal_the_svd_formula(tmp_path: Path) -> None:
+    """v_M, ω_M, μ² and σ_min from the kernel (Jacobi eigenvalues, Cholesky) against the SVD of
+    pinocchio's Jacobian, damped and undamped, on both chains."""
+    rng = np.random.default_rng(23)
+    damped = 0
+    for robot in _robots(tmp_path):
+        robot.damping_threshold = 0.15
+        lim = robot.limits
+        for _ in range(100):
+            q = rng.uniform(0.95 * lim.lower, 0.95 * lim.upper)
+            fast, mu2_fast, sig_fast = robot.camera_limits_damping_sigma_fast(
+                q, speed_fraction=0.8, linear_share=0.4
+            )
+            ref, mu2, sig = robot.camera_limits_damping_sigma(q, speed_fraction=0.8, linear_share=0.4)
+            assert sig_fast == pytest.approx(sig, rel=1e-10 if sig > 1e-3 else 1e-6)
+            assert mu2_fast == pytest.approx(mu2, rel=1e-9, abs=1e-15)
+            assert fast.v_max == pytest.approx(ref.v_max, rel=1e-10)
+            assert fast.w_max == pytest.approx(ref.w_max, rel=1e-10)
+            damped += mu2 > 0
+    assert damped > 10

@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["Chain", "chain_of", "fk_jacobian", "joint_loop"]
+__all__ = ["Chain", "bounds_of", "camera_limits", "chain_of", "fk_jacobian", "joint_loop"]
 
 FloatArray = NDArray[np.float64]
 
@@ -221,10 +221,7 @@ def _loop(  # pragma: no cover - compiled; tested through joint_loop
     substeps: int,
     blend: float,
     mu2: float,
-    lower: FloatArray,
-    upper: FloatArray,
-    inv_speed: FloatArray,
-    check: bool,
+    bounds: FloatArray,
     parents: NDArray[np.int64],
     placements: FloatArray,
     axes: FloatArray,
@@ -241,6 +238,16 @@ def _loop(  # pragma: no cover - compiled; tested through joint_loop
     substep + 1 at which J Jᵀ + μ² I was not positive definite (0 = never; the caller then
     runs the reference loop from the period's start)."""
     nq = q.shape[0]
+    lower, upper, speed, inv_speed = bounds[0], bounds[1], bounds[2], bounds[3]
+    # the position-limit test is skipped for a period in which no joint can reach a limit
+    # (|q̇_j| <= max(|q̇_j(0)|, q̇max_j) throughout, since the lag blends towards a command within
+    # the speed limits), as in the reference loop
+    check = False
+    span = substeps * dt
+    for c in range(nq):
+        reach = span * max(abs(qd[c]), speed[c]) * (1.0 + 1e-9) + 1e-12
+        if q[c] - reach <= lower[c] or q[c] + reach >= upper[c]:
+            check = True
     omi = np.empty((parents.shape[0], 4, 4))
     jac = np.empty((6, nq))
     gram = np.empty((6, 6))
@@ -315,6 +322,11 @@ def _loop(  # pragma: no cover - compiled; tested through joint_loop
     _fk_jac(q, parents, placements, axes, kinds, idx_q, support, cam_joint, cam_placement, omi, pose, jac)
 
 
+def bounds_of(lower: FloatArray, upper: FloatArray, speed: FloatArray) -> FloatArray:
+    """The ``bounds`` (4, nq) of :func:`joint_loop`: lower, upper, speed, 1 / speed."""
+    return np.ascontiguousarray(np.stack([lower, upper, speed, 1.0 / speed]), dtype=np.float64)
+
+
 def joint_loop(
     chain: Chain,
     q: FloatArray,
@@ -324,13 +336,12 @@ def joint_loop(
     substeps: int,
     blend: float,
     mu2: float,
-    lower: FloatArray,
-    upper: FloatArray,
-    inv_speed: FloatArray,
-    check: bool,
+    bounds: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray, bool, bool, bool]:
     """Run :func:`_loop` on copies of ``q``, ``qd``: poses (substeps + 1, 4, 4), q, q̇, contact,
-    clipped, and whether it completed (False: J Jᵀ + μ² I was not positive definite)."""
+    clipped, and whether it completed (False: J Jᵀ + μ² I was not positive definite).
+    ``bounds`` (4, nq): lower and upper position limits (rad), speed limits (rad/s) and their
+    inverses (:func:`bounds_of`)."""
     q = np.array(q, dtype=np.float64)
     qd = np.array(qd, dtype=np.float64)
     poses = np.empty((substeps + 1, 4, 4))
@@ -343,10 +354,7 @@ def joint_loop(
         substeps,
         blend,
         mu2,
-        lower,
-        upper,
-        inv_speed,
-        check,
+        bounds,
         chain.parents,
         chain.placements,
         chain.axes,
@@ -359,3 +367,153 @@ def joint_loop(
         flags,
     )
     return poses, q, qd, bool(flags[0]), bool(flags[1]), bool(flags[2] == 0)
+
+
+@njit(cache=True)
+def _limits(  # pragma: no cover - compiled; tested through camera_limits
+    q: FloatArray,
+    parents: NDArray[np.int64],
+    placements: FloatArray,
+    axes: FloatArray,
+    kinds: NDArray[np.int64],
+    idx_q: NDArray[np.int64],
+    support: NDArray[np.int64],
+    cam_joint: int,
+    cam_placement: FloatArray,
+    params: FloatArray,
+    budget: FloatArray,
+    out: FloatArray,
+) -> None:
+    """Camera limits at ``q`` into ``out`` (5,): v_max, ω_max, μ², σ_min, ok (1.0, or 0.0 when
+    J Jᵀ + μ² I is not positive definite). ``params`` (3,): damping, damping threshold, linear
+    share; ``budget`` (nq,): speed fraction times the joint speed limits.
+
+    σ_min² is the smallest eigenvalue of J Jᵀ by cyclic Jacobi rotations (relative accuracy
+    ~eps cond(J)², ~1e-14 at this arm's σ_min of 0.05–0.2), and the DLS inverse
+    ``Jᵀ (J Jᵀ + μ² I)⁻¹`` (= ``V Σ (Σ² + μ²)⁻¹ Uᵀ`` of the SVD) by a 6x6 Cholesky solve."""
+    nq = q.shape[0]
+    omi = np.empty((parents.shape[0], 4, 4))
+    pose = np.empty((4, 4))
+    jac = np.empty((6, nq))
+    _fk_jac(q, parents, placements, axes, kinds, idx_q, support, cam_joint, cam_placement, omi, pose, jac)
+    gram = np.empty((6, 6))
+    for i in range(6):
+        for j in range(i + 1):
+            acc = 0.0
+            for c in range(nq):
+                acc += jac[i, c] * jac[j, c]
+            gram[i, j] = acc
+            gram[j, i] = acc
+    a = gram.copy()
+    scale = 0.0
+    for i in range(6):
+        scale += a[i, i] * a[i, i]
+    for _ in range(60):
+        off = 0.0
+        for i in range(6):
+            for j in range(i + 1, 6):
+                off += a[i, j] * a[i, j]
+        if off <= 1e-36 * scale:
+            break
+        for p in range(5):
+            for r in range(p + 1, 6):
+                apr = a[p, r]
+                if apr == 0.0:
+                    continue
+                theta = (a[r, r] - a[p, p]) / (2.0 * apr)
+                if abs(theta) > 1e150:
+                    t = 0.5 / theta
+                else:
+                    t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                    if theta < 0.0:
+                        t = -t
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(6):
+                    akp, akr = a[k, p], a[k, r]
+                    a[k, p] = c * akp - s * akr
+                    a[k, r] = s * akp + c * akr
+                for k in range(6):
+                    apk, ark = a[p, k], a[r, k]
+                    a[p, k] = c * apk - s * ark
+                    a[r, k] = s * apk + c * ark
+    lam = a[0, 0]
+    for i in range(1, 6):
+        if a[i, i] < lam:
+            lam = a[i, i]
+    sigma_min = np.sqrt(lam) if lam > 0.0 else 0.0
+    damping, threshold, share = params[0], params[1], params[2]
+    mu2 = 0.0
+    if sigma_min < threshold:
+        ratio = sigma_min / threshold
+        mu2 = (1.0 - ratio * ratio) * damping * damping
+    out[2] = mu2
+    out[3] = sigma_min
+    out[4] = 0.0
+    # Cholesky of J Jᵀ + μ² I, then X = (J Jᵀ + μ² I)⁻¹ J: row j of the DLS inverse is X[:, j]
+    low = np.zeros((6, 6))
+    for j in range(6):
+        acc = gram[j, j] + mu2
+        for c in range(j):
+            acc -= low[j, c] * low[j, c]
+        if not acc > 0.0:
+            return
+        d = np.sqrt(acc)
+        low[j, j] = d
+        for i in range(j + 1, 6):
+            acc = gram[i, j]
+            for c in range(j):
+                acc -= low[i, c] * low[j, c]
+            low[i, j] = acc / d
+    v_max = np.inf
+    w_max = np.inf
+    x = np.empty(6)
+    for col in range(nq):
+        for i in range(6):
+            acc = jac[i, col]
+            for c in range(i):
+                acc -= low[i, c] * x[c]
+            x[i] = acc / low[i, i]
+        for i in range(5, -1, -1):
+            acc = x[i]
+            for c in range(i + 1, 6):
+                acc -= low[c, i] * x[c]
+            x[i] = acc / low[i, i]
+        lin = np.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
+        ang = np.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5])
+        if lin > 0.0:
+            v = share * budget[col] / lin
+            if v < v_max:
+                v_max = v
+        if ang > 0.0:
+            w = (1.0 - share) * budget[col] / ang
+            if w < w_max:
+                w_max = w
+    out[0] = v_max
+    out[1] = w_max
+    out[4] = 1.0
+
+
+def camera_limits(
+    chain: Chain, q: FloatArray, damping: float, threshold: float, linear_share: float, budget: FloatArray
+) -> tuple[float, float, float, float] | None:
+    """(v_max, ω_max, μ², σ_min) of :meth:`vscli.robot.RobotModel.camera_limits_damping_sigma`
+    from :func:`_limits`, or None when the damped Gram matrix is not positive definite."""
+    out = np.empty(5)
+    _limits(
+        np.ascontiguousarray(q, dtype=np.float64),
+        chain.parents,
+        chain.placements,
+        chain.axes,
+        chain.kinds,
+        chain.idx_q,
+        chain.support,
+        chain.cam_joint,
+        chain.cam_placement,
+        np.array([damping, threshold, linear_share]),
+        budget,
+        out,
+    )
+    if out[4] != 1.0:
+        return None
+    return float(out[0]), float(out[1]), float(out[2]), float(out[3])

@@ -138,9 +138,8 @@ class RobotModel:
         self.damping_threshold = float(damping_threshold)
         self.joint_names: tuple[str, ...] = tuple(model.names[1:])
         self._eye6 = np.eye(6)
-        self._inv_speed = 1.0 / speed
         self.compiled = bool(compiled)
-        self._kernel_state: tuple[Any, ...] | None = None  # (module, chain), (None,) = not used
+        self._kernel_state: tuple[Any, ...] | None = None  # (module, chain, bounds); (None,): not used
 
     @property
     def n_joints(self) -> int:
@@ -237,6 +236,24 @@ class RobotModel:
         )
         return lim, mu2
 
+    def camera_limits_damping_sigma_fast(
+        self, q: FloatArray, *, speed_fraction: float = 1.0, linear_share: float = 0.5
+    ) -> tuple[CameraLimits, float, float]:
+        """:meth:`camera_limits_damping_sigma` through the compiled kernel when it is in use (σ_min
+        from the eigenvalues of J Jᵀ, the DLS inverse by a Cholesky solve: equal to the SVD's
+        figures to ~1e-12 relative, tests/robot/test_joint_kernel.py), else that method."""
+        kernel = self._kernel_state
+        if kernel is None or len(kernel) != 3:
+            kernel = self._kernel()
+        if kernel is not None:
+            module, chain, _ = kernel
+            budget = speed_fraction * self.limits.velocity
+            got = module.camera_limits(chain, q, self.damping, self.damping_threshold, linear_share, budget)
+            if got is not None:
+                v_max, w_max, mu2, sigma_min = got
+                return CameraLimits(v_max=v_max, w_max=w_max), mu2, sigma_min
+        return self.camera_limits_damping_sigma(q, speed_fraction=speed_fraction, linear_share=linear_share)
+
     def camera_limits_damping_sigma(
         self, q: ArrayLike, *, speed_fraction: float = 1.0, linear_share: float = 0.5
     ) -> tuple[CameraLimits, float, float]:
@@ -293,15 +310,13 @@ class RobotModel:
         ~30x faster; otherwise, or when ``J Jᵀ + μ² I`` is not positive definite (the reference
         then falls back to least squares), :meth:`joint_velocity_loop_reference`.
         """
-        kernel = self._kernel()
+        kernel = self._kernel_state
+        if kernel is None or len(kernel) != 3:
+            kernel = self._kernel()
         if kernel is not None:
-            module, chain = kernel
-            lim = self.limits
-            speed = lim.velocity
-            reach = (substeps * dt) * np.maximum(np.abs(qd), speed) * (1.0 + 1e-9) + 1e-12
-            check = bool(np.any(q - reach <= lim.lower) or np.any(q + reach >= lim.upper))
+            module, chain, bounds = kernel
             poses, q_end, qd_end, contact, clipped, done = module.joint_loop(
-                chain, q, qd, twist, dt, substeps, blend, mu2, lim.lower, lim.upper, self._inv_speed, check
+                chain, q, qd, twist, dt, substeps, blend, mu2, bounds
             )
             if done:
                 # the last pose through pinocchio, as the reference loop has it: the pose the plant
@@ -310,8 +325,23 @@ class RobotModel:
                 return poses, q_end, qd_end, contact, clipped
         return self.joint_velocity_loop_reference(q, qd, twist, dt, substeps, blend, mu2)
 
-    def _kernel(self) -> tuple[Any, Any] | None:
-        """(the kernel module, the chain arrays) when the compiled loop is used, else None."""
+    def prepare(self) -> bool:
+        """Load the compiled joint loop now, if it is used (numba's import and its cached machine
+        code, ~1 s of CPU once per process; compiling it the first time after an install takes
+        several seconds), so that the first vision period does not pay for it. Returns whether
+        the compiled loop will run."""
+        kernel = self._kernel()
+        if kernel is None:
+            return False
+        module, chain, bounds = kernel
+        q = np.clip(np.zeros(self.n_joints), self.limits.lower, self.limits.upper)
+        module.joint_loop(chain, q, q, np.zeros(6), 1e-3, 0, 1.0, 0.0, bounds)
+        module.camera_limits(chain, q, self.damping, self.damping_threshold, 0.5, self.limits.velocity)
+        return True
+
+    def _kernel(self) -> tuple[Any, Any, FloatArray] | None:
+        """(the kernel module, the chain arrays, the joint bounds) when the compiled loop is used,
+        else None."""
         if self._kernel_state is None:
             self._kernel_state = (None,)
             if self.compiled:
@@ -321,8 +351,9 @@ class RobotModel:
                     return None
                 chain = module.chain_of(self._model, self._camera_id)
                 if chain is not None:
-                    self._kernel_state = (module, chain)
-        return self._kernel_state if len(self._kernel_state) == 2 else None
+                    lim = self.limits
+                    self._kernel_state = (module, chain, module.bounds_of(lim.lower, lim.upper, lim.velocity))
+        return self._kernel_state if len(self._kernel_state) == 3 else None
 
     def joint_velocity_loop_reference(
         self,

@@ -21,6 +21,7 @@ from typing import Any, Protocol
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
 
 from vscli.control import (
     ClassicController,
@@ -33,7 +34,7 @@ from vscli.control import dv_bound as bound_34
 from vscli.estimation.ekf import EkfStep, VelocityEKF
 from vscli.geometry import TWIST_COMPONENTS, se3_log
 from vscli.recordings.sequence import CameraIntrinsics
-from vscli.reference import ReferenceTrajectory
+from vscli.reference import ReferenceTrajectory, quintic
 from vscli.robot.kinematics import CameraLimits
 from vscli.scene.motion import ObjectMotion
 from vscli.simulation.config import SimulationConfig
@@ -160,6 +161,7 @@ class _MemoReference(ReferenceTrajectory):
     :meth:`ReferenceTrajectory.at` bit for bit (copies of the same computation)."""
 
     _memo: dict[float, FloatArray]
+    _pre: dict[float, FloatArray]
     _final: FloatArray | None
     _k_s0: FloatArray
     _k2_s0: FloatArray
@@ -167,6 +169,7 @@ class _MemoReference(ReferenceTrajectory):
     def __post_init__(self) -> None:
         super().__post_init__()
         object.__setattr__(self, "_memo", {})
+        object.__setattr__(self, "_pre", {})
         object.__setattr__(self, "_final", None)
         a = self.axis
         kx = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
@@ -186,6 +189,20 @@ class _MemoReference(ReferenceTrajectory):
             + sigma[:, None, None] * self.p_f
         )
 
+    def precompute(self, T: float, n_periods: int) -> None:
+        """Evaluate s*(kT) for the vision instants k = 0 … n_periods before ``t_f`` at once: one
+        SciPy ``Rotation.from_rotvec`` on the stacked rotation vectors instead of one call per
+        instant, the same element-wise arithmetic as :meth:`ReferenceTrajectory.at` (equal bits,
+        tests/simulation/test_fast_paths.py); later ``at(kT)`` calls are look-ups."""
+        times = [k * T for k in range(n_periods + 1) if k * T < self.t_f]
+        if not times:
+            return
+        sigma = np.array([quintic(t, self.t_f)[0] for t in times])
+        rotvec = np.asarray(self.axis, dtype=float)[None, :] * (self.theta_f * sigma)[:, None]
+        rot = Rotation.from_rotvec(rotvec).as_matrix()
+        values = self.s0[None] @ rot.transpose(0, 2, 1) + self.p_f[None, None, :] * sigma[:, None, None]
+        self._pre.update(zip(times, values, strict=True))
+
     def at(self, t: float) -> FloatArray:
         if t >= self.t_f:
             final = self._final
@@ -193,6 +210,9 @@ class _MemoReference(ReferenceTrajectory):
                 final = super().at(t)
                 object.__setattr__(self, "_final", final)
             return final.copy()
+        pre = self._pre.get(t)
+        if pre is not None:
+            return pre.copy()
         memo = self._memo
         value = memo.get(t)
         if value is None:
@@ -478,6 +498,7 @@ class ClosedLoop:
             # the reference starts at the first measured features: s*(0) = s(0) (13)
             cfg = self.cfg
             self.reference = _memo_reference(est.s_meas, self.scenario.s_goal, cfg.controller.t_f)
+            self.reference.precompute(self.T, cfg.n_periods)
             self.controller = ProposedController(
                 self.reference, self.T, self.controller.limits, self.params, use_ekf=cfg.controller.use_ekf
             )

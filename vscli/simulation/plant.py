@@ -138,7 +138,8 @@ class ArmPlant:
         self.world_from_base = np.eye(4) if world_from_base is None else np.asarray(world_from_base, float)
         self._base_is_identity = bool(np.array_equal(self.world_from_base, np.eye(4)))
         self._pose: FloatArray | None = None  # world_from_camera at self.q, once computed
-        self._damping: tuple[FloatArray, float, float] | None = None  # (q, μ², σ_min) from limits()
+        self._damping: tuple[list[float], float, float] | None = None  # (q, μ², σ_min) of limits()
+        robot.prepare()  # the compiled joint loop's load belongs to the set-up, not to period 0
 
     def camera_pose(self) -> FloatArray:
         if self._pose is None:
@@ -146,35 +147,41 @@ class ArmPlant:
         return self._pose.copy()
 
     def limits(self) -> CameraLimits:
-        joint, mu2, sigma_min = self.robot.camera_limits_damping_sigma(
+        joint, mu2, sigma_min = self.robot.camera_limits_damping_sigma_fast(
             self.q, speed_fraction=self.speed_fraction, linear_share=self.linear_share
         )
-        self._damping = (self.q.copy(), mu2, sigma_min)
+        self._damping = (self.q.tolist(), mu2, sigma_min)
         return CameraLimits(min(joint.v_max, self.caps.v_max), min(joint.w_max, self.caps.w_max))
+
+    def _cached(self) -> tuple[list[float], float, float] | None:
+        """(q, μ², σ_min) of :meth:`limits` if it ran at the current ``q`` (compared as Python
+        floats: ~10x cheaper than ``np.array_equal`` on 7 joints, the same answer but for NaN)."""
+        cached = self._damping
+        if cached is not None and cached[0] == self.q.tolist():
+            return cached
+        return None
 
     def sigma_min(self) -> float:
         """Smallest singular value of the camera Jacobian at the current ``q`` (from the SVD of
         :meth:`limits` when it ran at this ``q``)."""
-        cached = self._damping
-        if cached is not None and np.array_equal(cached[0], self.q):
+        cached = self._cached()
+        if cached is not None:
             return cached[2]
         return float(np.linalg.svd(self.robot.camera_jacobian(self.q), compute_uv=False)[-1])
 
     def apply(self, twist: ArrayLike, T: float, substeps: int) -> PeriodMotion:
         tw = np.asarray(twist, dtype=float).reshape(6)
         dt = T / substeps
-        blend = 1.0 if self.lag_s <= 0.0 else 1.0 - np.exp(-dt / self.lag_s)
+        # np.exp, not math.exp: the two may round differently in the last bit
+        blend = 1.0 if self.lag_s <= 0.0 else float(1.0 - np.exp(-dt / self.lag_s))
         robot = self.robot
         # the damping follows the smallest singular value, evaluated once per vision period (an SVD
         # per low-level step would double the loop's cost; J changes little within 33 ms); limits()
         # at the same q has it already
-        cached = self._damping
-        if cached is not None and np.array_equal(cached[0], self.q):
-            mu2 = cached[1]
-        else:
-            mu2 = robot.damping_factor(robot.camera_jacobian(self.q))
+        cached = self._cached()
+        mu2 = cached[1] if cached is not None else robot.damping_factor(robot.camera_jacobian(self.q))
         poses, q, qd, contact, clipped = robot.joint_velocity_loop(
-            self.q, self.qd, tw, dt, substeps, float(blend), mu2
+            self.q, self.qd, tw, dt, substeps, blend, mu2
         )
         if not self._base_is_identity:  # I @ poses is poses, bit for bit: skip the product
             poses = self.world_from_base @ poses
