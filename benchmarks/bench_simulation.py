@@ -10,8 +10,10 @@ A second peer, the image floor, is one ``cv2.warpPerspective`` of a 640x480 grey
 300, measured before and after the cases): ``warps`` = wall time per vision period in such warps,
 a figure that other jobs sharing the cores distort much less than seconds do; ``CPU RTF`` and
 ``CPU warps`` are the same from this process's CPU time (less sensitive still). The load average
-is printed with them. ``--repeat N`` keeps the best of N runs (shared machines). Targets: >= 10x real
-time with the tracker, >= 50x with ideal features on the iiwa 7, >= 150x on the free camera.
+is printed with them, and for the arm cases the CPU time of loading the compiled joint loop
+(once per process, outside the loop's time). ``--repeat N`` keeps the best of N runs (shared
+machines). Targets: >= 10x real time with the tracker, >= 50x with ideal features on the iiwa 7,
+>= 150x on the free camera.
 """
 
 from __future__ import annotations
@@ -51,20 +53,36 @@ def _floor(cfg: SimulationConfig) -> float:
     """Wall time (s) of a bare loop that only moves the camera for the same number of periods."""
     T, m, n = cfg.period_s, cfg.substeps, cfg.n_periods
     twist = np.array([0.01, -0.005, 0.02, 0.02, -0.01, 0.03])
-    start = time.perf_counter()
     if cfg.robot.kind == "free_camera":
+        start = time.perf_counter()
         pose = np.eye(4)
         for _ in range(n):
             pose = pose @ se3_exp(twist, T)
     else:
         scenario = build_scenario(cfg)
         assert scenario.robot is not None
+        # built before the clock starts: ArmPlant loads the compiled joint loop (set-up, as in the run)
         plant = ArmPlant(
             scenario.robot, cfg.robot.q0, lag_s=cfg.robot.velocity_lag_s, caps=CameraLimits(1, 1)
         )
+        start = time.perf_counter()
         for _ in range(n):
             plant.apply(twist, T, m)
     return time.perf_counter() - start
+
+
+def _kernel_load() -> str:
+    """Whether the compiled joint loop runs, and the CPU time of loading it in this process
+    (numba's import and its cached machine code; a first compile after an install is longer)."""
+    cpu = time.process_time()
+    robot = build_scenario(load_config(SimulationConfig, None, [])).robot
+    assert robot is not None
+    built = time.process_time()
+    used = robot.prepare()
+    if not used:
+        return "compiled joint loop: not used (numba missing or robot.compiled_joint_loop=false)"
+    load = time.process_time() - built
+    return f"compiled joint loop: loaded in {load:.2f} s CPU (scenario built in {built - cpu:.2f} s)"
 
 
 def _warp_ms() -> tuple[float, float]:
@@ -126,6 +144,8 @@ def main() -> None:
         ("tracker, free camera", None, ["robot.kind=free_camera", "features.source=tracker", *d]),
         ("tracker, paper_exp2 (iiwa7, handheld)", CONFIGS / "paper_exp2.yaml", d),
     ]
+    if any(args.only in name and "free camera" not in name for name, _, _ in cases):
+        print(_kernel_load())
     warp, warp_cpu = _warp_ms()
     print(
         f"load average {os.getloadavg()[0]:.2f}; image floor: one 640x480 warpPerspective "
