@@ -552,7 +552,11 @@ class ClosedLoop:
         gain, command, vcam = step.gain, step.command, applied.vcam
         sqrt_n = self.sqrt_n
         err_true = meas.s_true - step.s_ref
-        short = vcam - command
+        # the norms on Python floats (indexing arrays makes a NumPy scalar per element); the same
+        # sums of squares in the same order as before
+        c0, c1, c2, c3, c4, c5 = command.tolist()
+        x0, x1, x2, x3, x4, x5 = vcam.tolist()
+        d0, d1, d2, d3, d4, d5 = x0 - c0, x1 - c1, x2 - c2, x3 - c3, x4 - c4, x5 - c5
         x_applied = gain.x * gain.scale  # a saturated step scales the whole twist by gain.scale
         dv_bound = bound_34(x_applied, gain.alpha, gain.omega1_norm, gain.e_I_norm)  # at the applied gain
         log = self.log_table
@@ -573,8 +577,8 @@ class ClosedLoop:
                 "dV_bound": dv_bound,  # (34) at the gain actually applied
                 "hidden_rise": applied.hidden_rise,
                 "hidden_osc": applied.hidden_rise > self.cfg.hidden_oscillation_tol_m,
-                "v_norm": math.sqrt(command[0] ** 2 + command[1] ** 2 + command[2] ** 2),
-                "w_norm": math.sqrt(command[3] ** 2 + command[4] ** 2 + command[5] ** 2),
+                "v_norm": math.sqrt(c0**2 + c1**2 + c2**2),
+                "w_norm": math.sqrt(c3**2 + c4**2 + c5**2),
                 "v_max": lim.v_max,
                 "w_max": lim.w_max,
                 "joint_contact": motion.joint_contact,
@@ -584,10 +588,10 @@ class ClosedLoop:
                 "ekf_reset": est.ekf.reset,
                 "lambda_T_applied": x_applied,
                 "sigma_min": cmd.sigma_min,
-                "exec_v_norm": math.sqrt(vcam[0] ** 2 + vcam[1] ** 2 + vcam[2] ** 2),
-                "exec_w_norm": math.sqrt(vcam[3] ** 2 + vcam[4] ** 2 + vcam[5] ** 2),
-                "shortfall_v": math.sqrt(short[0] ** 2 + short[1] ** 2 + short[2] ** 2),
-                "shortfall_w": math.sqrt(short[3] ** 2 + short[4] ** 2 + short[5] ** 2),
+                "exec_v_norm": math.sqrt(x0**2 + x1**2 + x2**2),
+                "exec_w_norm": math.sqrt(x3**2 + x4**2 + x5**2),
+                "shortfall_v": math.sqrt(d0**2 + d1**2 + d2**2),
+                "shortfall_w": math.sqrt(d3**2 + d4**2 + d5**2),
             },
         )
         log.twist(k, "vc", command)
