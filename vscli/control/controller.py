@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vscli.control.feedforward import feedforward
+from vscli.control.feedforward import _feedforward
 from vscli.control.gain import (
     GainParams,
     GainStep,
@@ -74,9 +74,9 @@ class ProposedController:
         """Command for period k (t = kT) from the features ``s`` (n, 3) m and the estimate ``v̂_d`` (6,).
 
         The gain law takes ``L^† e`` from its closed form (:func:`vscli.control.gain._error_terms_fast`);
-        inputs are validated here once. The feed-forward (26) starts cold from ``L^† Δs*/T``: the
-        previous period's ``v_f`` as ``x0`` was measured to be a worse start (residual ~300x
-        larger in the default task), so it only added two residual evaluations.
+        inputs are validated here once. The feed-forward (26) is the closed-form rigid fit of
+        :func:`vscli.control.feedforward.feedforward` (its iterative fallback starts cold from
+        ``L^† Δs*/T``: the previous period's ``v_f`` was measured to be a worse start).
         """
         pts = check_points(s)
         if pts.shape != self.reference.s0.shape:
@@ -85,8 +85,9 @@ class ProposedController:
         s_ref = self.reference.at(k * self.T)
         delta = self.reference.at((k + 1) * self.T) - s_ref
         e = pts - s_ref
-        # after t_f the reference is constant: v_f = 0 (what feedforward returns, without its checks)
-        v_f = feedforward(pts, delta, self.T) if delta.any() else np.zeros(6)
+        # after t_f the reference is constant: v_f = 0 (what feedforward returns); the inputs are
+        # validated above, so the solver is called without feedforward's checks
+        v_f = _feedforward(pts, delta, self.T) if delta.any() else np.zeros(6)
         v_open = v_f - vd if self.use_ekf else v_f
         terms = _error_terms_fast(e, pts, self.params.noise_level)
         gain = _select_gain(terms, v_open, self.T, self.limits, self.params)

@@ -189,7 +189,9 @@ _MAX_FIT_ANGLE = 3.0
 _MAX_POLISH_ANGLE = 0.1  # rad per period (3 rad/s at 30 Hz); the correction gains > 20x per step
 
 
-def _rigid_fit(pts: FloatArray, ds: FloatArray, T: float) -> tuple[FloatArray, float] | None:
+def _rigid_fit(
+    pts: FloatArray, ds: FloatArray, T: float, target: FloatArray | None = None
+) -> tuple[FloatArray, float] | None:
     """The minimiser of (26) in closed form and its rotation angle per period (rad), or None
     when the fit is degenerate.
 
@@ -200,11 +202,14 @@ def _rigid_fit(pts: FloatArray, ds: FloatArray, T: float) -> tuple[FloatArray, f
     As exp covers SE(3) this is the global minimiser over v (Gauss-Newton finds it as the local
     one from ``L^† Δs*/T``: equal to ~1e-13 relative, tests/control/test_feedforward_closed_form.py).
     None for fewer than 3 points, nearly collinear points, or a rotation above 3 rad per period.
+    ``target``: ``s + Δs*`` (n, 3) when the caller has it.
     """
+    if target is None:
+        target = pts + ds
     n = pts.shape[0]
     if n < 3:
         return None
-    both = np.concatenate((pts + ds, pts), axis=1)  # (n, 6): [t_i, s_i]
+    both = np.concatenate((target, pts), axis=1)  # (n, 6): [t_i, s_i]
     mean = np.add.reduce(both, 0) / n
     centred = both - mean
     cov = centred[:, :3].T @ centred[:, 3:]  # Σ (t_i - t̄)(s_i - s̄)ᵀ
@@ -212,11 +217,12 @@ def _rigid_fit(pts: FloatArray, ds: FloatArray, T: float) -> tuple[FloatArray, f
     if not sig[1] > _MIN_SPREAD * sig[0]:
         return None
     rot = vt.T @ u.T  # maximises tr(R · cov): R t_i ≈ s_i
-    if np.linalg.det(rot) < 0.0:
-        vt[2] = -vt[2]
-        rot = vt.T @ u.T
-    t0, t1, t2, s0, s1, s2 = mean.tolist()
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot.tolist()
+    det = r00 * (r11 * r22 - r12 * r21) - r01 * (r10 * r22 - r12 * r20) + r02 * (r10 * r21 - r11 * r20)
+    if det < 0.0:  # a reflection (±1 up to round-off): flip the least significant direction
+        vt[2] = -vt[2]
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = (vt.T @ u.T).tolist()
+    t0, t1, t2, s0, s1, s2 = mean.tolist()
     # p = s̄ - R t̄
     p0 = s0 - (r00 * t0 + r01 * t1 + r02 * t2)
     p1 = s1 - (r10 * t0 + r11 * t1 + r12 * t2)
@@ -312,15 +318,15 @@ def _feedforward(pts: FloatArray, ds: FloatArray, T: float, x0: ArrayLike | None
     neglected term is ~θ/2 of δ, θ the rotation per period; above ``_MAX_POLISH_ANGLE``, far
     beyond a reference's rotation per period, the iterative solver is used as before).
     """
-    fit = _rigid_fit(pts, ds, T)
+    target = pts + ds
+    fit = _rigid_fit(pts, ds, T, target)
     if fit is None:
         return _feedforward_iterative(pts, ds, T, x0)
     v, theta = fit
     if theta > _MAX_POLISH_ANGLE:
         return _feedforward_iterative(pts, ds, T, x0)
     s_next = _step_points(pts, T, v)
-    r = s_next - (pts + ds)
-    return v - _error_terms_fast(r, s_next, 0.0).lpinv_e / T
+    return v - _error_terms_fast(s_next - target, s_next, 0.0).lpinv_e / T
 
 
 def _step_points(pts: FloatArray, T: float, v: FloatArray) -> FloatArray:
