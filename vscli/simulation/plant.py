@@ -91,6 +91,8 @@ class FreeCameraPlant:
     def __init__(self, world_from_camera: ArrayLike, limits: CameraLimits) -> None:
         self._pose = np.array(world_from_camera, dtype=float)
         self._limits = limits
+        self._taus_key: tuple[float, int] | None = None
+        self._taus = np.zeros(0)
 
     def camera_pose(self) -> FloatArray:
         return self._pose.copy()
@@ -99,7 +101,10 @@ class FreeCameraPlant:
         return self._limits
 
     def apply(self, twist: ArrayLike, T: float, substeps: int) -> PeriodMotion:
-        taus = np.linspace(0.0, T, substeps + 1)
+        if self._taus_key != (T, substeps):  # the same T and substeps every period: one linspace
+            self._taus = np.linspace(0.0, T, substeps + 1)
+            self._taus_key = (T, substeps)
+        taus = self._taus
         tw = np.array(twist, dtype=float).reshape(6)
         poses = self._pose @ exp_twist_batch(tw, taus)
         poses[0] = self._pose
