@@ -157,3 +157,20 @@ def test_kernel_camera_limits_equal_the_svd_formula(tmp_path: Path) -> None:
             assert fast.w_max == pytest.approx(ref.w_max, rel=1e-10)
             damped += mu2 > 0
     assert damped > 10
+
+
+def test_a_kernel_that_fails_to_load_leaves_the_reference_loop(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A broken compile (here: the kernel's loop raising) is caught once; the reference loop runs."""
+    robot = RobotModel()
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("no locator available for file")
+
+    monkeypatch.setattr(kernel, "joint_loop", broken)
+    assert not robot.prepare()
+    assert "RuntimeError" in robot.kernel_error
+    q = np.array(SimulationConfig().robot.q0)
+    twist = np.array([0.01, 0.0, 0.02, 0.0, 0.03, 0.0])
+    out = robot.joint_velocity_loop(q, np.zeros(7), twist, T / 33, 33, 1.0, 0.0)
+    ref = robot.joint_velocity_loop_reference(q, np.zeros(7), twist, T / 33, 33, 1.0, 0.0)
+    np.testing.assert_array_equal(out[0], ref[0])

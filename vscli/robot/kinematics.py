@@ -140,6 +140,7 @@ class RobotModel:
         self._eye6 = np.eye(6)
         self.compiled = bool(compiled)
         self._kernel_state: tuple[Any, ...] | None = None  # (module, chain, bounds); (None,): not used
+        self.kernel_error = ""  # why the compiled loop is not used, when it was asked for
 
     @property
     def n_joints(self) -> int:
@@ -327,32 +328,36 @@ class RobotModel:
 
     def prepare(self) -> bool:
         """Load the compiled joint loop now, if it is used (numba's import and its cached machine
-        code, ~1 s of CPU once per process; compiling it the first time after an install takes
-        several seconds), so that the first vision period does not pay for it. Returns whether
-        the compiled loop will run."""
-        kernel = self._kernel()
-        if kernel is None:
-            return False
-        module, chain, bounds = kernel
-        q = np.clip(np.zeros(self.n_joints), self.limits.lower, self.limits.upper)
-        module.joint_loop(chain, q, q, np.zeros(6), 1e-3, 0, 1.0, 0.0, bounds)
-        module.camera_limits(chain, q, self.damping, self.damping_threshold, 0.5, self.limits.velocity)
-        return True
+        code, ~0.7 s of CPU once per process; compiling it the first time after an install takes
+        ~9 s), so that the first vision period does not pay for it. Returns whether the compiled
+        loop will run."""
+        return self._kernel() is not None
 
     def _kernel(self) -> tuple[Any, Any, FloatArray] | None:
         """(the kernel module, the chain arrays, the joint bounds) when the compiled loop is used,
-        else None."""
+        else None. Loaded and run once on a zero-length period here: numba missing, a cache it
+        cannot write, or a compile that fails leave pinocchio's loop in use (``kernel_error``
+        says why)."""
         if self._kernel_state is None:
             self._kernel_state = (None,)
-            if self.compiled:
-                try:
-                    from vscli.robot import _joint_kernel as module
-                except ImportError:  # numba missing or unusable here: pinocchio's loop
-                    return None
+            if not self.compiled:
+                return None
+            try:
+                from vscli.robot import _joint_kernel as module
+
                 chain = module.chain_of(self._model, self._camera_id)
-                if chain is not None:
-                    lim = self.limits
-                    self._kernel_state = (module, chain, module.bounds_of(lim.lower, lim.upper, lim.velocity))
+                if chain is None:
+                    self.kernel_error = "a joint is not a 1-DoF revolute or prismatic joint"
+                    return None
+                lim = self.limits
+                bounds = module.bounds_of(lim.lower, lim.upper, lim.velocity)
+                q = np.clip(np.zeros(self.n_joints), lim.lower, lim.upper)
+                module.joint_loop(chain, q, q, np.zeros(6), 1e-3, 0, 1.0, 0.0, bounds)
+                module.camera_limits(chain, q, self.damping, self.damping_threshold, 0.5, lim.velocity)
+            except Exception as err:  # ImportError, numba's RuntimeError/TypingError: keep pinocchio's
+                self.kernel_error = f"{type(err).__name__}: {err}".splitlines()[0]
+                return None
+            self._kernel_state = (module, chain, bounds)
         return self._kernel_state if len(self._kernel_state) == 3 else None
 
     def joint_velocity_loop_reference(
