@@ -21,6 +21,7 @@ from typing import Any, Protocol
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
 
 from vscli.control import (
     ClassicController,
@@ -33,7 +34,7 @@ from vscli.control import dv_bound as bound_34
 from vscli.estimation.ekf import EkfStep, VelocityEKF
 from vscli.geometry import TWIST_COMPONENTS, se3_log
 from vscli.recordings.sequence import CameraIntrinsics
-from vscli.reference import ReferenceTrajectory
+from vscli.reference import ReferenceTrajectory, quintic
 from vscli.robot.kinematics import CameraLimits
 from vscli.scene.motion import ObjectMotion
 from vscli.simulation.config import SimulationConfig
@@ -160,6 +161,7 @@ class _MemoReference(ReferenceTrajectory):
     :meth:`ReferenceTrajectory.at` bit for bit (copies of the same computation)."""
 
     _memo: dict[float, FloatArray]
+    _pre: dict[float, FloatArray]
     _final: FloatArray | None
     _k_s0: FloatArray
     _k2_s0: FloatArray
@@ -167,6 +169,7 @@ class _MemoReference(ReferenceTrajectory):
     def __post_init__(self) -> None:
         super().__post_init__()
         object.__setattr__(self, "_memo", {})
+        object.__setattr__(self, "_pre", {})
         object.__setattr__(self, "_final", None)
         a = self.axis
         kx = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
@@ -186,6 +189,20 @@ class _MemoReference(ReferenceTrajectory):
             + sigma[:, None, None] * self.p_f
         )
 
+    def precompute(self, T: float, n_periods: int) -> None:
+        """Evaluate s*(kT) for the vision instants k = 0 … n_periods before ``t_f`` at once: one
+        SciPy ``Rotation.from_rotvec`` on the stacked rotation vectors instead of one call per
+        instant, the same element-wise arithmetic as :meth:`ReferenceTrajectory.at` (equal bits,
+        tests/simulation/test_fast_paths.py); later ``at(kT)`` calls are look-ups."""
+        times = [k * T for k in range(n_periods + 1) if k * T < self.t_f]
+        if not times:
+            return
+        sigma = np.array([quintic(t, self.t_f)[0] for t in times])
+        rotvec = np.asarray(self.axis, dtype=float)[None, :] * (self.theta_f * sigma)[:, None]
+        rot = Rotation.from_rotvec(rotvec).as_matrix()
+        values = self.s0[None] @ rot.transpose(0, 2, 1) + self.p_f[None, None, :] * sigma[:, None, None]
+        self._pre.update(zip(times, values, strict=True))
+
     def at(self, t: float) -> FloatArray:
         if t >= self.t_f:
             final = self._final
@@ -193,6 +210,9 @@ class _MemoReference(ReferenceTrajectory):
                 final = super().at(t)
                 object.__setattr__(self, "_final", final)
             return final.copy()
+        pre = self._pre.get(t)
+        if pre is not None:
+            return pre.copy()
         memo = self._memo
         value = memo.get(t)
         if value is None:
@@ -478,6 +498,7 @@ class ClosedLoop:
             # the reference starts at the first measured features: s*(0) = s(0) (13)
             cfg = self.cfg
             self.reference = _memo_reference(est.s_meas, self.scenario.s_goal, cfg.controller.t_f)
+            self.reference.precompute(self.T, cfg.n_periods)
             self.controller = ProposedController(
                 self.reference, self.T, self.controller.limits, self.params, use_ekf=cfg.controller.use_ekf
             )
@@ -531,7 +552,11 @@ class ClosedLoop:
         gain, command, vcam = step.gain, step.command, applied.vcam
         sqrt_n = self.sqrt_n
         err_true = meas.s_true - step.s_ref
-        short = vcam - command
+        # the norms on Python floats (indexing arrays makes a NumPy scalar per element); the same
+        # sums of squares in the same order as before
+        c0, c1, c2, c3, c4, c5 = command.tolist()
+        x0, x1, x2, x3, x4, x5 = vcam.tolist()
+        d0, d1, d2, d3, d4, d5 = x0 - c0, x1 - c1, x2 - c2, x3 - c3, x4 - c4, x5 - c5
         x_applied = gain.x * gain.scale  # a saturated step scales the whole twist by gain.scale
         dv_bound = bound_34(x_applied, gain.alpha, gain.omega1_norm, gain.e_I_norm)  # at the applied gain
         log = self.log_table
@@ -552,8 +577,8 @@ class ClosedLoop:
                 "dV_bound": dv_bound,  # (34) at the gain actually applied
                 "hidden_rise": applied.hidden_rise,
                 "hidden_osc": applied.hidden_rise > self.cfg.hidden_oscillation_tol_m,
-                "v_norm": math.sqrt(command[0] ** 2 + command[1] ** 2 + command[2] ** 2),
-                "w_norm": math.sqrt(command[3] ** 2 + command[4] ** 2 + command[5] ** 2),
+                "v_norm": math.sqrt(c0**2 + c1**2 + c2**2),
+                "w_norm": math.sqrt(c3**2 + c4**2 + c5**2),
                 "v_max": lim.v_max,
                 "w_max": lim.w_max,
                 "joint_contact": motion.joint_contact,
@@ -563,10 +588,10 @@ class ClosedLoop:
                 "ekf_reset": est.ekf.reset,
                 "lambda_T_applied": x_applied,
                 "sigma_min": cmd.sigma_min,
-                "exec_v_norm": math.sqrt(vcam[0] ** 2 + vcam[1] ** 2 + vcam[2] ** 2),
-                "exec_w_norm": math.sqrt(vcam[3] ** 2 + vcam[4] ** 2 + vcam[5] ** 2),
-                "shortfall_v": math.sqrt(short[0] ** 2 + short[1] ** 2 + short[2] ** 2),
-                "shortfall_w": math.sqrt(short[3] ** 2 + short[4] ** 2 + short[5] ** 2),
+                "exec_v_norm": math.sqrt(x0**2 + x1**2 + x2**2),
+                "exec_w_norm": math.sqrt(x3**2 + x4**2 + x5**2),
+                "shortfall_v": math.sqrt(d0**2 + d1**2 + d2**2),
+                "shortfall_w": math.sqrt(d3**2 + d4**2 + d5**2),
             },
         )
         log.twist(k, "vc", command)
