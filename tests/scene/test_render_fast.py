@@ -8,7 +8,7 @@ import pytest
 
 from vscli.recordings.sequence import CameraIntrinsics
 from vscli.scene.config import DefectsConfig, IlluminationConfig, OccluderConfig, TargetConfig
-from vscli.scene.render import Renderer, _apply, _draw_over, _wall_border, noise_texture
+from vscli.scene.render import Renderer, _apply, _draw_over, _GreyTexture, _wall_border, noise_texture
 from vscli.scene.target import build_target
 
 from .conftest import camera_looking_at_target
@@ -216,3 +216,109 @@ def test_pyramid_levels_are_built_when_first_used_and_are_the_same_in_any_order(
     lazy_frame = renderer.render(far, np.eye(4))
     np.testing.assert_array_equal(lazy_frame.rgb, eager.render(far, np.eye(4)).rgb)
     assert len(renderer._tex_levels._levels) == 2
+
+
+def _paper_exp2_like(occluder: bool = True) -> tuple[Renderer, Renderer]:
+    """A whole-frame renderer and the closed loop's (ROI) renderer with every defect on (the
+    occluder card optional)."""
+    every = DefectsConfig().model_copy(
+        update={
+            "occluder": OccluderConfig(fraction=0.15 if occluder else 0.0),
+            "motion_blur_exposure_s": 0.01,
+        }
+    )
+    target = build_target(TargetConfig())
+    full = Renderer(CameraIntrinsics.d435i(), target, every, "noise", seed=4)
+    loop = Renderer(CameraIntrinsics.d435i(), target, every, "noise", seed=4, roi_margin_px=32)
+    return full, loop
+
+
+@pytest.mark.parametrize("k, occluder", [(0, True), (1, True), (0, False), (2, False)])
+def test_the_loops_grey_frame_is_the_grey_of_the_colour_frame(k: int, occluder: bool) -> None:
+    """render_grey: the grey of render()'s colour frame up to each step's round-off (no bias), and
+    the same depth, bit for bit, over the rendered region and over any window of it."""
+    full, loop = _paper_exp2_like(occluder)
+    twist = np.array([0.05, -0.02, 0.01, 0.2, 0.3, -0.1])
+    distance, euler = [(0.5, (4.0, -6.0, 3.0)), (0.32, (10.0, 15.0, -20.0)), (0.4, (0.0, 0.0, 40.0))][k]
+    cam = camera_looking_at_target(distance, euler)
+    ref = full.render(cam, np.eye(4), 0.5 + k, twist, rng=np.random.default_rng(k))
+    grey, depth = loop.render_grey(cam, np.eye(4), 0.5 + k, twist, rng=np.random.default_rng(k))
+    x0, y0, x1, y1 = depth.view
+    assert (x1 - x0) * (y1 - y0) < 0.9 * 640 * 480
+    expected = cv2.cvtColor(ref.rgb, cv2.COLOR_RGB2GRAY)[y0:y1, x0:x1].astype(int)
+    diff = grey[y0:y1, x0:x1] - expected
+    # a blurred, lit, noisy pixel is a few roundings apart; where a highlight saturates a channel,
+    # the grey pipeline saturates the texels before the bilinear warp and the colour pipeline the
+    # interpolated pixels: up to the largest correction (255 - (255 - o) / g ≈ 21 levels here) on
+    # the edges of saturated highlights only
+    assert np.abs(diff).max() <= 24
+    assert np.mean(np.abs(diff) > 1) < 0.03
+    assert np.mean(np.abs(diff) > 4) < 0.005
+    # no bias, but for the card: its flat grey is drawn rounded (162 for 162.4 in colour)
+    assert abs(diff.mean()) < (0.1 if occluder else 0.02)
+    outside = np.ones(grey.shape, bool)
+    outside[y0:y1, x0:x1] = False
+    assert not grey[outside].any()
+    whole = depth.frame()
+    np.testing.assert_array_equal(whole[y0:y1, x0:x1], ref.depth_m[y0:y1, x0:x1])
+    assert np.isnan(whole[outside]).all()
+    window = (x0 + 37, y0 + 21, x1 - 50, y1 - 9)
+    part = depth.frame(window)
+    inside = np.zeros(grey.shape, bool)
+    inside[window[1] : window[3], window[0] : window[2]] = True
+    np.testing.assert_array_equal(part[inside], ref.depth_m[inside])
+    assert np.isnan(part[~inside]).all()
+
+
+@pytest.mark.parametrize("gain, offset", [(1.08, 4.0), (0.92, -4.0), (1.3, 0.0)])
+def test_grey_textures_saturate_as_the_colour_channels_do(gain: float, offset: float) -> None:
+    """The illumination on the corrected grey texture is the grey of the illumination on each
+    colour channel (saturated), to the roundings, on every texel, bright and dark ones included."""
+    rng = np.random.default_rng(11)
+    rgb = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
+    rgb[:10] = 255  # white: every channel saturates
+    rgb[10:20] = 0
+    rgb[20:30, :, 0] = 250
+    lut = np.clip(np.round(np.arange(256) * gain + offset), 0, 255).astype(np.uint8)
+    expected = cv2.cvtColor(cv2.LUT(rgb, lut), cv2.COLOR_RGB2GRAY).astype(int)
+    texture = _GreyTexture(rgb)
+    got = cv2.LUT(texture.lit(gain, offset), lut).astype(int)
+    assert np.abs(got - expected).max() <= 2  # the grey texel's rounding, times the gain, and the LUT's
+    assert np.mean(np.abs(got - expected)) < 0.5
+    plain = cv2.LUT(texture.grey, lut).astype(int)  # without the correction: highlights too bright
+    assert np.abs(plain - expected).max() >= 2
+    assert texture.lit(1.0, 0.0) is texture.grey
+
+
+def test_the_loops_grey_noise_is_the_grey_projection_of_the_colour_noise() -> None:
+    """Same noise model: the grey frame's noise has the spread of the colour noise seen in grey."""
+    noisy = DefectsConfig.off().model_copy(update={"noise_sigma": 2.0})
+    target = build_target(TargetConfig())
+    cam = camera_looking_at_target(0.45)
+    clean = Renderer(CameraIntrinsics.d435i(), target, DefectsConfig.off(), "noise", seed=5)
+    colour = Renderer(CameraIntrinsics.d435i(), target, noisy, "noise", seed=5)
+    grey_clean = cv2.cvtColor(clean.render(cam, np.eye(4)).rgb, cv2.COLOR_RGB2GRAY).astype(float)
+    spreads = []
+    for r in (colour.render(cam, np.eye(4), 0.1).rgb, None):
+        if r is None:
+            image = colour.render_grey(cam, np.eye(4), 0.1)[0].astype(float)
+            base = clean.render_grey(cam, np.eye(4))[0].astype(float)
+        else:
+            image, base = cv2.cvtColor(r, cv2.COLOR_RGB2GRAY).astype(float), grey_clean
+        spreads.append(np.std(image - base))
+    expected = 2.0 * np.sqrt(0.299**2 + 0.587**2 + 0.114**2)  # σ of the grey of independent channels
+    assert spreads[0] == pytest.approx(expected, rel=0.06)
+    assert spreads[1] == pytest.approx(spreads[0], rel=0.03)
+
+
+def test_the_loops_buffers_keep_nothing_of_the_last_frame_outside_the_region() -> None:
+    _, loop = _paper_exp2_like()
+    _, depth = loop.render_grey(camera_looking_at_target(0.3), np.eye(4), 0.0)
+    depth.frame()
+    grey, depth = loop.render_grey(camera_looking_at_target(0.6, (0.0, 10.0, 0.0)), np.eye(4), 0.1)
+    x0, y0, x1, y1 = depth.view
+    outside = np.ones(grey.shape, bool)
+    outside[y0:y1, x0:x1] = False
+    assert outside.mean() > 0.3
+    assert not grey[outside].any()
+    assert np.isnan(depth.frame()[outside]).all()

@@ -52,3 +52,40 @@ def test_roi_rendering_gives_the_same_closed_loop_as_whole_frames() -> None:
     assert len(roi) == len(whole)
     # identical pixels near the target; the depth plane fit sees the same samples up to round-off
     np.testing.assert_allclose(features(roi, "s"), features(whole, "s"), atol=1e-5)
+
+
+def test_the_loops_fast_render_gives_the_tracker_what_whole_frames_give() -> None:
+    """TrackedFeatures renders grey frames and the depth over the tracked template only; the
+    tracker's 3D features are bit for bit those it lifts from the whole rendered depth frame."""
+    from vscli.geometry import se3_exp
+    from vscli.recordings.sequence import Frame
+    from vscli.simulation import build_scenario
+    from vscli.simulation.tracked import TrackedFeatures
+
+    cfg = load_config(
+        SimulationConfig,
+        None,
+        [
+            "features.source=tracker",
+            "features.defects.noise_sigma=2",
+            "features.defects.depth_noise_k=0.004",
+            "features.defects.depth_holes_fraction=0.05",
+        ],
+    )
+    scenario = build_scenario(cfg)
+    fast = TrackedFeatures.create(cfg, scenario, np.random.default_rng(0))
+    whole = TrackedFeatures.create(cfg, scenario, np.random.default_rng(0))
+    twist = np.array([0.02, -0.01, 0.03, 0.05, -0.04, 0.1])
+    lifted = 0
+    for k in range(5):
+        t = k / 30.0
+        cam = scenario.world_from_camera0 @ se3_exp(twist, t)
+        obj = scenario.world_from_object0
+        points, note = fast.measure(k, t, cam, obj, twist)
+        grey, depth = whole.renderer.render_grey(cam, obj, t, twist)
+        track = whole.tracker.step(Frame(round(t * 1e9), grey, depth.frame()))
+        assert note == "" and track.ok
+        expected = np.where(track.valid[:, None], track.points, np.nan)
+        np.testing.assert_array_equal(points, expected)
+        lifted += int(track.valid.sum())
+    assert lifted == 5 * len(scenario.points_object)

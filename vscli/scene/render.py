@@ -16,6 +16,7 @@ depth), motion blur along the target's image motion during the exposure, depth n
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -26,7 +27,7 @@ from vscli.recordings.sequence import CameraIntrinsics, Target
 from vscli.scene.config import DefectsConfig
 from vscli.scene.target import object_from_target_px, target_points_object
 
-__all__ = ["RenderedFrame", "Renderer", "noise_texture", "plane_homography"]
+__all__ = ["DeferredDepth", "RenderedFrame", "Renderer", "noise_texture", "plane_homography"]
 
 FloatArray = NDArray[np.float64]
 _PAD = 64  # margin of the pre-drawn noise fields, so each frame reads them at a random offset
@@ -34,6 +35,7 @@ _LEVELS_PER_OCTAVE = 2
 _SHIFT = 4  # fixed-point bits for sub-pixel polygon filling
 _Window = tuple[int, int, int, int]
 _LEVELS = np.arange(256, dtype=np.uint8).reshape(16, 16)  # every 8-bit level, to probe a pixel map
+_GREY_WEIGHTS = np.array([0.299, 0.587, 0.114])  # cv2.COLOR_RGB2GRAY's luma weights
 
 
 @dataclass(frozen=True)
@@ -83,6 +85,45 @@ def noise_texture(width: int, height: int, rng: np.random.Generator) -> NDArray[
     return np.clip((acc - lo) / (hi - lo) * 215.0 + 20.0, 0, 255).astype(np.uint8)
 
 
+class _GreyTexture:
+    """The grey levels (cv2.COLOR_RGB2GRAY) of a colour texture, and per illumination the grey
+    texture that a grey pipeline (warp, blur, then the illumination's affine law on grey) turns
+    into the grey of the colour pipeline (the law on each channel, saturated to [0, 255], then
+    grey): each texel where a channel saturates gets ``(Σ_c w_c clip(g c_c + o) - o) / g``.
+    The saturating texels are found from the channels' extremes sorted once."""
+
+    def __init__(self, rgb: NDArray[np.uint8]) -> None:
+        self._rgb = rgb.reshape(-1, rgb.shape[-1]) if rgb.ndim == 3 else None
+        self.grey = np.asarray(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), np.uint8) if rgb.ndim == 3 else rgb
+        self._order: tuple[NDArray[np.intp], NDArray[np.uint8], NDArray[np.intp], NDArray[np.uint8]] | None
+        self._order = None
+        self._lit = np.empty_like(self.grey)
+
+    def lit(self, gain: float, offset: float) -> NDArray[np.uint8]:
+        """The grey texture for illumination ``gain``, ``offset`` (a buffer, overwritten by the
+        next call; the plain grey texture when no channel saturates)."""
+        rgb = self._rgb
+        if rgb is None or (gain == 1.0 and offset == 0.0):
+            return self.grey
+        if self._order is None:
+            hi, lo = rgb.max(axis=1), rgb.min(axis=1)
+            by_hi, by_lo = np.argsort(hi, kind="stable"), np.argsort(lo, kind="stable")
+            self._order = (by_hi, hi[by_hi], by_lo, lo[by_lo])
+        by_hi, hi_sorted, by_lo, lo_sorted = self._order
+        # a channel c saturates where g c + o rounds above 255 or below 0
+        top = int(np.searchsorted(hi_sorted, (254.5 - offset) / gain, side="right"))
+        bottom = int(np.searchsorted(lo_sorted, (-0.5 - offset) / gain, side="left"))
+        if top == len(hi_sorted) and bottom == 0:
+            return self.grey
+        idx = np.concatenate([by_hi[top:], by_lo[:bottom]])
+        lit = np.clip(rgb[idx].astype(np.float32) * np.float32(gain) + np.float32(offset), 0.0, 255.0)
+        value = (lit @ _GREY_WEIGHTS.astype(np.float32) - np.float32(offset)) / np.float32(gain)
+        out = self._lit
+        np.copyto(out, self.grey)
+        out.reshape(-1)[idx] = np.clip(np.round(value), 0, 255).astype(np.uint8)
+        return out
+
+
 class _Pyramid:
     """Half-octave Gaussian-filtered levels of a texture, each with the 3x3 map from its pixels to
     level-0 pixels, and (for RGB) an opaque RGBA copy. Each level is filtered from level 0 when it
@@ -101,6 +142,7 @@ class _Pyramid:
             self._sizes.append((wl, hl))
         self._levels: dict[int, tuple[NDArray[np.uint8], FloatArray]] = {0: (image, np.eye(3))}
         self._rgba: dict[int, NDArray[np.uint8] | None] = {}
+        self._grey: dict[int, _GreyTexture] = {}
 
     def __len__(self) -> int:
         return len(self._sizes)
@@ -125,6 +167,13 @@ class _Pyramid:
         self._levels[index] = (img, to0)
         return img, to0
 
+    def grey(self, index: int) -> _GreyTexture:
+        """Level ``index`` in grey levels (cv2.COLOR_RGB2GRAY of the colour level)."""
+        kept = self._grey.get(index)
+        if kept is None:
+            kept = self._grey[index] = _GreyTexture(self.level(index)[0])
+        return kept
+
     def rgba(self, index: int) -> NDArray[np.uint8] | None:
         """Level ``index`` with an opaque alpha channel (None for a grey texture): warped with a
         constant (zero) border it gives the premultiplied colour and coverage that
@@ -137,6 +186,85 @@ class _Pyramid:
                 else None
             )
         return self._rgba[index]
+
+
+@dataclass
+class _DepthJob:
+    """What one frame's depth needs besides the renderer: its geometry (the planes and where the
+    target and the card were drawn) and its random draws, so that the depth can be made over any
+    window later and equal the whole frame's there."""
+
+    view: _Window
+    homography: FloatArray
+    cam_from_obj: FloatArray
+    cam_from_bg: FloatArray | None = None
+    target: tuple[_Window, NDArray[np.uint8]] | None = None  # drawn window (frame px) and its mask
+    behind: tuple[NDArray[np.bool_], NDArray[np.float32]] | None = None  # part behind the camera
+    card: tuple[_Window, NDArray[np.uint8]] | None = None
+    occluder_px: FloatArray | None = None
+    depth_noise_offset: tuple[int, int] | None = None
+    holes_cells: NDArray[np.float32] | None = None
+    holes_field: tuple[NDArray[np.float32], float] | None = None
+
+
+class DeferredDepth:
+    """The depth of one frame of :meth:`Renderer.render_grey`, made when asked for and only over
+    the pixels asked for: the closed loop's tracker reads it inside the tracked template only."""
+
+    def __init__(self, renderer: Renderer, job: _DepthJob) -> None:
+        self._renderer = renderer
+        self._job = job
+
+    @property
+    def view(self) -> tuple[int, int, int, int]:
+        """The rendered region ``(x0, y0, x1, y1)`` (frame pixels, end exclusive); no depth outside."""
+        return self._job.view
+
+    def frame(self, window: tuple[int, int, int, int] | None = None) -> NDArray[np.float32]:
+        """Depth (H, W) float32 m, NaN = no depth: over ``window`` (frame pixels, end exclusive;
+        None = the whole rendered region) the values :meth:`Renderer.render` gives there, NaN
+        elsewhere. A buffer of the renderer, overwritten by its next call."""
+        r = self._renderer
+        view = self._job.view
+        if window is None:
+            window = view
+        win = (
+            max(window[0], view[0]),
+            max(window[1], view[1]),
+            min(window[2], view[2]),
+            min(window[3], view[3]),
+        )
+        w_px, h_px = r.size
+        if r._loop_depth is None:
+            r._loop_depth = np.full((h_px, w_px), np.nan, np.float32)
+            r._loop_depth_window = (0, 0, w_px, h_px)
+        out = r._loop_depth
+        if win[2] <= win[0] or win[3] <= win[1]:
+            win = (0, 0, 0, 0)
+        _clear_outside(out, r._loop_depth_window, win, np.nan)
+        x0, y0, x1, y1 = win
+        if x1 > x0:
+            out[y0:y1, x0:x1] = r._depth_over(self._job, win)
+        r._loop_depth_window = win
+        return out
+
+
+def _clear_outside(buffer: NDArray[Any], last: _Window, now: _Window, value: float) -> None:
+    """Set ``buffer`` to ``value`` on the pixels of window ``last`` outside window ``now`` (at most
+    four bands), so that a buffer reused frame after frame keeps ``value`` outside ``now``."""
+    lx0, ly0, lx1, ly1 = last
+    nx0, ny0, nx1, ny1 = now
+    if nx1 <= nx0 or ny1 <= ny0:
+        buffer[ly0:ly1, lx0:lx1] = value
+        return
+    for y0, y1, x0, x1 in (
+        (ly0, min(ly1, ny0), lx0, lx1),
+        (max(ly0, ny1), ly1, lx0, lx1),
+        (max(ly0, ny0), min(ly1, ny1), lx0, min(lx1, nx0)),
+        (max(ly0, ny0), min(ly1, ny1), max(lx0, nx1), lx1),
+    ):
+        if y1 > y0 and x1 > x0:
+            buffer[y0:y1, x0:x1] = value
 
 
 def _apply(h: FloatArray, pts: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -227,11 +355,18 @@ class Renderer:
             # pre-scaled by k / depth_scale: σ(z) = k z² in metres is (k / scale) units² in units
             self._depth_noise = rng.standard_normal((h + 2 * _PAD, w + 2 * _PAD)).astype(np.float32)
             self._depth_noise *= np.float32(d.depth_noise_k / float(intrinsics.depth_scale))
+        self._noise_grey: tuple[NDArray[np.uint8], NDArray[np.uint8]] | None = None
+        self._background_grey: _GreyTexture | None = None
+        # render_grey's output buffers and the regions their last frames filled
+        self._loop_grey: NDArray[np.uint8] | None = None
+        self._loop_view: _Window = (0, 0, w, h)
+        self._loop_depth: NDArray[np.float32] | None = None
+        self._loop_depth_window: _Window = (0, 0, w, h)
         self._nan_frame = np.full((h, w), np.nan, np.float32)
         # the wall is static in the world: once the camera has stayed put for two frames its colour
         # and inverse depth are kept and reused until it moves
         self._wall_key: bytes | None = None
-        self._wall_kept: tuple[NDArray[np.uint8], NDArray[np.float32]] | None = None
+        self._wall_kept: NDArray[np.uint8] | None = None
 
     # -- geometry ------------------------------------------------------------------------------
 
@@ -302,6 +437,63 @@ class Renderer:
         ``camera_twist`` (6,) ``[v; ω]`` (m/s, rad/s, camera frame): the camera's body twist relative
         to the object during the exposure, used for motion blur (None = no blur).
         """
+        image, job = self._compose(world_from_camera, world_from_object, t, camera_twist, rng, grey=False)
+        view = job.view
+        depth = self._depth_over(job, view)
+        visible = self._visible_fraction(job.homography, job.occluder_px)
+        w_px, h_px = self.size
+        if view != (0, 0, w_px, h_px):
+            vx0, vy0, vx1, vy1 = view
+            full_rgb = np.zeros((h_px, w_px, 3), np.uint8)
+            full_rgb[vy0:vy1, vx0:vx1] = image
+            full_depth = np.full((h_px, w_px), np.nan, np.float32)
+            full_depth[vy0:vy1, vx0:vx1] = depth
+            image, depth = full_rgb, full_depth
+        return RenderedFrame(
+            rgb=image, depth_m=depth, homography=job.homography, template_visible_fraction=visible
+        )
+
+    def render_grey(
+        self,
+        world_from_camera: ArrayLike,
+        world_from_object: ArrayLike,
+        t: float = 0.0,
+        camera_twist: ArrayLike | None = None,
+        *,
+        rng: np.random.Generator | None = None,
+    ) -> tuple[NDArray[np.uint8], DeferredDepth]:
+        """What a grey-level tracker reads, for the closed loop: the grey frame (H, W) uint8 and its
+        depth, made on demand over the pixels asked for (:class:`DeferredDepth`).
+
+        The same scene, defects and random draws as :meth:`render`, so the depth is bit-identical
+        to its depth on every pixel; the image is rendered on grey textures: it is
+        ``cv2.cvtColor(render(...).rgb, RGB2GRAY)`` up to the round-off of each step (the colour
+        noise enters as its grey projection ``round(0.299 n_R + 0.587 n_G + 0.114 n_B)``). The grey
+        frame is a buffer of this renderer, overwritten by its next ``render_grey``; in ROI mode only
+        the rendered region changes (the rest stays 0)."""
+        image, job = self._compose(world_from_camera, world_from_object, t, camera_twist, rng, grey=True)
+        w_px, h_px = self.size
+        if self._loop_grey is None:
+            self._loop_grey = np.zeros((h_px, w_px), np.uint8)
+            self._loop_view = (0, 0, w_px, h_px)
+        _clear_outside(self._loop_grey, self._loop_view, job.view, 0)
+        vx0, vy0, vx1, vy1 = job.view
+        self._loop_grey[vy0:vy1, vx0:vx1] = image
+        self._loop_view = job.view
+        return self._loop_grey, DeferredDepth(self, job)
+
+    def _compose(
+        self,
+        world_from_camera: ArrayLike,
+        world_from_object: ArrayLike,
+        t: float,
+        camera_twist: ArrayLike | None,
+        rng: np.random.Generator | None,
+        *,
+        grey: bool,
+    ) -> tuple[NDArray[np.uint8], _DepthJob]:
+        """The image of the rendered region (``job.view``, frame pixels): colour (h, w, 3) or grey
+        (h, w) uint8; and what its depth needs (the random draws of the depth defects included)."""
         d = self.defects
         if rng is None and (d.noise_sigma > 0 or d.depth_noise_k > 0 or d.depth_holes_fraction > 0):
             # (a frame without random defects draws nothing: no generator needed)
@@ -318,23 +510,25 @@ class Renderer:
         view = roi if roi is not None else (0, 0, self.size[0], self.size[1])
         vx0, vy0, vx1, vy1 = view
         vw, vh = vx1 - vx0, vy1 - vy0
+        job = _DepthJob(view=view, homography=homography, cam_from_obj=cam_from_obj)
+        gain, offset = self._illumination(t)
 
         # background wall
         if self._background is not None:
             cam_from_bg = cam_from_world @ self.world_from_background
+            job.cam_from_bg = cam_from_bg
             if roi is not None:
-                rgb, inv_depth = self._wall(cam_from_bg, view)
+                rgb = self._wall(cam_from_bg, view, grey, t)
             else:
-                key = cam_from_bg.tobytes()
+                key = cam_from_bg.tobytes() + bytes([grey])
                 if key == self._wall_key and self._wall_kept is not None:
-                    rgb, inv_depth = self._wall_kept[0].copy(), self._wall_kept[1].copy()
+                    rgb = self._wall_kept.copy()
                 else:
-                    rgb, inv_depth = self._wall(cam_from_bg, view)
-                    self._wall_kept = (rgb.copy(), inv_depth.copy()) if key == self._wall_key else None
+                    rgb = self._wall(cam_from_bg, view, grey, t)
+                    self._wall_kept = rgb.copy() if key == self._wall_key else None
                     self._wall_key = key
         else:
-            rgb = np.zeros((vh, vw, 3), np.uint8)
-            inv_depth = np.zeros((vh, vw), np.float32)
+            rgb = np.zeros((vh, vw) if grey else (vh, vw, 3), np.uint8)
 
         # target
         if in_front:
@@ -346,27 +540,36 @@ class Renderer:
                 tex, to0 = self._tex_levels.level(level)
                 shift = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
                 inside = (slice(y0 - vy0, y1 - vy0), slice(x0 - vx0, x1 - vx0))
-                _draw_over(tex, self._tex_levels.rgba(level), shift @ h_raw @ to0, rgb[inside])
+                if grey:  # one channel: BORDER_TRANSPARENT itself is as fast as the RGBA trick
+                    _draw_over(
+                        self._tex_levels.grey(level).lit(gain, offset), None, shift @ h_raw @ to0, rgb[inside]
+                    )
+                else:
+                    _draw_over(tex, self._tex_levels.rgba(level), shift @ h_raw @ to0, rgb[inside])
                 mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
                 local = np.round((corners - [x0, y0]) * (1 << _SHIFT)).astype(np.int32)
                 cv2.fillConvexPoly(mask, local, 255, cv2.LINE_8, _SHIFT)
-                cv2.copyTo(self._inverse_depth(cam_from_obj, window=win), mask, inv_depth[inside])
+                job.target = (win, mask)
         else:
             # part of the target is behind the camera: draw only where its plane is in front
-            tex, _ = self._tex_levels.level(0)
+            tex = self._tex_levels.grey(0).lit(gain, offset) if grey else self._tex_levels.level(0)[0]
             inv_target = self._inverse_depth(cam_from_obj)
             layer = cv2.warpPerspective(tex, h_raw, self.size, flags=cv2.INTER_LINEAR)
             ones = np.full(tex.shape[:2], 255, np.uint8)
             cover = cv2.warpPerspective(ones, h_raw, self.size, flags=cv2.INTER_NEAREST)
             on_target = (cover > 0) & (inv_target > 0)
             rgb[on_target] = layer[on_target]
-            np.copyto(inv_depth, inv_target, where=on_target)
+            job.behind = (on_target, inv_target)
 
         # moving occluder card
         occluder_px = self._occluder_polygon(cam_from_obj, t)
+        job.occluder_px = occluder_px
         if occluder_px is not None:
             pts = np.round((occluder_px - [vx0, vy0]) * (1 << _SHIFT)).astype(np.int32)
             colour = tuple(float(c) for c in d.occluder.colour)
+            if grey:  # the grey that the illumination below maps to the lit card's grey
+                lit = np.clip(np.round(np.array(colour) * gain + offset), 0, 255)
+                colour = ((float(np.dot(_GREY_WEIGHTS, lit)) - offset) / gain,)
             cv2.fillConvexPoly(rgb, pts, colour, cv2.LINE_AA, _SHIFT)
             card_win = self._window(occluder_px, view=view)
             if card_win is not None:
@@ -374,8 +577,7 @@ class Renderer:
                 card = np.zeros((y1 - y0, x1 - x0), np.uint8)
                 local = np.round((occluder_px - [x0, y0]) * (1 << _SHIFT)).astype(np.int32)
                 cv2.fillConvexPoly(card, local, 255, cv2.LINE_8, _SHIFT)
-                card_inv = self._inverse_depth(cam_from_obj, d.occluder.gap_m, window=card_win)
-                cv2.copyTo(card_inv, card, inv_depth[y0 - vy0 : y1 - vy0, x0 - vx0 : x1 - vx0])
+                job.card = (card_win, card)
 
         if d.motion_blur_exposure_s > 0 and camera_twist is not None:
             self._blur(
@@ -386,7 +588,6 @@ class Renderer:
                 corners,
                 view,
             )
-        gain, offset = self._illumination(t)
         if gain != 1.0 or offset != 0.0:
             lut = np.clip(np.round(np.arange(256) * gain + offset), 0, 255).astype(np.uint8)
             # the same map by convertScaleAbs (~1.7x faster than LUT) when it is the same on all 256
@@ -399,24 +600,82 @@ class Renderer:
             assert rng is not None
             oy, ox = rng.integers(0, 2 * _PAD + 1, size=2)
             cut = (slice(oy + vy0, oy + vy1), slice(ox + vx0, ox + vx1))
-            cv2.add(rgb, self._noise_up[cut], dst=rgb)
-            cv2.subtract(rgb, self._noise_down[cut], dst=rgb)
+            up, down = self._noise_banks(grey)
+            cv2.add(rgb, up[cut], dst=rgb)
+            cv2.subtract(rgb, down[cut], dst=rgb)
+        # the depth defects' random draws, in the order the whole-frame renderer has always made
+        # them, so that the depth made later over any window is that of the whole frame
+        if d.depth_noise_k > 0:
+            assert rng is not None
+            oy, ox = rng.integers(0, 2 * _PAD + 1, size=2)
+            job.depth_noise_offset = (int(oy), int(ox))
+        if d.depth_holes_fraction > 0:
+            assert rng is not None
+            job.holes_cells = self._holes_cells(rng)
+        return rgb, job
 
-        depth = self._depth(inv_depth, rng, view)
-        visible = self._visible_fraction(homography, occluder_px)
-        if roi is not None:
-            w_px, h_px = self.size
-            full_rgb = np.zeros((h_px, w_px, 3), np.uint8)
-            full_rgb[vy0:vy1, vx0:vx1] = rgb
-            full_depth = np.full((h_px, w_px), np.nan, np.float32)
-            full_depth[vy0:vy1, vx0:vx1] = depth
-            rgb, depth = full_rgb, full_depth
-        return RenderedFrame(rgb=rgb, depth_m=depth, homography=homography, template_visible_fraction=visible)
+    def _depth_over(self, job: _DepthJob, window: _Window) -> NDArray[np.float32]:
+        """Depth (h, w) float32 m over ``window`` (frame pixels, inside ``job.view``): the wall, the
+        target, then the card, as the whole frame has them on those pixels (each plane's inverse
+        depth is affine in the pixel, so any window of it is that window of the whole frame's)."""
+        x0, y0, x1, y1 = window
+        if job.cam_from_bg is not None:
+            inv_depth = self._inverse_depth(job.cam_from_bg, window=window)
+        else:
+            inv_depth = np.zeros((y1 - y0, x1 - x0), np.float32)
+        if job.target is not None:
+            self._paste_plane(inv_depth, window, job.cam_from_obj, 0.0, *job.target)
+        if job.behind is not None:
+            on_target, inv_target = job.behind
+            np.copyto(inv_depth, inv_target[y0:y1, x0:x1], where=on_target[y0:y1, x0:x1])
+        if job.card is not None:
+            self._paste_plane(inv_depth, window, job.cam_from_obj, self.defects.occluder.gap_m, *job.card)
+        return self._depth(inv_depth, job, window)
 
-    def _wall(self, cam_from_bg: FloatArray, view: _Window) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
-        """The wall's colour (h, w, 3) uint8 and inverse depth (h, w) float32 1/m over ``view``
-        (frame pixels; the whole frame, or an even-aligned ROI)."""
+    def _paste_plane(
+        self,
+        inv_depth: NDArray[np.float32],
+        window: _Window,
+        camera_from_plane: FloatArray,
+        offset_m: float,
+        drawn: _Window,
+        mask: NDArray[np.uint8],
+    ) -> None:
+        """Copy the inverse depth of the plane ``z = -offset_m`` into ``inv_depth`` (over ``window``)
+        where ``mask`` (over ``drawn``, frame pixels) is set."""
+        x0, y0, x1, y1 = window
+        bx0, by0 = max(drawn[0], x0), max(drawn[1], y0)
+        bx1, by1 = min(drawn[2], x1), min(drawn[3], y1)
+        if bx1 <= bx0 or by1 <= by0:
+            return
+        cv2.copyTo(
+            self._inverse_depth(camera_from_plane, offset_m, window=(bx0, by0, bx1, by1)),
+            mask[by0 - drawn[1] : by1 - drawn[1], bx0 - drawn[0] : bx1 - drawn[0]],
+            inv_depth[by0 - y0 : by1 - y0, bx0 - x0 : bx1 - x0],
+        )
+
+    def _noise_banks(self, grey: bool) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+        """The positive and negative parts of the image-noise field: per channel (colour), or its
+        grey projection ``round(0.299 n_R + 0.587 n_G + 0.114 n_B)`` (made when first asked for)."""
+        if not grey:
+            return self._noise_up, self._noise_down
+        if self._noise_grey is None:
+            bank = self._noise_up.astype(np.float32) - self._noise_down.astype(np.float32)
+            g = np.round(bank @ _GREY_WEIGHTS.astype(np.float32))
+            self._noise_grey = (np.maximum(g, 0).astype(np.uint8), np.maximum(-g, 0).astype(np.uint8))
+        return self._noise_grey
+
+    def _wall(
+        self, cam_from_bg: FloatArray, view: _Window, grey: bool = False, t: float = 0.0
+    ) -> NDArray[np.uint8]:
+        """The wall's colour (h, w, 3) uint8, or grey (h, w), over ``view`` (frame pixels; the
+        whole frame, or an even-aligned ROI)."""
         assert self._background is not None
+        texture = self._background
+        if grey:
+            if self._background_grey is None:
+                self._background_grey = _GreyTexture(texture)
+            texture = self._background_grey.lit(*self._illumination(t))
         w_px, h_px = self.size
         vx0, vy0, vx1, vy1 = view
         full = view == (0, 0, w_px, h_px)
@@ -428,11 +687,11 @@ class Renderer:
             half_w, half_h = (w_px + 1) // 2, (h_px + 1) // 2
             if full:
                 small = cv2.warpPerspective(
-                    self._background,
+                    texture,
                     half,
                     (half_w, half_h),
                     flags=cv2.INTER_LINEAR,
-                    borderMode=_wall_border(half, (half_w, half_h), self._background.shape),
+                    borderMode=_wall_border(half, (half_w, half_h), texture.shape),
                 )
                 rgb = np.asarray(cv2.resize(small, self.size, interpolation=cv2.INTER_LINEAR), np.uint8)
             else:
@@ -443,11 +702,11 @@ class Renderer:
                 size = (hx1 - hx0, hy1 - hy0)
                 block = np.array([[1.0, 0.0, -hx0], [0.0, 1.0, -hy0], [0.0, 0.0, 1.0]]) @ half
                 small = cv2.warpPerspective(
-                    self._background,
+                    texture,
                     block,
                     size,
                     flags=cv2.INTER_LINEAR,
-                    borderMode=_wall_border(block, size, self._background.shape),
+                    borderMode=_wall_border(block, size, texture.shape),
                 )
                 up = cv2.resize(small, (2 * size[0], 2 * size[1]), interpolation=cv2.INTER_LINEAR)
                 ox, oy = vx0 - 2 * hx0, vy0 - 2 * hy0
@@ -457,15 +716,15 @@ class Renderer:
             size = (vx1 - vx0, vy1 - vy0)
             rgb = np.asarray(
                 cv2.warpPerspective(
-                    self._background,
+                    texture,
                     shift,
                     size,
                     flags=cv2.INTER_LINEAR,
-                    borderMode=_wall_border(shift, size, self._background.shape),
+                    borderMode=_wall_border(shift, size, texture.shape),
                 ),
                 np.uint8,
             )
-        return rgb, self._inverse_depth(cam_from_bg, window=None if full else view)
+        return rgb
 
     def _level(self, homography: FloatArray) -> int:
         """The finest pyramid level whose texels span at least 1/sqrt(2) frame pixel at the template
@@ -550,11 +809,9 @@ class Renderer:
         region = (slice(y0 - vy0, y1 - vy0), slice(x0 - vx0, x1 - vx0))
         rgb[region] = cv2.filter2D(rgb[region], -1, kernel, borderType=cv2.BORDER_REFLECT)
 
-    def _depth(
-        self, inv_depth: NDArray[np.float32], rng: np.random.Generator | None, view: _Window
-    ) -> NDArray[np.float32]:
+    def _depth(self, inv_depth: NDArray[np.float32], job: _DepthJob, view: _Window) -> NDArray[np.float32]:
         """Depth (h, w) float32 m from the inverse depth over ``view`` (frame pixels), with noise,
-        16-bit quantisation and holes."""
+        16-bit quantisation and holes (from the frame's draws in ``job``)."""
         d = self.defects
         vx0, vy0, vx1, vy1 = view
         scale = float(self.intrinsics.depth_scale)
@@ -562,8 +819,8 @@ class Renderer:
         units = np.asarray(cv2.divide(scale, inv_depth), np.float32)
         if d.depth_noise_k > 0:
             # σ(z) = k z² in metres is (k / scale) units² in units (the field is pre-scaled by it)
-            assert rng is not None
-            oy, ox = rng.integers(0, 2 * _PAD + 1, size=2)
+            assert job.depth_noise_offset is not None
+            oy, ox = job.depth_noise_offset
             noise = cv2.multiply(units, self._depth_noise[oy + vy0 : oy + vy1, ox + vx0 : ox + vx1])
             cv2.multiply(noise, units, dst=noise)
             cv2.add(units, noise, dst=units)
@@ -576,29 +833,38 @@ class Renderer:
         units *= np.float32(1.0 / scale)
         depth = units
         if d.depth_holes_fraction > 0:
-            assert rng is not None
-            holes = self._holes(rng, view)
+            assert job.holes_cells is not None
+            holes = self._holes(job, view)
             cv2.copyTo(self._nan_frame[vy0:vy1, vx0:vx1], holes, depth)
         return depth.astype(np.float32, copy=False)
 
-    def _holes(self, rng: np.random.Generator, view: _Window | None = None) -> NDArray[np.uint8]:
-        """Random blobs covering about ``depth_holes_fraction`` of the image: mask (H, W), or over
-        ``view`` (frame pixels), 1 = hole. The blob field and its threshold are the whole frame's
-        either way (so a view sees the whole frame's holes); only the comparison is cut to it."""
+    def _holes_cells(self, rng: np.random.Generator) -> NDArray[np.float32]:
+        """The frame's random blob grid (cells_y, cells_x) of the depth holes."""
         d = self.defects
         w_px, h_px = self.size
         cells = (max(2, round(w_px / d.depth_hole_size_px)), max(2, round(h_px / d.depth_hole_size_px)))
-        field = rng.random((cells[1], cells[0]), dtype=np.float32)
-        # bicubic to 4x the grid first (round blobs, cheap at that size), then bilinear to full size
-        fine = cv2.resize(field, (4 * cells[0], 4 * cells[1]), interpolation=cv2.INTER_CUBIC)
-        field = np.asarray(cv2.resize(fine, self.size, interpolation=cv2.INTER_LINEAR), np.float32)
-        sample = field[::4, ::4].ravel()
-        k = min(len(sample) - 1, int(d.depth_holes_fraction * len(sample)))
-        threshold = np.partition(sample, k)[k]
+        return rng.random((cells[1], cells[0]), dtype=np.float32)
+
+    def _holes(self, job: _DepthJob, view: _Window | None = None) -> NDArray[np.uint8]:
+        """Random blobs covering about ``depth_holes_fraction`` of the image: mask (H, W), or over
+        ``view`` (frame pixels), 1 = hole. The blob field and its threshold are the whole frame's
+        either way (so a view sees the whole frame's holes); only the comparison is cut to it."""
+        if job.holes_field is None:
+            d = self.defects
+            field = job.holes_cells
+            assert field is not None
+            cells = (field.shape[1], field.shape[0])
+            # bicubic to 4x the grid first (round blobs, cheap at that size), then bilinear to full size
+            fine = cv2.resize(field, (4 * cells[0], 4 * cells[1]), interpolation=cv2.INTER_CUBIC)
+            field = np.asarray(cv2.resize(fine, self.size, interpolation=cv2.INTER_LINEAR), np.float32)
+            sample = field[::4, ::4].ravel()
+            k = min(len(sample) - 1, int(d.depth_holes_fraction * len(sample)))
+            job.holes_field = (field, float(np.partition(sample, k)[k]))
+        field, threshold = job.holes_field
         if view is not None:
             x0, y0, x1, y1 = view
             field = field[y0:y1, x0:x1]
-        return (field < threshold).view(np.uint8)
+        return (field < np.float32(threshold)).view(np.uint8)
 
     @staticmethod
     def _sample_template(template: FloatArray) -> FloatArray:

@@ -1,18 +1,28 @@
-"""Tracker in the loop: RGB-D frames rendered from the true poses, tracked by the ZNCC tracker."""
+"""Tracker in the loop: RGB-D frames rendered from the true poses, tracked by the ZNCC tracker.
+
+The loop renders what the tracker reads and no more (``Renderer.render_grey``): the grey frame
+(the tracker's aligners and keypoints read grey levels only; the rendered grey is the grey of the
+colour frame up to each step's round-off, with the same noise, blur, illumination and occluder),
+and the depth only over the tracked template, where the 3D features are lifted (17), with the
+values the whole frame has there. The lifting is the tracker's own ``lift_features`` with its
+own inputs, called here once the homography is known.
+"""
 
 from __future__ import annotations
 
+import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from vscli.recordings.sequence import Frame
-from vscli.scene.render import Renderer
+from vscli.scene.render import DeferredDepth, Renderer
 from vscli.simulation.config import SimulationConfig
 from vscli.simulation.scenario import Scenario
-from vscli.tracking.tracker import Tracker
+from vscli.tracking.features import lift_features, map_pixels
+from vscli.tracking.tracker import FrameTrack, Tracker
 
 __all__ = ["TrackedFeatures"]
 
@@ -58,18 +68,65 @@ class TrackedFeatures:
         twist: FloatArray,
     ) -> tuple[FloatArray, str]:
         start = time.perf_counter()
-        frame = self.renderer.render(world_from_camera, world_from_object, t, twist)
+        grey, depth = self.renderer.render_grey(world_from_camera, world_from_object, t, twist)
         self.render_ms += (time.perf_counter() - start) * 1e3
-        track = self.tracker.step(Frame(round(t * 1e9), frame.rgb, frame.depth_m))
+        stamp_ns = round(t * 1e9)
+        if self.tracker.intrinsics.distorted:  # the tracker undistorts the whole depth image
+            start = time.perf_counter()
+            frame_depth = depth.frame()
+            self.render_ms += (time.perf_counter() - start) * 1e3
+            track = self.tracker.step(Frame(stamp_ns, grey, frame_depth))
+            self.track_ms += track.time_ms
+        else:
+            track = self.tracker.step(Frame(stamp_ns, grey, None))
+            self.track_ms += track.time_ms
+            if track.ok:
+                track = self._lift(track, depth)
         self.frames += 1
-        self.track_ms += track.time_ms
         if not track.ok:
             self.lost += 1
             return np.full((len(track.valid), 3), np.nan), "lost"
         points = np.where(track.valid[:, None], track.points, np.nan)
         return np.asarray(points, dtype=float), ""
 
+    def _lift(self, track: FrameTrack, depth: DeferredDepth) -> FrameTrack:
+        """The tracker's 3D features of ``track`` (tracked without depth): ``lift_features`` on the
+        depth made over the pixels it reads (inside the tracked template's bounding box and the
+        windows around the feature pixels), as ``Tracker.step`` lifts them from a whole frame."""
+        tracker = self.tracker
+        lift = tracker.config.lift
+        region = map_pixels(track.H, tracker.polygon)
+        start = time.perf_counter()
+        reads = _reads(region, track.pixels, lift.window_px, self.renderer.size)
+        frame_depth = depth.frame(reads if reads is not None else (0, 0, 0, 0))
+        self.render_ms += (time.perf_counter() - start) * 1e3
+        start = time.perf_counter()
+        points, valid = lift_features(track.pixels, frame_depth, tracker.intrinsics, region, lift)
+        self.track_ms += (time.perf_counter() - start) * 1e3
+        return replace(track, points=points, valid=valid)
+
     def timing_ms(self) -> dict[str, float]:
         """Mean render and track time per frame (ms)."""
         frames = max(self.frames, 1)
         return {"render": round(self.render_ms / frames, 4), "track": round(self.track_ms / frames, 4)}
+
+
+def _reads(
+    region_px: FloatArray, pixels: FloatArray, window_px: int, size: tuple[int, int]
+) -> tuple[int, int, int, int] | None:
+    """The frame window ``(x0, y0, x1, y1)`` (end exclusive) holding every depth pixel that
+    ``lift_features`` reads for this region polygon (M, 2) and these feature pixels (n, 2): the
+    plane fit samples inside the region shrunk towards its centre (inside its bounding box), the
+    pixel mode a ``window_px`` window around each feature; 2 px of slack. None when not finite."""
+    pts = np.concatenate([np.asarray(region_px, float), np.asarray(pixels, float)])
+    if not np.all(np.isfinite(pts)):
+        finite = pts[np.all(np.isfinite(pts), axis=1)]
+        if len(finite) == 0:
+            return None
+        pts = finite
+    pad = window_px // 2 + 2
+    w, h = size
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    x0, y0 = max(math.floor(lo[0]) - pad, 0), max(math.floor(lo[1]) - pad, 0)
+    x1, y1 = min(math.ceil(hi[0]) + pad + 1, w), min(math.ceil(hi[1]) + pad + 1, h)
+    return (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else None
