@@ -287,7 +287,9 @@ def test_grey_textures_saturate_as_the_colour_channels_do(gain: float, offset: f
     assert np.mean(np.abs(got - expected)) < 0.5
     plain = cv2.LUT(texture.grey, lut).astype(int)  # without the correction: highlights too bright
     assert np.abs(plain - expected).max() >= 2
-    assert texture.lit(1.0, 0.0) is texture.grey
+    np.testing.assert_array_equal(texture.lit(1.0, 0.0), texture.grey)
+    window = (7, 5, 61, 40)  # a window of it is that window of the whole
+    np.testing.assert_array_equal(texture.lit(gain, offset, window), texture.lit(gain, offset)[5:40, 7:61])
 
 
 def test_the_loops_grey_noise_is_the_grey_projection_of_the_colour_noise() -> None:

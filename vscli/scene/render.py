@@ -15,6 +15,8 @@ depth), motion blur along the target's image motion during the exposure, depth n
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -89,39 +91,89 @@ class _GreyTexture:
     """The grey levels (cv2.COLOR_RGB2GRAY) of a colour texture, and per illumination the grey
     texture that a grey pipeline (warp, blur, then the illumination's affine law on grey) turns
     into the grey of the colour pipeline (the law on each channel, saturated to [0, 255], then
-    grey): each texel where a channel saturates gets ``(Σ_c w_c clip(g c_c + o) - o) / g``.
-    The saturating texels are found from the channels' extremes sorted once."""
+    grey): each texel where a channel saturates gets ``(Σ_c w_c clip(g c_c + o) - o) / g``."""
 
     def __init__(self, rgb: NDArray[np.uint8]) -> None:
-        self._rgb = rgb.reshape(-1, rgb.shape[-1]) if rgb.ndim == 3 else None
+        self._rgb = rgb if rgb.ndim == 3 else None
         self.grey = np.asarray(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), np.uint8) if rgb.ndim == 3 else rgb
-        self._order: tuple[NDArray[np.intp], NDArray[np.uint8], NDArray[np.intp], NDArray[np.uint8]] | None
-        self._order = None
-        self._lit = np.empty_like(self.grey)
+        # each texel's brightest and darkest channel: where the law can saturate
+        self._hi = rgb.max(axis=2) if rgb.ndim == 3 else rgb
+        self._lo = rgb.min(axis=2) if rgb.ndim == 3 else rgb
+        self._kept: (
+            tuple[
+                tuple[int, int],
+                NDArray[np.intp],
+                NDArray[np.intp],
+                NDArray[np.uint8],
+                NDArray[np.uint8],
+                NDArray[np.float32],
+            ]
+            | None
+        )
+        self._kept = None
 
-    def lit(self, gain: float, offset: float) -> NDArray[np.uint8]:
-        """The grey texture for illumination ``gain``, ``offset`` (a buffer, overwritten by the
-        next call; the plain grey texture when no channel saturates)."""
+    def lit(self, gain: float, offset: float, window: _Window | None = None) -> NDArray[np.uint8]:
+        """The grey texture (or its ``window`` ``(x0, y0, x1, y1)``, texels) for illumination
+        ``gain``, ``offset``: a new array, or a view of the plain grey where nothing saturates."""
+        x0, y0, x1, y1 = window if window is not None else (0, 0, self.grey.shape[1], self.grey.shape[0])
+        plain = self.grey[y0:y1, x0:x1]
         rgb = self._rgb
         if rgb is None or (gain == 1.0 and offset == 0.0):
-            return self.grey
-        if self._order is None:
-            hi, lo = rgb.max(axis=1), rgb.min(axis=1)
-            by_hi, by_lo = np.argsort(hi, kind="stable"), np.argsort(lo, kind="stable")
-            self._order = (by_hi, hi[by_hi], by_lo, lo[by_lo])
-        by_hi, hi_sorted, by_lo, lo_sorted = self._order
-        # a channel c saturates where g c + o rounds above 255 or below 0
-        top = int(np.searchsorted(hi_sorted, (254.5 - offset) / gain, side="right"))
-        bottom = int(np.searchsorted(lo_sorted, (-0.5 - offset) / gain, side="left"))
-        if top == len(hi_sorted) and bottom == 0:
-            return self.grey
-        idx = np.concatenate([by_hi[top:], by_lo[:bottom]])
-        lit = np.clip(rgb[idx].astype(np.float32) * np.float32(gain) + np.float32(offset), 0.0, 255.0)
+            return plain
+        # channel value c saturates where round(g c + o) > 255 or < 0 (c integer: thresholds too)
+        top = math.floor((255.5 - offset) / gain)  # c >= top saturates high
+        bottom = math.ceil((-0.5 - offset) / gain)  # c <= bottom saturates low
+        rows, cols, colour = self._saturating(top, bottom, window)
+        if len(rows) == 0:
+            return plain
+        lit = np.clip(np.round(colour * np.float32(gain) + np.float32(offset)), 0.0, 255.0)
         value = (lit @ _GREY_WEIGHTS.astype(np.float32) - np.float32(offset)) / np.float32(gain)
-        out = self._lit
-        np.copyto(out, self.grey)
-        out.reshape(-1)[idx] = np.clip(np.round(value), 0, 255).astype(np.uint8)
+        out = plain.copy()
+        out[rows, cols] = np.clip(np.round(value), 0, 255).astype(np.uint8)
         return out
+
+    def _saturating(
+        self, top: int, bottom: int, window: _Window | None = None
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float32]]:
+        """The texels (rows, cols; relative to ``window``) with a channel >= ``top`` or <=
+        ``bottom`` and their colours (n, 3) float32, picked from the candidates of the widest
+        thresholds asked for so far (the renderer asks for its illumination's extremes first),
+        by rows first (the candidates are in row order), so a frame scans few texels."""
+        kept = self._kept
+        if kept is None or top < kept[0][0] or bottom > kept[0][1]:
+            assert self._rgb is not None
+            wide = (top, bottom) if kept is None else (min(top, kept[0][0]), max(bottom, kept[0][1]))
+            rows, cols = np.nonzero((self._hi >= wide[0]) | (self._lo <= wide[1]))
+            kept = self._kept = (
+                wide,
+                rows,
+                cols,
+                self._hi[rows, cols],
+                self._lo[rows, cols],
+                self._rgb[rows, cols].astype(np.float32),
+            )
+        wide, rows, cols, hi, lo, colour = kept
+        pick: NDArray[np.bool_] | None = None
+        if window is not None:
+            x0, y0, x1, y1 = window
+            a, b = np.searchsorted(rows, (y0, y1))
+            rows, cols, hi, lo, colour = rows[a:b] - y0, cols[a:b] - x0, hi[a:b], lo[a:b], colour[a:b]
+            pick = (cols >= 0) & (cols < x1 - x0)
+        if (top, bottom) != wide:
+            near = (hi >= top) | (lo <= bottom)
+            pick = near if pick is None else pick & near
+        if pick is not None:
+            rows, cols, colour = rows[pick], cols[pick], colour[pick]
+        return rows, cols, colour
+
+    def prepare(self, gains: tuple[float, float], offsets: tuple[float, float]) -> None:
+        """Pick the candidate texels once for illuminations with gain and offset in these ranges."""
+        if self._rgb is None:
+            return
+        corners = [(g, o) for g in gains for o in offsets if g > 0]
+        top = min(math.floor((255.5 - o) / g) for g, o in corners)
+        bottom = max(math.ceil((-0.5 - o) / g) for g, o in corners)
+        self._saturating(top, bottom)
 
 
 class _Pyramid:
@@ -167,11 +219,14 @@ class _Pyramid:
         self._levels[index] = (img, to0)
         return img, to0
 
-    def grey(self, index: int) -> _GreyTexture:
-        """Level ``index`` in grey levels (cv2.COLOR_RGB2GRAY of the colour level)."""
+    def grey(
+        self, index: int, make: Callable[[NDArray[np.uint8]], _GreyTexture] = _GreyTexture
+    ) -> _GreyTexture:
+        """Level ``index`` in grey levels (cv2.COLOR_RGB2GRAY of the colour level), made by
+        ``make`` from the colour level when first asked for."""
         kept = self._grey.get(index)
         if kept is None:
-            kept = self._grey[index] = _GreyTexture(self.level(index)[0])
+            kept = self._grey[index] = make(self.level(index)[0])
         return kept
 
     def rgba(self, index: int) -> NDArray[np.uint8] | None:
@@ -542,7 +597,10 @@ class Renderer:
                 inside = (slice(y0 - vy0, y1 - vy0), slice(x0 - vx0, x1 - vx0))
                 if grey:  # one channel: BORDER_TRANSPARENT itself is as fast as the RGBA trick
                     _draw_over(
-                        self._tex_levels.grey(level).lit(gain, offset), None, shift @ h_raw @ to0, rgb[inside]
+                        self._tex_levels.grey(level, self._grey_texture).lit(gain, offset),
+                        None,
+                        shift @ h_raw @ to0,
+                        rgb[inside],
                     )
                 else:
                     _draw_over(tex, self._tex_levels.rgba(level), shift @ h_raw @ to0, rgb[inside])
@@ -552,7 +610,11 @@ class Renderer:
                 job.target = (win, mask)
         else:
             # part of the target is behind the camera: draw only where its plane is in front
-            tex = self._tex_levels.grey(0).lit(gain, offset) if grey else self._tex_levels.level(0)[0]
+            tex = (
+                self._tex_levels.grey(0, self._grey_texture).lit(gain, offset)
+                if grey
+                else self._tex_levels.level(0)[0]
+            )
             inv_target = self._inverse_depth(cam_from_obj)
             layer = cv2.warpPerspective(tex, h_raw, self.size, flags=cv2.INTER_LINEAR)
             ones = np.full(tex.shape[:2], 255, np.uint8)
@@ -670,12 +732,6 @@ class Renderer:
     ) -> NDArray[np.uint8]:
         """The wall's colour (h, w, 3) uint8, or grey (h, w), over ``view`` (frame pixels; the
         whole frame, or an even-aligned ROI)."""
-        assert self._background is not None
-        texture = self._background
-        if grey:
-            if self._background_grey is None:
-                self._background_grey = _GreyTexture(texture)
-            texture = self._background_grey.lit(*self._illumination(t))
         w_px, h_px = self.size
         vx0, vy0, vx1, vy1 = view
         full = view == (0, 0, w_px, h_px)
@@ -686,13 +742,7 @@ class Renderer:
             half = np.array([[0.5, 0.0, -0.25], [0.0, 0.5, -0.25], [0.0, 0.0, 1.0]]) @ h_bg
             half_w, half_h = (w_px + 1) // 2, (h_px + 1) // 2
             if full:
-                small = cv2.warpPerspective(
-                    texture,
-                    half,
-                    (half_w, half_h),
-                    flags=cv2.INTER_LINEAR,
-                    borderMode=_wall_border(half, (half_w, half_h), texture.shape),
-                )
+                small = self._warp_wall(half, (half_w, half_h), grey, t)
                 rgb = np.asarray(cv2.resize(small, self.size, interpolation=cv2.INTER_LINEAR), np.uint8)
             else:
                 # the half-res block under the view plus one pixel each side (where the frame has
@@ -701,30 +751,44 @@ class Renderer:
                 hx1, hy1 = min(vx1 // 2 + 1, half_w), min(vy1 // 2 + 1, half_h)
                 size = (hx1 - hx0, hy1 - hy0)
                 block = np.array([[1.0, 0.0, -hx0], [0.0, 1.0, -hy0], [0.0, 0.0, 1.0]]) @ half
-                small = cv2.warpPerspective(
-                    texture,
-                    block,
-                    size,
-                    flags=cv2.INTER_LINEAR,
-                    borderMode=_wall_border(block, size, texture.shape),
-                )
+                small = self._warp_wall(block, size, grey, t)
                 up = cv2.resize(small, (2 * size[0], 2 * size[1]), interpolation=cv2.INTER_LINEAR)
                 ox, oy = vx0 - 2 * hx0, vy0 - 2 * hy0
                 rgb = np.ascontiguousarray(up[oy : oy + vy1 - vy0, ox : ox + vx1 - vx0])
         else:
             shift = np.array([[1.0, 0.0, -vx0], [0.0, 1.0, -vy0], [0.0, 0.0, 1.0]]) @ h_bg
-            size = (vx1 - vx0, vy1 - vy0)
-            rgb = np.asarray(
-                cv2.warpPerspective(
-                    texture,
-                    shift,
-                    size,
-                    flags=cv2.INTER_LINEAR,
-                    borderMode=_wall_border(shift, size, texture.shape),
-                ),
-                np.uint8,
-            )
+            rgb = np.asarray(self._warp_wall(shift, (vx1 - vx0, vy1 - vy0), grey, t), np.uint8)
         return rgb
+
+    def _warp_wall(
+        self, tex_to_dst: FloatArray, size: tuple[int, int], grey: bool, t: float
+    ) -> NDArray[np.uint8]:
+        """The wall texture warped (bilinear) by ``tex_to_dst`` onto ``size`` pixels. In grey, from
+        the texels under the output only (lit for time ``t``, see :class:`_GreyTexture`): the
+        illumination's saturation is corrected on those texels, not on the whole wall."""
+        assert self._background is not None
+        texture = self._background
+        if grey:
+            if self._background_grey is None:
+                self._background_grey = self._grey_texture(texture)
+            crop = _texels_under(tex_to_dst, size, texture.shape)
+            gain, offset = self._illumination(t)
+            if crop is None:
+                texture = self._background_grey.lit(gain, offset)
+            else:
+                x0, y0, _, _ = crop
+                texture = self._background_grey.lit(gain, offset, crop)
+                tex_to_dst = tex_to_dst @ np.array([[1.0, 0.0, x0], [0.0, 1.0, y0], [0.0, 0.0, 1.0]])
+        return np.asarray(
+            cv2.warpPerspective(
+                texture,
+                tex_to_dst,
+                size,
+                flags=cv2.INTER_LINEAR,
+                borderMode=_wall_border(tex_to_dst, size, texture.shape),
+            ),
+            np.uint8,
+        )
 
     def _level(self, homography: FloatArray) -> int:
         """The finest pyramid level whose texels span at least 1/sqrt(2) frame pixel at the template
@@ -742,6 +806,16 @@ class Renderer:
             return 0
         level = int(np.floor(_LEVELS_PER_OCTAVE * np.log2(1.0 / scale)))
         return int(min(max(level, 0), len(self._tex_levels) - 1))
+
+    def _grey_texture(self, rgb: NDArray[np.uint8]) -> _GreyTexture:
+        """A :class:`_GreyTexture` of ``rgb`` prepared for this renderer's illumination range."""
+        texture = _GreyTexture(rgb)
+        ill = self.defects.illumination
+        texture.prepare(
+            (ill.gain - ill.gain_amplitude, ill.gain + ill.gain_amplitude),
+            (ill.offset - ill.offset_amplitude, ill.offset + ill.offset_amplitude),
+        )
+        return texture
 
     def _illumination(self, t: float) -> tuple[float, float]:
         ill = self.defects.illumination
@@ -916,6 +990,27 @@ def _rigid_inverse(pose: FloatArray) -> FloatArray:
     out[:3, 3] = -(rot_t[:, 0] * t[0] + rot_t[:, 1] * t[1] + rot_t[:, 2] * t[2])
     out[3, 3] = 1.0
     return out
+
+
+def _texels_under(
+    src_to_dst: FloatArray, dst_size: tuple[int, int], src_shape: tuple[int, ...], margin: int = 3
+) -> _Window | None:
+    """The texture window ``(x0, y0, x1, y1)`` (texels, end exclusive) holding every texel that a
+    bilinear warp by ``src_to_dst`` onto ``dst_size`` pixels reads, with ``margin`` texels to spare
+    (clipped to the texture); None when the output sees the plane's horizon (use it all)."""
+    w, h = dst_size
+    corners = np.array([[0.0, 0.0, 1.0], [w - 1.0, 0.0, 1.0], [w - 1.0, h - 1.0, 1.0], [0.0, h - 1.0, 1.0]])
+    src = corners @ np.linalg.inv(src_to_dst).T
+    z = src[:, 2]
+    if not (np.all(z > 0) or np.all(z < 0)):
+        return None
+    x, y = src[:, 0] / z, src[:, 1] / z
+    sh, sw = src_shape[:2]
+    x0, y0 = max(math.floor(x.min()) - margin, 0), max(math.floor(y.min()) - margin, 0)
+    x1, y1 = min(math.ceil(x.max()) + margin + 1, sw), min(math.ceil(y.max()) + margin + 1, sh)
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return None
+    return (x0, y0, x1, y1)
 
 
 def _wall_border(src_to_dst: FloatArray, dst_size: tuple[int, int], src_shape: tuple[int, ...]) -> int:
