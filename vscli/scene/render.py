@@ -372,6 +372,7 @@ class Renderer:
         self._tex_corners = np.array([[0.0, 0.0], [tw - 1.0, 0.0], [tw - 1.0, th - 1.0], [0.0, th - 1.0]])
         self._template = np.asarray(target.template_px, float).reshape(-1, 2)
         self._template_centre = self._template.mean(axis=0)
+        self._template_centre_object = target_points_object(target, self._template_centre[None, :])[0]
         self._template_samples = self._sample_template(self._template)
         rng = np.random.default_rng([self.seed, 7])
         bw_m, bh_m = background_size_m
@@ -863,6 +864,8 @@ class Renderer:
         ``rgb`` covers ``view`` (frame pixels)."""
         half = self.defects.motion_blur_exposure_s / 2.0
         c = self._template_centre[None, :]
+        if self._blur_below(world_from_camera, world_from_object, twist, 2.0 * half, 0.2):
+            return  # the exact ends below would be < 0.25 px apart too: no blur
         ends = []
         for s in (-half, half):
             cam_from_obj = _rigid_inverse(world_from_camera @ se3_exp(twist, s)) @ world_from_object
@@ -882,6 +885,30 @@ class Renderer:
             return
         region = (slice(y0 - vy0, y1 - vy0), slice(x0 - vx0, x1 - vx0))
         rgb[region] = cv2.filter2D(rgb[region], -1, kernel, borderType=cv2.BORDER_REFLECT)
+
+    def _blur_below(
+        self,
+        world_from_camera: FloatArray,
+        world_from_object: FloatArray,
+        twist: FloatArray,
+        exposure_s: float,
+        limit_px: float,
+    ) -> bool:
+        """Whether the template centre's image motion over the exposure is below ``limit_px`` to
+        first order (camera twist ``[v; ω]``, camera frame: ``dP/dt = -(v + ω × P)``), so that the
+        exact motion is below the 0.25 px at which :meth:`_blur` blurs (the second-order terms are
+        ~|ω| T_e and |v| T_e / z of it, < 1 % for a hand or an arm, far below the 25 % margin)."""
+        centre = self._template_centre_object
+        rel = _rigid_inverse(world_from_camera) @ world_from_object
+        p = rel[:3, :3] @ centre + rel[:3, 3]
+        if not p[2] > 1e-3:
+            return False
+        v, w = twist[:3], twist[3:]
+        dp = -(v + np.cross(w, p))
+        du = self.K[0, 0] * (dp[0] * p[2] - p[0] * dp[2]) / p[2] ** 2
+        dv = self.K[1, 1] * (dp[1] * p[2] - p[1] * dp[2]) / p[2] ** 2
+        length = float(np.hypot(du, dv)) * exposure_s
+        return bool(np.isfinite(length) and length < limit_px)
 
     def _depth(self, inv_depth: NDArray[np.float32], job: _DepthJob, view: _Window) -> NDArray[np.float32]:
         """Depth (h, w) float32 m from the inverse depth over ``view`` (frame pixels), with noise,
