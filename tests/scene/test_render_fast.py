@@ -268,6 +268,13 @@ def test_the_loops_grey_frame_is_the_grey_of_the_colour_frame(k: int, occluder: 
     inside[window[1] : window[3], window[0] : window[2]] = True
     np.testing.assert_array_equal(part[inside], ref.depth_m[inside])
     assert np.isnan(part[~inside]).all()
+    # every 7th pixel of a window (the plane fit's sub-grid): those pixels of the whole frame only
+    sparse = depth.frame(window, step=7).copy()
+    grid = np.zeros(grey.shape, bool)
+    grid[window[1] : window[3] : 7, window[0] : window[2] : 7] = True
+    np.testing.assert_array_equal(sparse[grid], ref.depth_m[grid])
+    assert np.isnan(sparse[~grid]).all()
+    np.testing.assert_array_equal(depth.frame(window)[inside], ref.depth_m[inside])  # cleared again
 
 
 @pytest.mark.parametrize("gain, offset", [(1.08, 4.0), (0.92, -4.0), (1.3, 0.0)])

@@ -275,32 +275,30 @@ class DeferredDepth:
         """The rendered region ``(x0, y0, x1, y1)`` (frame pixels, end exclusive); no depth outside."""
         return self._job.view
 
-    def frame(self, window: tuple[int, int, int, int] | None = None) -> NDArray[np.float32]:
+    def frame(self, window: tuple[int, int, int, int] | None = None, step: int = 1) -> NDArray[np.float32]:
         """Depth (H, W) float32 m, NaN = no depth: over ``window`` (frame pixels, end exclusive;
-        None = the whole rendered region) the values :meth:`Renderer.render` gives there, NaN
-        elsewhere. A buffer of the renderer, overwritten by its next call."""
+        None = the whole rendered region; with ``step`` > 1 only its pixels ``(x0 + step j, y0 +
+        step i)``) the values :meth:`Renderer.render` gives there, NaN elsewhere. A buffer of the
+        renderer, overwritten by its next call."""
         r = self._renderer
         view = self._job.view
         if window is None:
             window = view
-        win = (
-            max(window[0], view[0]),
-            max(window[1], view[1]),
-            min(window[2], view[2]),
-            min(window[3], view[3]),
-        )
+        x0, y0 = max(window[0], view[0]), max(window[1], view[1])
+        x1, y1 = min(window[2], view[2]), min(window[3], view[3])
+        if step > 1:  # the grid keeps its origin: start on its first pixel inside the view
+            x0 = window[0] + -((window[0] - x0) // step) * step
+            y0 = window[1] + -((window[1] - y0) // step) * step
         w_px, h_px = r.size
         if r._loop_depth is None:
             r._loop_depth = np.full((h_px, w_px), np.nan, np.float32)
-            r._loop_depth_window = (0, 0, w_px, h_px)
+            r._loop_depth_cut = (slice(0, h_px), slice(0, w_px))
         out = r._loop_depth
-        if win[2] <= win[0] or win[3] <= win[1]:
-            win = (0, 0, 0, 0)
-        _clear_outside(out, r._loop_depth_window, win, np.nan)
-        x0, y0, x1, y1 = win
-        if x1 > x0:
-            out[y0:y1, x0:x1] = r._depth_over(self._job, win)
-        r._loop_depth_window = win
+        out[r._loop_depth_cut] = np.nan
+        cut = (slice(y0, y1, step), slice(x0, x1, step))
+        if x1 > x0 and y1 > y0:
+            out[cut] = r._depth_over(self._job, (x0, y0, x1, y1), step)
+        r._loop_depth_cut = cut
         return out
 
 
@@ -417,7 +415,7 @@ class Renderer:
         self._loop_grey: NDArray[np.uint8] | None = None
         self._loop_view: _Window = (0, 0, w, h)
         self._loop_depth: NDArray[np.float32] | None = None
-        self._loop_depth_window: _Window = (0, 0, w, h)
+        self._loop_depth_cut: tuple[slice, slice] = (slice(0, h), slice(0, w))
         self._nan_frame = np.full((h, w), np.nan, np.float32)
         # the wall is static in the world: once the camera has stayed put for two frames its colour
         # and inverse depth are kept and reused until it moves
@@ -441,18 +439,24 @@ class Renderer:
         return np.asarray(pts @ cam_from_obj[:3, :3].T + cam_from_obj[:3, 3])
 
     def _inverse_depth(
-        self, camera_from_plane: FloatArray, offset_m: float = 0.0, window: _Window | None = None
+        self,
+        camera_from_plane: FloatArray,
+        offset_m: float = 0.0,
+        window: _Window | None = None,
+        step: int = 1,
     ) -> NDArray[np.float32]:
-        """Inverse depth (H, W), or over ``window``, of the plane ``z = -offset_m`` of
-        ``camera_from_plane``; <= 0 where the pixel's ray misses the plane in front of the camera."""
+        """Inverse depth (H, W), or over ``window`` (every ``step``-th pixel of it), of the plane
+        ``z = -offset_m`` of ``camera_from_plane``; <= 0 where the pixel's ray misses the plane in
+        front of the camera. The same float32 operations on each pixel whatever the window."""
         x0, y0, x1, y1 = window if window is not None else (0, 0, self.size[0], self.size[1])
         n = camera_from_plane[:3, 2]
         d = float(n @ camera_from_plane[:3, 3]) - offset_m
+        xs, ys = self._xs[:, x0:x1:step], self._ys[y0:y1:step]
         if d == 0.0:
-            return np.zeros((y1 - y0, x1 - x0), np.float32)
+            return np.zeros((ys.shape[0], xs.shape[1]), np.float32)
         m = (self._K_inv.T @ n) / d
-        row = np.float32(m[0]) * self._xs[:, x0:x1]
-        col = np.float32(m[1]) * self._ys[y0:y1] + np.float32(m[2])
+        row = np.float32(m[0]) * xs
+        col = np.float32(m[1]) * ys + np.float32(m[2])
         return row + col
 
     def _window(self, pts: FloatArray, margin: int = 1, view: _Window | None = None) -> _Window | None:
@@ -677,44 +681,54 @@ class Renderer:
             job.holes_cells = self._holes_cells(rng)
         return rgb, job
 
-    def _depth_over(self, job: _DepthJob, window: _Window) -> NDArray[np.float32]:
-        """Depth (h, w) float32 m over ``window`` (frame pixels, inside ``job.view``): the wall, the
-        target, then the card, as the whole frame has them on those pixels (each plane's inverse
-        depth is affine in the pixel, so any window of it is that window of the whole frame's)."""
+    def _depth_over(self, job: _DepthJob, window: _Window, step: int = 1) -> NDArray[np.float32]:
+        """Depth (h, w) float32 m over ``window`` (frame pixels, inside ``job.view``; with ``step``
+        > 1 its pixels ``(x0 + step j, y0 + step i)`` only): the wall, the target, then the card, as
+        the whole frame has them on those pixels (each plane's inverse depth is affine in the
+        pixel, and every defect is drawn per pixel, so any pixel's depth is the whole frame's)."""
         x0, y0, x1, y1 = window
         if job.cam_from_bg is not None:
-            inv_depth = self._inverse_depth(job.cam_from_bg, window=window)
+            inv_depth = self._inverse_depth(job.cam_from_bg, window=window, step=step)
         else:
-            inv_depth = np.zeros((y1 - y0, x1 - x0), np.float32)
+            inv_depth = np.zeros((len(range(y0, y1, step)), len(range(x0, x1, step))), np.float32)
         if job.target is not None:
-            self._paste_plane(inv_depth, window, job.cam_from_obj, 0.0, *job.target)
+            self._paste_plane(inv_depth, window, step, job.cam_from_obj, 0.0, *job.target)
         if job.behind is not None:
             on_target, inv_target = job.behind
-            np.copyto(inv_depth, inv_target[y0:y1, x0:x1], where=on_target[y0:y1, x0:x1])
+            cut = (slice(y0, y1, step), slice(x0, x1, step))
+            np.copyto(inv_depth, inv_target[cut], where=on_target[cut])
         if job.card is not None:
-            self._paste_plane(inv_depth, window, job.cam_from_obj, self.defects.occluder.gap_m, *job.card)
-        return self._depth(inv_depth, job, window)
+            gap = self.defects.occluder.gap_m
+            self._paste_plane(inv_depth, window, step, job.cam_from_obj, gap, *job.card)
+        return self._depth(inv_depth, job, window, step)
 
     def _paste_plane(
         self,
         inv_depth: NDArray[np.float32],
         window: _Window,
+        step: int,
         camera_from_plane: FloatArray,
         offset_m: float,
         drawn: _Window,
         mask: NDArray[np.uint8],
     ) -> None:
-        """Copy the inverse depth of the plane ``z = -offset_m`` into ``inv_depth`` (over ``window``)
-        where ``mask`` (over ``drawn``, frame pixels) is set."""
-        x0, y0, x1, y1 = window
-        bx0, by0 = max(drawn[0], x0), max(drawn[1], y0)
-        bx1, by1 = min(drawn[2], x1), min(drawn[3], y1)
-        if bx1 <= bx0 or by1 <= by0:
+        """Copy the inverse depth of the plane ``z = -offset_m`` into ``inv_depth`` (over ``window``,
+        every ``step``-th pixel) where ``mask`` (over ``drawn``, frame pixels) is set."""
+        x0, y0, _, _ = window
+        rows, cols = inv_depth.shape
+        # the window's pixels inside ``drawn``: indices j0..j1 (columns) and i0..i1 (rows)
+        j0, j1 = max(0, -((x0 - drawn[0]) // step)), min(cols, -((x0 - drawn[2]) // step))
+        i0, i1 = max(0, -((y0 - drawn[1]) // step)), min(rows, -((y0 - drawn[3]) // step))
+        if j1 <= j0 or i1 <= i0:
             return
+        bx0, by0 = x0 + step * j0, y0 + step * i0
+        bx1, by1 = x0 + step * (j1 - 1) + 1, y0 + step * (i1 - 1) + 1
         cv2.copyTo(
-            self._inverse_depth(camera_from_plane, offset_m, window=(bx0, by0, bx1, by1)),
-            mask[by0 - drawn[1] : by1 - drawn[1], bx0 - drawn[0] : bx1 - drawn[0]],
-            inv_depth[by0 - y0 : by1 - y0, bx0 - x0 : bx1 - x0],
+            self._inverse_depth(camera_from_plane, offset_m, window=(bx0, by0, bx1, by1), step=step),
+            np.ascontiguousarray(
+                mask[by0 - drawn[1] : by1 - drawn[1] : step, bx0 - drawn[0] : bx1 - drawn[0] : step]
+            ),
+            inv_depth[i0:i1, j0:j1],
         )
 
     def _noise_banks(self, grey: bool) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
@@ -910,9 +924,11 @@ class Renderer:
         length = float(np.hypot(du, dv)) * exposure_s
         return bool(np.isfinite(length) and length < limit_px)
 
-    def _depth(self, inv_depth: NDArray[np.float32], job: _DepthJob, view: _Window) -> NDArray[np.float32]:
-        """Depth (h, w) float32 m from the inverse depth over ``view`` (frame pixels), with noise,
-        16-bit quantisation and holes (from the frame's draws in ``job``)."""
+    def _depth(
+        self, inv_depth: NDArray[np.float32], job: _DepthJob, view: _Window, step: int = 1
+    ) -> NDArray[np.float32]:
+        """Depth (h, w) float32 m from the inverse depth over ``view`` (frame pixels; every
+        ``step``-th), with noise, 16-bit quantisation and holes (from the frame's draws in ``job``)."""
         d = self.defects
         vx0, vy0, vx1, vy1 = view
         scale = float(self.intrinsics.depth_scale)
@@ -922,7 +938,8 @@ class Renderer:
             # σ(z) = k z² in metres is (k / scale) units² in units (the field is pre-scaled by it)
             assert job.depth_noise_offset is not None
             oy, ox = job.depth_noise_offset
-            noise = cv2.multiply(units, self._depth_noise[oy + vy0 : oy + vy1, ox + vx0 : ox + vx1])
+            field = self._depth_noise[oy + vy0 : oy + vy1 : step, ox + vx0 : ox + vx1 : step]
+            noise = cv2.multiply(units, field if step == 1 else np.ascontiguousarray(field))
             cv2.multiply(noise, units, dst=noise)
             cv2.add(units, noise, dst=units)
         # quantise as the 16-bit PNG stores it, then scale back in float32 exactly as the readers
@@ -935,8 +952,11 @@ class Renderer:
         depth = units
         if d.depth_holes_fraction > 0:
             assert job.holes_cells is not None
-            holes = self._holes(job, view)
-            cv2.copyTo(self._nan_frame[vy0:vy1, vx0:vx1], holes, depth)
+            holes = self._holes(job, view, step)
+            if step == 1:
+                cv2.copyTo(self._nan_frame[vy0:vy1, vx0:vx1], holes, depth)
+            else:
+                depth[holes.view(bool)] = np.nan
         return depth.astype(np.float32, copy=False)
 
     def _holes_cells(self, rng: np.random.Generator) -> NDArray[np.float32]:
@@ -946,7 +966,7 @@ class Renderer:
         cells = (max(2, round(w_px / d.depth_hole_size_px)), max(2, round(h_px / d.depth_hole_size_px)))
         return rng.random((cells[1], cells[0]), dtype=np.float32)
 
-    def _holes(self, job: _DepthJob, view: _Window | None = None) -> NDArray[np.uint8]:
+    def _holes(self, job: _DepthJob, view: _Window | None = None, step: int = 1) -> NDArray[np.uint8]:
         """Random blobs covering about ``depth_holes_fraction`` of the image: mask (H, W), or over
         ``view`` (frame pixels), 1 = hole. The blob field and its threshold are the whole frame's
         either way (so a view sees the whole frame's holes); only the comparison is cut to it."""
@@ -964,7 +984,7 @@ class Renderer:
         field, threshold = job.holes_field
         if view is not None:
             x0, y0, x1, y1 = view
-            field = field[y0:y1, x0:x1]
+            field = field[y0:y1:step, x0:x1:step]
         return (field < np.float32(threshold)).view(np.uint8)
 
     @staticmethod

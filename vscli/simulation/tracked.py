@@ -21,6 +21,7 @@ from vscli.recordings.sequence import Frame
 from vscli.scene.render import DeferredDepth, Renderer
 from vscli.simulation.config import SimulationConfig
 from vscli.simulation.scenario import Scenario
+from vscli.tracking.config import LiftConfig
 from vscli.tracking.features import lift_features, map_pixels
 from vscli.tracking.tracker import FrameTrack, Tracker
 
@@ -91,14 +92,19 @@ class TrackedFeatures:
 
     def _lift(self, track: FrameTrack, depth: DeferredDepth) -> FrameTrack:
         """The tracker's 3D features of ``track`` (tracked without depth): ``lift_features`` on the
-        depth made over the pixels it reads (inside the tracked template's bounding box and the
-        windows around the feature pixels), as ``Tracker.step`` lifts them from a whole frame."""
+        depth made over the pixels it reads, as ``Tracker.step`` lifts them from a whole frame: the
+        plane fit's sub-grid of the shrunk template (plane mode), else the template's bounding box
+        and the windows around the feature pixels."""
         tracker = self.tracker
         lift = tracker.config.lift
         region = map_pixels(track.H, tracker.polygon)
         start = time.perf_counter()
-        reads = _reads(region, track.pixels, lift.window_px, self.renderer.size)
-        frame_depth = depth.frame(reads if reads is not None else (0, 0, 0, 0))
+        grid = _plane_grid(region, lift, self.renderer.size) if lift.mode == "plane" else None
+        if grid is not None:
+            frame_depth = depth.frame(*grid)
+        else:
+            reads = _reads(region, track.pixels, lift.window_px, self.renderer.size)
+            frame_depth = depth.frame(reads if reads is not None else (0, 0, 0, 0))
         self.render_ms += (time.perf_counter() - start) * 1e3
         start = time.perf_counter()
         points, valid = lift_features(track.pixels, frame_depth, tracker.intrinsics, region, lift)
@@ -130,3 +136,26 @@ def _reads(
     x0, y0 = max(math.floor(lo[0]) - pad, 0), max(math.floor(lo[1]) - pad, 0)
     x1, y1 = min(math.ceil(hi[0]) + pad + 1, w), min(math.ceil(hi[1]) + pad + 1, h)
     return (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else None
+
+
+def _plane_grid(
+    region_px: FloatArray, lift: LiftConfig, size: tuple[int, int]
+) -> tuple[tuple[int, int, int, int], int] | None:
+    """The pixels the plane fit of ``lift_features`` samples for this region polygon (M, 2): the
+    window ``(x0, y0, x1, y1)`` and the step of its regular sub-grid (those of
+    ``vscli.tracking.features._plane_in_region``: the region shrunk by 10 % towards its centre,
+    its pixel box clipped to the image, about 1.5 ``max_depth_points`` pixels), or None."""
+    poly = np.asarray(region_px, float)
+    if not np.all(np.isfinite(poly)):
+        return None
+    centre = poly.mean(axis=0)
+    poly = centre + 0.9 * (poly - centre)
+    (x0, y0), (x1, y1) = poly.min(axis=0).tolist(), poly.max(axis=0).tolist()
+    w, h = size
+    lo = (min(max(math.floor(x0), 0), w - 1), min(max(math.floor(y0), 0), h - 1))
+    hi = (min(max(math.ceil(x1), 0), w - 1), min(max(math.ceil(y1), 0), h - 1))
+    if hi[0] <= lo[0] or hi[1] <= lo[1]:
+        return None
+    n = (hi[1] - lo[1] + 1) * (hi[0] - lo[0] + 1)
+    step = max(1, int(np.sqrt(n / (1.5 * lift.max_depth_points))))
+    return (lo[0], lo[1], hi[0] + 1, hi[1] + 1), step
