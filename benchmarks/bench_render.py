@@ -7,7 +7,9 @@ One core (OpenCV and BLAS limited to one thread). Renders the default scene's 64
 and with every defect on (occluder included); then the closed-loop simulation's settings
 (``vscli.simulation.tracked``: defects off, the wall 0.4 m behind the target, the camera approaching
 from 0.55 m with a 25° roll to 0.35 m as in ``configs/paper_exp2.yaml``), also in the opt-in ROI
-mode (``roi_margin_px=32``). Compares in the same run with the peer: a bare ``cv2.warpPerspective``
+mode (``roi_margin_px=32``), and as the loop renders since round 3 (``Renderer.render_grey``: grey
+frame, depth only on the plane fit's sub-grid of the template, with paper_exp2's defects on).
+Compares in the same run with the peer: a bare ``cv2.warpPerspective``
 of the same texture with the same homographies (no background, no depth, no defects). Prints
 frames/s and the ratio to the bare warp. CPU time of this process is printed too (less sensitive
 than wall time to other jobs sharing the cores).
@@ -24,6 +26,7 @@ import argparse  # noqa: E402
 import platform  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
+from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
 import cv2  # noqa: E402
@@ -35,6 +38,8 @@ from vscli.scene.config import DefectsConfig, OccluderConfig, SceneConfig, Targe
 from vscli.scene.render import Renderer  # noqa: E402
 from vscli.scene.synth import make_renderer, synthesise  # noqa: E402
 from vscli.scene.target import build_target  # noqa: E402
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 _CPU: dict[str, float] = {}
 
@@ -149,6 +154,38 @@ def main() -> None:
             return loop.render(loop_cams[i], obj, i / 30.0, np.zeros(6))
 
         show(label, _fps(step, n, name=label))
+
+    # the loop's path (vscli.simulation.tracked): grey frame + depth on the plane fit's sub-grid of
+    # the template mapped by the true homography, paper_exp2's defects (noise, depth noise and
+    # holes, the default illumination drift and blur); the colour ROI render of the same as peer
+    from vscli.config import load_config
+    from vscli.simulation import SimulationConfig
+    from vscli.simulation.tracked import _plane_grid
+    from vscli.tracking.features import map_pixels
+
+    exp2 = load_config(SimulationConfig, CONFIGS / "paper_exp2.yaml")
+    defects = exp2.features.defects
+    template = np.asarray(target.template_px, float).reshape(-1, 2)
+    twist = np.array([0.01, -0.005, 0.02, 0.05, -0.03, 0.08])
+    colour = Renderer(intr, target, defects, "noise", seed=0, world_from_background=wall, roi_margin_px=32)
+    grey = Renderer(intr, target, defects, "noise", seed=0, world_from_background=wall, roi_margin_px=32)
+    grids = [
+        _plane_grid(map_pixels(grey.homography(c, obj), template), exp2.features.tracking.lift, grey.size)
+        for c in loop_cams
+    ]
+
+    def colour_step(i: int) -> object:
+        return colour.render(loop_cams[i], obj, i / 30.0, twist)
+
+    def grey_step(i: int) -> object:
+        image, depth = grey.render_grey(loop_cams[i], obj, i / 30.0, twist)
+        grid = grids[i]
+        return image, depth.frame(*grid) if grid is not None else depth.frame()
+
+    label = "paper_exp2 defects, colour ROI (main)"
+    show(label, _fps(colour_step, n, name=label))
+    label = "paper_exp2 defects, the loop's grey path"
+    show(label, _fps(grey_step, n, name=label))
 
 
 if __name__ == "__main__":
