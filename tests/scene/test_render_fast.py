@@ -331,3 +331,28 @@ def test_the_loops_buffers_keep_nothing_of_the_last_frame_outside_the_region() -
     assert outside.mean() > 0.3
     assert not grey[outside].any()
     assert np.isnan(depth.frame()[outside]).all()
+
+
+def test_the_blur_shortcut_only_skips_frames_the_exact_motion_would_not_blur() -> None:
+    """_blur_below (first-order image motion < 0.2 px) implies the exact exposure ends are < 0.25
+    px apart, over twists from still to fast hand motion; and it does skip the slow ones."""
+    from vscli.geometry import invert_pose, se3_exp
+    from vscli.scene.render import _normalised, plane_homography
+
+    renderer = _scene_renderer(DefectsConfig())
+    exposure = 0.006
+    rng = np.random.default_rng(8)
+    skipped = 0
+    for k in range(200):
+        cam = camera_looking_at_target(rng.uniform(0.25, 0.8), tuple(rng.uniform(-25, 25, 3)))
+        twist = rng.normal(0.0, 1.0, 6) * [0.05, 0.05, 0.05, 0.3, 0.3, 0.3] * 10 ** rng.uniform(-2, 0.5)
+        ends = []
+        for s in (-exposure / 2, exposure / 2):
+            cam_from_obj = invert_pose(cam @ se3_exp(twist, s))
+            h = _normalised(plane_homography(renderer.K, cam_from_obj, renderer._obj_from_px))
+            ends.append(_apply(h, renderer._template_centre[None, :])[0][0])
+        exact = float(np.linalg.norm(ends[1] - ends[0]))
+        if renderer._blur_below(invert_pose(cam), twist, exposure, 0.2):
+            skipped += 1
+            assert exact < 0.25
+    assert 20 < skipped < 180

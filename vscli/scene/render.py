@@ -654,6 +654,7 @@ class Renderer:
                 np.asarray(camera_twist, float),
                 corners,
                 view,
+                cam_from_obj,
             )
         if gain != 1.0 or offset != 0.0:
             lut = np.clip(np.round(np.arange(256) * gain + offset), 0, 255).astype(np.uint8)
@@ -873,12 +874,13 @@ class Renderer:
         twist: FloatArray,
         corners: FloatArray,
         view: _Window,
+        camera_from_object: FloatArray,
     ) -> None:
         """Blur the target's region in place along its image motion over the exposure (a line kernel);
         ``rgb`` covers ``view`` (frame pixels)."""
         half = self.defects.motion_blur_exposure_s / 2.0
         c = self._template_centre[None, :]
-        if self._blur_below(world_from_camera, world_from_object, twist, 2.0 * half, 0.2):
+        if self._blur_below(camera_from_object, twist, 2.0 * half, 0.2):
             return  # the exact ends below would be < 0.25 px apart too: no blur
         ends = []
         for s in (-half, half):
@@ -902,8 +904,7 @@ class Renderer:
 
     def _blur_below(
         self,
-        world_from_camera: FloatArray,
-        world_from_object: FloatArray,
+        camera_from_object: FloatArray,
         twist: FloatArray,
         exposure_s: float,
         limit_px: float,
@@ -912,17 +913,17 @@ class Renderer:
         first order (camera twist ``[v; ω]``, camera frame: ``dP/dt = -(v + ω × P)``), so that the
         exact motion is below the 0.25 px at which :meth:`_blur` blurs (the second-order terms are
         ~|ω| T_e and |v| T_e / z of it, < 1 % for a hand or an arm, far below the 25 % margin)."""
-        centre = self._template_centre_object
-        rel = _rigid_inverse(world_from_camera) @ world_from_object
-        p = rel[:3, :3] @ centre + rel[:3, 3]
-        if not p[2] > 1e-3:
+        rot, t = camera_from_object[:3, :3], camera_from_object[:3, 3]
+        x, y, z = (rot @ self._template_centre_object + t).tolist()
+        if not z > 1e-3:
             return False
-        v, w = twist[:3], twist[3:]
-        dp = -(v + np.cross(w, p))
-        du = self.K[0, 0] * (dp[0] * p[2] - p[0] * dp[2]) / p[2] ** 2
-        dv = self.K[1, 1] * (dp[1] * p[2] - p[1] * dp[2]) / p[2] ** 2
-        length = float(np.hypot(du, dv)) * exposure_s
-        return bool(np.isfinite(length) and length < limit_px)
+        v0, v1, v2, w0, w1, w2 = twist.tolist()
+        # dP/dt = -(v + ω × P), written out (np.cross's dispatch costs more than the rest)
+        dx, dy, dz = -(v0 + w1 * z - w2 * y), -(v1 + w2 * x - w0 * z), -(v2 + w0 * y - w1 * x)
+        du = self.K[0, 0] * (dx * z - x * dz) / (z * z)
+        dv = self.K[1, 1] * (dy * z - y * dz) / (z * z)
+        length = math.hypot(du, dv) * exposure_s
+        return math.isfinite(length) and length < limit_px
 
     def _depth(
         self, inv_depth: NDArray[np.float32], job: _DepthJob, view: _Window, step: int = 1
