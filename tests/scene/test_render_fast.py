@@ -343,7 +343,7 @@ def test_the_blur_shortcut_only_skips_frames_the_exact_motion_would_not_blur() -
     exposure = 0.006
     rng = np.random.default_rng(8)
     skipped = 0
-    for k in range(200):
+    for _ in range(200):
         cam = camera_looking_at_target(rng.uniform(0.25, 0.8), tuple(rng.uniform(-25, 25, 3)))
         twist = rng.normal(0.0, 1.0, 6) * [0.05, 0.05, 0.05, 0.3, 0.3, 0.3] * 10 ** rng.uniform(-2, 0.5)
         ends = []
