@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -79,7 +80,8 @@ class RobotModel:
 
     ``urdf``: the robot description; ``flange_from_camera`` (4, 4): the hand-eye transform;
     ``flange_frame``: the URDF link the camera is mounted on (default: the last frame of the
-    model). ``damping`` and ``damping_threshold`` set the damped least squares of :meth:`dls`.
+    model). ``damping`` and ``damping_threshold`` set the damped least squares of :meth:`dls`;
+    ``compiled``: run the joint loop through the compiled kernel when numba is available.
     """
 
     def __init__(
@@ -90,6 +92,7 @@ class RobotModel:
         flange_frame: str | None = None,
         damping: float = 0.05,
         damping_threshold: float = 0.05,
+        compiled: bool = True,
     ) -> None:
         urdf = Path(urdf)
         if not urdf.is_file():
@@ -135,6 +138,9 @@ class RobotModel:
         self.damping_threshold = float(damping_threshold)
         self.joint_names: tuple[str, ...] = tuple(model.names[1:])
         self._eye6 = np.eye(6)
+        self.compiled = bool(compiled)
+        self._kernel_state: tuple[Any, ...] | None = None  # (module, chain, bounds); (None,): not used
+        self.kernel_error = ""  # why the compiled loop is not used, when it was asked for
 
     @property
     def n_joints(self) -> int:
@@ -231,6 +237,24 @@ class RobotModel:
         )
         return lim, mu2
 
+    def camera_limits_damping_sigma_fast(
+        self, q: FloatArray, *, speed_fraction: float = 1.0, linear_share: float = 0.5
+    ) -> tuple[CameraLimits, float, float]:
+        """:meth:`camera_limits_damping_sigma` through the compiled kernel when it is in use (σ_min
+        from the eigenvalues of J Jᵀ, the DLS inverse by a Cholesky solve: equal to the SVD's
+        figures to ~1e-12 relative, tests/robot/test_joint_kernel.py), else that method."""
+        kernel = self._kernel_state
+        if kernel is None or len(kernel) != 3:
+            kernel = self._kernel()
+        if kernel is not None:
+            module, chain, _ = kernel
+            budget = speed_fraction * self.limits.velocity
+            got = module.camera_limits(chain, q, self.damping, self.damping_threshold, linear_share, budget)
+            if got is not None:
+                v_max, w_max, mu2, sigma_min = got
+                return CameraLimits(v_max=v_max, w_max=w_max), mu2, sigma_min
+        return self.camera_limits_damping_sigma(q, speed_fraction=speed_fraction, linear_share=linear_share)
+
     def camera_limits_damping_sigma(
         self, q: ArrayLike, *, speed_fraction: float = 1.0, linear_share: float = 0.5
     ) -> tuple[CameraLimits, float, float]:
@@ -280,6 +304,73 @@ class RobotModel:
         modified. Returns the camera poses ``base_from_camera`` (substeps + 1, 4, 4) at the steps
         (the last at the final q), the final ``q``, ``q̇``, whether a joint hit a limit and whether
         speeds were clipped.
+
+        Runs the compiled kernel (:mod:`vscli.robot._joint_kernel`, numba) when ``compiled`` was
+        asked for, numba imports and every joint is a 1-DoF revolute or prismatic joint: the same
+        arithmetic to round-off (forward kinematics and Jacobian written out, a 6x6 Cholesky solve),
+        ~30x faster; otherwise, or when ``J Jᵀ + μ² I`` is not positive definite (the reference
+        then falls back to least squares), :meth:`joint_velocity_loop_reference`.
+        """
+        kernel = self._kernel_state
+        if kernel is None or len(kernel) != 3:
+            kernel = self._kernel()
+        if kernel is not None:
+            module, chain, bounds = kernel
+            poses, q_end, qd_end, contact, clipped, done = module.joint_loop(
+                chain, q, qd, twist, dt, substeps, blend, mu2, bounds
+            )
+            if done:
+                # the last pose through pinocchio, as the reference loop has it: the pose the plant
+                # reports between periods is then base_from_camera(q) bit for bit
+                poses[substeps] = self.base_from_camera(q_end)
+                return poses, q_end, qd_end, contact, clipped
+        return self.joint_velocity_loop_reference(q, qd, twist, dt, substeps, blend, mu2)
+
+    def prepare(self) -> bool:
+        """Load the compiled joint loop now, if it is used (numba's import and its cached machine
+        code, ~0.7 s of CPU once per process; compiling it the first time after an install takes
+        ~9 s), so that the first vision period does not pay for it. Returns whether the compiled
+        loop will run."""
+        return self._kernel() is not None
+
+    def _kernel(self) -> tuple[Any, Any, FloatArray] | None:
+        """(the kernel module, the chain arrays, the joint bounds) when the compiled loop is used,
+        else None. Loaded and run once on a zero-length period here: numba missing, a cache it
+        cannot write, or a compile that fails leave pinocchio's loop in use (``kernel_error``
+        says why)."""
+        if self._kernel_state is None:
+            self._kernel_state = (None,)
+            if not self.compiled:
+                return None
+            try:
+                from vscli.robot import _joint_kernel as module
+
+                chain = module.chain_of(self._model, self._camera_id)
+                if chain is None:
+                    self.kernel_error = "a joint is not a 1-DoF revolute or prismatic joint"
+                    return None
+                lim = self.limits
+                bounds = module.bounds_of(lim.lower, lim.upper, lim.velocity)
+                q = np.clip(np.zeros(self.n_joints), lim.lower, lim.upper)
+                module.joint_loop(chain, q, q, np.zeros(6), 1e-3, 0, 1.0, 0.0, bounds)
+                module.camera_limits(chain, q, self.damping, self.damping_threshold, 0.5, lim.velocity)
+            except Exception as err:  # ImportError, numba's RuntimeError/TypingError: keep pinocchio's
+                self.kernel_error = f"{type(err).__name__}: {err}".splitlines()[0]
+                return None
+            self._kernel_state = (module, chain, bounds)
+        return self._kernel_state if len(self._kernel_state) == 3 else None
+
+    def joint_velocity_loop_reference(
+        self,
+        q: FloatArray,
+        qd: FloatArray,
+        twist: FloatArray,
+        dt: float,
+        substeps: int,
+        blend: float,
+        mu2: float,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, bool, bool]:
+        """:meth:`joint_velocity_loop` through pinocchio and LAPACK, one substep at a time.
 
         The same arithmetic as :meth:`pose_and_jacobian` + :meth:`dls` per step, with the
         pinocchio calls inlined; the position-limit test is skipped for a period in which no joint
