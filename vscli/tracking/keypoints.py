@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from vscli.errors import TargetError, TrackingError
 from vscli.tracking.config import KeypointConfig, TrackConfig
 
-__all__ = ["KeypointMatcher", "initial_homography", "keypoint_support", "outline_problem"]
+__all__ = ["KeypointMatcher", "Outline", "initial_homography", "keypoint_support", "outline_problem"]
 
 FloatArray = NDArray[np.float64]
 
@@ -48,7 +48,8 @@ def outline_problem(
 
     Implausible: non-finite, a vertex behind the camera side of the homography (w <= 0, the
     line at infinity crosses the template), orientation flipped, a convex template turned
-    non-convex, or the area changed by more than the given ratios.
+    non-convex, or the area changed by more than the given ratios. (:class:`Outline` is the same
+    check prepared once per polygon, for every frame.)
     """
     if not np.all(np.isfinite(H)):
         return "non-finite homography"
@@ -72,6 +73,67 @@ def _is_convex(poly: FloatArray) -> bool:
     d = np.roll(poly, -1, axis=0) - poly
     cross = d[:, 0] * np.roll(d[:, 1], -1) - d[:, 1] * np.roll(d[:, 0], -1)
     return bool(np.all(cross > 0) or np.all(cross < 0))
+
+
+def _signed_area_xy(x: list[float], y: list[float]) -> float:
+    """:func:`_signed_area` of the vertices (x, y) on Python floats: the same products and, for
+    fewer than 8 vertices, the same left-to-right sum as NumPy's (its pairwise sum starts at 8)."""
+    m = len(x)
+    terms = [x[i] * y[(i + 1) % m] - x[(i + 1) % m] * y[i] for i in range(m)]
+    if m >= 8:
+        return 0.5 * float(np.sum(np.array(terms)))
+    total = 0.0
+    for term in terms:
+        total += term
+    return 0.5 * total
+
+
+def _is_convex_xy(x: list[float], y: list[float]) -> bool:
+    """:func:`_is_convex` of the vertices (x, y) on Python floats (the same arithmetic)."""
+    m = len(x)
+    dx = [x[(i + 1) % m] - x[i] for i in range(m)]
+    dy = [y[(i + 1) % m] - y[i] for i in range(m)]
+    cross = [dx[i] * dy[(i + 1) % m] - dy[i] * dx[(i + 1) % m] for i in range(m)]
+    return all(c > 0 for c in cross) or all(c < 0 for c in cross)
+
+
+class Outline:
+    """The template polygon (M, 2) prepared once for :meth:`problem` (:func:`outline_problem` of
+    every frame's homography: a vertex list, its area and convexity computed once)."""
+
+    def __init__(self, polygon_px: FloatArray) -> None:
+        poly = np.asarray(polygon_px, dtype=np.float64).reshape(-1, 2)
+        self.polygon_px = poly
+        self._homogeneous = np.c_[poly, np.ones(len(poly))]
+        x, y = poly[:, 0].tolist(), poly[:, 1].tolist()
+        self._area = _signed_area_xy(x, y)
+        self._convex = len(poly) >= 4 and _is_convex_xy(x, y)
+
+    def problem(
+        self, H: FloatArray, *, min_area_ratio: float = 1e-3, max_area_ratio: float = 1e3
+    ) -> str | None:
+        """:func:`outline_problem` of ``H`` (3, 3) for this polygon: the same checks and messages
+        on Python floats (one product for the mapping, no per-vertex NumPy calls)."""
+        H = np.asarray(H, dtype=np.float64)
+        if not np.isfinite(H).all():
+            return "non-finite homography"
+        pts = (self._homogeneous @ H.T).tolist()
+        w = [p[2] for p in pts]
+        w_max = max(abs(v) for v in w)
+        if any(v <= 1e-9 * w_max for v in w) or any(v <= 0 for v in w):
+            return "the template crosses the homography's line at infinity"
+        x = [p[0] / p[2] for p in pts]
+        y = [p[1] / p[2] for p in pts]
+        a0 = self._area
+        a1 = _signed_area_xy(x, y)
+        if a0 * a1 <= 0:
+            return "the template outline is flipped"
+        ratio = a1 / a0
+        if not (min_area_ratio <= ratio <= max_area_ratio):
+            return f"the template area changed by a factor {ratio:.3g}"
+        if self._convex and not _is_convex_xy(x, y):
+            return "the template outline is no longer convex"
+        return None
 
 
 class KeypointMatcher:

@@ -16,7 +16,7 @@ from vscli.recordings.sequence import CameraIntrinsics, Frame, Target
 from vscli.tracking.config import TrackConfig
 from vscli.tracking.ecc import EccAligner
 from vscli.tracking.features import lift_features, map_pixels
-from vscli.tracking.keypoints import KeypointMatcher, keypoint_support, outline_problem
+from vscli.tracking.keypoints import KeypointMatcher, Outline, keypoint_support
 from vscli.tracking.zncc_ic import (
     AlignResult,
     TemplateAligner,
@@ -103,9 +103,9 @@ def _rank(fit: _Fit) -> tuple[int, float]:
     return level, fit.zncc if np.isfinite(fit.zncc) else -2.0
 
 
-
 #: What :meth:`Tracker._keypoints` gives: the fit, the matches (target px, frame px), RANSAC inliers.
 _Matched = tuple[_Fit, FloatArray, FloatArray, int]
+
 
 class _Aligner(Protocol):
     def align(self, frame_gray: NDArray[np.generic], H_init: FloatArray) -> AlignResult: ...
@@ -161,6 +161,7 @@ class Tracker:
         cfg = self.config
         self.polygon = np.asarray(target.template_px, dtype=float)
         self.features = np.asarray(target.features_px, dtype=float).reshape(-1, 2)
+        self._outline = Outline(self.polygon)
         image = np.asarray(target.image)
         gray = _gray(image)
         self._mask = polygon_mask(self.polygon, gray.shape[:2])
@@ -222,8 +223,8 @@ class Tracker:
 
     def _problem(self, H: FloatArray, zncc: float, visible: float | None) -> str | None:
         cfg = self.config
-        problem = outline_problem(
-            H, self.polygon, min_area_ratio=cfg.min_area_ratio, max_area_ratio=cfg.max_area_ratio
+        problem = self._outline.problem(
+            H, min_area_ratio=cfg.min_area_ratio, max_area_ratio=cfg.max_area_ratio
         )
         if problem is not None:
             return problem

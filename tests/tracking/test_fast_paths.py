@@ -1,0 +1,82 @@
+"""The tracker's per-frame fast paths equal the straightforward computations they replace
+(the plain NumPy formulas, kept here or in the package as oracles), bit for bit where the fast
+path claims the same arithmetic."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vscli.tracking.features import _hypothesis_indices, map_pixels
+from vscli.tracking.keypoints import Outline, _signed_area, _signed_area_xy, outline_problem
+
+
+def _polygons(rng: np.random.Generator) -> list[np.ndarray]:
+    """Rectangles, convex polygons of 3-12 vertices, and concave ones (a star)."""
+    out = [np.array([[40.0, 32.0], [359.0, 32.0], [359.0, 287.0], [40.0, 287.0]])]
+    for m in range(3, 13):
+        angles = np.sort(rng.uniform(0, 2 * np.pi, m))
+        out.append(np.c_[200 + 120 * np.cos(angles), 150 + 90 * np.sin(angles)])
+    star = np.arange(10) * np.pi / 5
+    radius = np.where(np.arange(10) % 2 == 0, 100.0, 40.0)
+    out.append(np.c_[200 + radius * np.cos(star), 150 + radius * np.sin(star)])
+    # convex by 1e-13 px at (1, 0): a shift of 1000 px rounds it straight (lost convexity)
+    out.append(np.array([[0.0, 0.0], [1.0, -1e-13], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]))
+    return out
+
+
+def _homographies(rng: np.random.Generator) -> list[np.ndarray]:
+    """Mild and wild homographies: every branch of the outline check is taken (flips, the line
+    at infinity through the template, area ratios beyond the bounds, lost convexity, NaN)."""
+    out = []
+    for scale in (0.01, 0.3, 1.0, 3.0):
+        for _ in range(20):
+            H = np.eye(3) + scale * rng.normal(size=(3, 3)) * [[1, 1, 100], [1, 1, 100], [2e-3, 2e-3, 0.3]]
+            out.append(H)
+    out += [np.diag([-1.0, 1.0, 1.0]), np.diag([1e-3, 1e-3, 1.0]), np.diag([1e3, 1e3, 1.0])]
+    out += [np.full((3, 3), np.nan), np.array([[1, 0, 0], [0, 1, 0], [-0.01, 0, 1.0]])]
+    out += [np.array([[1.0, 0, 0], [0, 1, 1000.0], [0, 0, 1]])]
+    return out
+
+
+def test_outline_matches_outline_problem_for_every_branch() -> None:
+    rng = np.random.default_rng(3)
+    seen: set[str] = set()
+    for poly in _polygons(rng):
+        outline = Outline(poly)
+        for H in _homographies(rng):
+            for bounds in ((1e-3, 1e3), (0.5, 2.0)):
+                want = outline_problem(H, poly, min_area_ratio=bounds[0], max_area_ratio=bounds[1])
+                got = outline.problem(H, min_area_ratio=bounds[0], max_area_ratio=bounds[1])
+                assert got == want, (poly.tolist(), H.tolist(), bounds)
+                kinds = ("non-finite", "infinity", "flipped", "area changed", "convex")
+                seen.add("ok" if want is None else next(k for k in kinds if k in want))
+    # every kind of verdict was compared, so a check the fast path dropped would fail here
+    assert seen == {"ok", "non-finite", "infinity", "flipped", "area changed", "convex"}, seen
+
+
+@pytest.mark.parametrize("m", range(3, 13))
+def test_signed_area_on_floats_is_numpys_to_the_bit(m: int) -> None:
+    rng = np.random.default_rng(m)
+    for _ in range(300):
+        poly = rng.normal(size=(m, 2)) * 10.0 ** rng.integers(-2, 4, (m, 1))
+        assert _signed_area_xy(poly[:, 0].tolist(), poly[:, 1].tolist()) == _signed_area(poly)
+
+
+def test_map_pixels_is_the_homogeneous_product_to_the_bit() -> None:
+    rng = np.random.default_rng(0)
+    for n in (1, 4, 6, 500):
+        px = rng.uniform(-10, 650, (n, 2))
+        H = np.eye(3) + 0.1 * rng.normal(size=(3, 3)) * [[1, 1, 50], [1, 1, 50], [1e-3, 1e-3, 0.1]]
+        pts = np.c_[px, np.ones(n)] @ H.T  # the straightforward formula (17)
+        np.testing.assert_array_equal(map_pixels(H, px), pts[:, :2] / pts[:, 2:])
+
+
+def test_ransac_samples_are_those_of_a_fresh_generator_in_any_order() -> None:
+    sizes = [1006, 3, 554, 1006, 20, 554, 7, 1006]
+    for seed in (0, 5, 0):
+        for n in sizes:
+            want = np.random.default_rng(seed).integers(0, n, size=(24, 3))
+            got = _hypothesis_indices(n, seed)
+            np.testing.assert_array_equal(got, want)
+            assert not got.flags.writeable  # kept samples cannot be changed by a caller
