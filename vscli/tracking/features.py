@@ -96,49 +96,60 @@ def fit_plane(points: FloatArray, inlier_m: float, *, seed: int = 0) -> tuple[Fl
     eigenvector of the smallest eigenvalue of the 3x3 scatter matrix of the centred inliers, i.e.
     the last right singular vector of the centred (N, 3) points, without the N x 3 SVD).
     Returns (n, d, inlier count), or None when no plane is supported by three points."""
-    N = len(points)
+    cols = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3).T)
+    return _fit_plane_columns(cols, inlier_m, seed)
+
+
+def _fit_plane_columns(P: FloatArray, inlier_m: float, seed: int) -> tuple[FloatArray, float, int] | None:
+    """:func:`fit_plane` of the points as contiguous columns P (3, N) m: every pass over the N
+    points runs along a contiguous row (sums, products, inlier tests), about half the time of
+    the (N, 3) layout; the same fit to round-off (tests/tracking/test_plane_fit_fast.py)."""
+    N = P.shape[1]
     if N < 3:
         return None
     idx = _hypothesis_indices(N, seed)
-    sample = points[idx]  # (hypotheses, 3 points, xyz)
-    p0 = sample[:, 0]
-    a = sample[:, 1] - p0
-    b = sample[:, 2] - p0
-    normals = np.empty_like(a)  # a × b, written out (np.cross's formula without its dispatch)
-    normals[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    normals[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    normals[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    norm = np.sqrt(np.einsum("ij,ij->i", normals, normals))
+    sample = P[:, idx]  # (xyz, hypotheses, 3 points)
+    p0 = sample[:, :, 0]
+    a = sample[:, :, 1] - p0
+    b = sample[:, :, 2] - p0
+    normals = np.empty_like(a)  # (xyz, hypotheses): a × b, written out
+    normals[0] = a[1] * b[2] - a[2] * b[1]
+    normals[1] = a[2] * b[0] - a[0] * b[2]
+    normals[2] = a[0] * b[1] - a[1] * b[0]
+    norm = np.sqrt(normals[0] * normals[0] + normals[1] * normals[1] + normals[2] * normals[2])
     ok = norm > 1e-12
     if not ok.any():
         return None
-    normals = normals[ok] / norm[ok, None]
-    d = -np.einsum("ij,ij->i", normals, p0[ok])
-    # (N, hypotheses): the same products as normals @ points.T (tested bit for bit), 4-5x faster
-    # in this layout; the inlier counts as one product with ones (exact integers in float64)
-    dist = points @ normals.T
+    unit = normals[:, ok] / norm[ok]  # (xyz, hypotheses)
+    p0 = p0[:, ok]
+    d = -(unit[0] * p0[0] + unit[1] * p0[1] + unit[2] * p0[2])
+    # (N, hypotheses): OpenBLAS takes ~3x longer for the same product as (hypotheses, N); the
+    # inlier counts as one product with ones (exact integers in float64)
+    dist = P.T @ unit
     dist += d
     np.abs(dist, out=dist)
     close = dist < inlier_m
-    counts = np.ones(N) @ close.astype(np.float64)
-    best = int(np.argmax(counts))
+    best = int(np.argmax(np.ones(N) @ close.astype(np.float64)))
     inliers = close[:, best]
-    n_vec, d0 = normals[best], float(d[best])
+    n_vec, d0 = unit[:, best], float(d[best])
     for _ in range(2):
-        if np.count_nonzero(inliers) < 3:
+        m = np.count_nonzero(inliers)
+        if m < 3:
             return None
-        sel = points.compress(inliers, axis=0)
-        centre = sel.sum(axis=0) / len(sel)
-        centred = sel - centre
-        _, vecs = np.linalg.eigh(centred.T @ centred)  # ascending eigenvalues
+        sel = P.compress(inliers, axis=1)
+        centre = sel.sum(axis=1) / m
+        centred = sel - centre[:, None]
+        _, vecs = np.linalg.eigh(centred @ centred.T)  # ascending eigenvalues
         n_vec = vecs[:, 0]
         d0 = -float(n_vec @ centre)
-        res = np.abs(points @ n_vec + d0)
-        mad = 1.4826 * _median(res[inliers])
+        res = n_vec @ P
+        res += d0
+        np.abs(res, out=res)
+        mad = 1.4826 * _median(res.compress(inliers))
         inliers = res < min(inlier_m, max(3.0 * mad, 1e-4))
     if d0 > 0:  # orient the normal towards the camera: n·X + d = 0 with d < 0 for z > 0 points
         n_vec, d0 = -n_vec, -d0
-    return n_vec, d0, int(inliers.sum())
+    return n_vec, d0, int(np.count_nonzero(inliers))
 
 
 def _shrink(polygon: FloatArray, factor: float) -> FloatArray:
@@ -201,9 +212,10 @@ def lift_features(
 
 
 def _good(depth: NDArray[np.float32], cfg: LiftConfig) -> NDArray[np.bool_]:
-    """Usable depth: finite and inside [min_depth_m, max_depth_m] (0 and NaN are holes)."""
+    """Usable depth: finite and inside [min_depth_m, max_depth_m] (0 and NaN are holes). NaN and
+    ±inf fail one of the two comparisons (min_depth_m >= 0 is finite), so no isfinite pass."""
     with np.errstate(invalid="ignore"):
-        return np.isfinite(depth) & (depth > cfg.min_depth_m) & (depth < cfg.max_depth_m)
+        return (depth > cfg.min_depth_m) & (depth < cfg.max_depth_m)
 
 
 def _plane_in_region(
@@ -231,12 +243,12 @@ def _plane_in_region(
     if len(us) * step**2 < cfg.min_depth_points or len(us) < 10:
         return None
     us, vs = us * step + lo[0], vs * step + lo[1]
-    z = depth[vs, us].astype(np.float64)
-    xyz = np.empty((len(z), 3))  # the rays K⁻¹ [u, v, 1]ᵀ scaled by z
-    xyz[:, 0] = (us - K.cx) / K.fx * z
-    xyz[:, 1] = (vs - K.cy) / K.fy * z
-    xyz[:, 2] = z
-    fit = fit_plane(xyz, cfg.plane_inlier_m)
+    z = sub[sel].astype(np.float64)  # = depth[vs, us], in the same (row-major) order
+    xyz = np.empty((3, len(z)))  # the rays K⁻¹ [u, v, 1]ᵀ scaled by z, as columns
+    xyz[0] = (us - K.cx) / K.fx * z
+    xyz[1] = (vs - K.cy) / K.fy * z
+    xyz[2] = z
+    fit = _fit_plane_columns(xyz, cfg.plane_inlier_m, 0)
     if fit is None or fit[2] * step**2 < cfg.min_depth_points:
         return None
     return fit[0], fit[1]
