@@ -183,6 +183,7 @@ def baker_matthews(trials: int, seed: int) -> list[dict[str, Any]]:
 def sequence_benchmark(frames: int, seed: int) -> dict[str, Any]:
     from vscli.scene.config import DefectsConfig, SceneConfig
     from vscli.scene.synth import synthesise
+    from vscli.tracking.features import lift_features
     from vscli.tracking.metrics import alignment_errors
     from vscli.tracking.tracker import Tracker
 
@@ -226,21 +227,51 @@ def sequence_benchmark(frames: int, seed: int) -> dict[str, Any]:
             "e_al_max_px": float(np.max(e_al[~failed])) if (~failed).any() else float("nan"),
             "failed_frames": int(failed.sum()),
         }
+    c0 = time.process_time()
     tracker = Tracker(seq.target, seq.intrinsics, TrackConfig())
-    tracker.step(loaded[0])  # keypoint initialisation, not timed
+    init_cpu = time.process_time() - c0
+    c0 = time.process_time()
+    tracker.step(loaded[0])  # keypoint initialisation: timed apart (start-up)
+    first_cpu = time.process_time() - c0
     cpu, wall, ok = 0.0, 0.0, 0
+    tracks = []
     for frame in loaded[1:]:
         c0, w0 = time.process_time(), time.perf_counter()
         tr = tracker.step(frame)
         cpu += time.process_time() - c0
         wall += time.perf_counter() - w0
         ok += tr.ok
+        tracks.append(tr)
+    # the 3D features' share (eq. 17 lifting, plane fit), again on the same tracked frames
+    lift_cpu = 0.0
+    for frame, tr in zip(loaded[1:], tracks, strict=True):
+        if tr.ok:
+            region = map_pixels(tr.H, poly)
+            c0 = time.process_time()
+            lift_features(tr.pixels, frame.depth_m, seq.intrinsics, region, tracker.config.lift)
+            lift_cpu += time.process_time() - c0
+    n = len(loaded) - 1
     out["tracker_step_zncc_ic_with_3d"] = {
-        "fps_cpu": (len(loaded) - 1) / cpu,
-        "fps_wall": (len(loaded) - 1) / wall,
-        "tracked_fraction": ok / (len(loaded) - 1),
+        "fps_cpu": n / cpu,
+        "fps_wall": n / wall,
+        "cpu_ms_per_frame": cpu / n * 1e3,
+        "lift_cpu_ms_per_frame": lift_cpu / n * 1e3,
+        "init_cpu_ms": init_cpu * 1e3,
+        "first_step_cpu_ms": first_cpu * 1e3,
+        "tracked_fraction": ok / n,
     }
     return out
+
+
+def _floor_cpu_ms() -> float:
+    """CPU time (ms) of one ``cv2.warpPerspective`` of a 640x480 grey frame, mean of 300: the
+    peer that other jobs on the machine inflate about as much as the figures measured with it."""
+    image = np.random.default_rng(0).integers(0, 256, (480, 640), dtype=np.uint8)
+    h = np.array([[1.01, 0.02, 3.0], [-0.01, 0.99, 2.0], [1e-5, 2e-5, 1.0]])
+    c0 = time.process_time()
+    for _ in range(300):
+        cv2.warpPerspective(image, h, (640, 480))
+    return (time.process_time() - c0) / 300 * 1e3
 
 
 def _machine() -> dict[str, Any]:
@@ -318,9 +349,18 @@ def main() -> None:
                 f"failed {r['failed_frames']}"
             )
         t = seq["tracker_step_zncc_ic_with_3d"]
+        floor = _floor_cpu_ms()
+        t["floor_cpu_ms"] = floor
         print(
             f"  Tracker.step zncc-ic + 3D features {t['fps_cpu']:8.1f} frames/s cpu "
-            f"({t['fps_wall']:.1f} wall)"
+            f"({t['fps_wall']:.1f} wall): {t['cpu_ms_per_frame']:.3f} ms CPU per frame "
+            f"({t['cpu_ms_per_frame'] / floor:.2f} floors), of which lift_features "
+            f"{t['lift_cpu_ms_per_frame']:.3f} ms"
+        )
+        print(
+            f"  start-up: Tracker() {t['init_cpu_ms']:.1f} ms CPU, first step (keypoints) "
+            f"{t['first_step_cpu_ms']:.1f} ms CPU; floor (one 640x480 warpPerspective) "
+            f"{floor:.3f} ms CPU, load {os.getloadavg()[0]:.2f}"
         )
         ratio = seq["methods"]["vscli zncc-ic"]["fps_cpu"] / seq["methods"]["cv2.findTransformECC"]["fps_cpu"]
         print(f"  frames/s: vscli zncc-ic / findTransformECC = {ratio:.2f}x")

@@ -20,7 +20,7 @@ def _polygons(rng: np.random.Generator) -> list[np.ndarray]:
     star = np.arange(10) * np.pi / 5
     radius = np.where(np.arange(10) % 2 == 0, 100.0, 40.0)
     out.append(np.c_[200 + radius * np.cos(star), 150 + radius * np.sin(star)])
-    # convex by 1e-13 px at (1, 0): a shift of 1000 px rounds it straight (lost convexity)
+    # convex by 1e-13 px at (1, 0): a shift of 1e4 px rounds it straight (lost convexity)
     out.append(np.array([[0.0, 0.0], [1.0, -1e-13], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]))
     return out
 
@@ -35,7 +35,7 @@ def _homographies(rng: np.random.Generator) -> list[np.ndarray]:
             out.append(H)
     out += [np.diag([-1.0, 1.0, 1.0]), np.diag([1e-3, 1e-3, 1.0]), np.diag([1e3, 1e3, 1.0])]
     out += [np.full((3, 3), np.nan), np.array([[1, 0, 0], [0, 1, 0], [-0.01, 0, 1.0]])]
-    out += [np.array([[1.0, 0, 0], [0, 1, 1000.0], [0, 0, 1]])]
+    out += [np.array([[1.0, 0, 0], [0, 1, 1e4], [0, 0, 1]])]
     return out
 
 
@@ -80,3 +80,31 @@ def test_ransac_samples_are_those_of_a_fresh_generator_in_any_order() -> None:
             got = _hypothesis_indices(n, seed)
             np.testing.assert_array_equal(got, want)
             assert not got.flags.writeable  # kept samples cannot be changed by a caller
+
+
+@pytest.mark.parametrize(
+    "polygon", [[[40, 32], [359, 32], [359, 287], [40, 287]], [[60, 40], [340, 70], [300, 280], [50, 250]]]
+)
+def test_aligner_warp_samples_the_template_pixels_as_the_plain_gather(polygon: list[list[float]]) -> None:
+    """A template filling its grid skips the gather (the cells are all in use): the samples are
+    those of warpPerspective then the template's flat indices, also for a polygon that does not."""
+    import cv2
+
+    from vscli.tracking.zncc_ic import TemplateAligner
+
+    rng = np.random.default_rng(2)
+    target = cv2.GaussianBlur(rng.integers(0, 256, (320, 400)).astype(np.uint8), (0, 0), 2.0)
+    aligner = TemplateAligner(target, np.asarray(polygon, float))
+    frame = cv2.GaussianBlur(rng.integers(0, 256, (200, 260)).astype(np.float32), (0, 0), 1.5)
+    for level in aligner.levels:
+        A = np.array([[0.6, 0.02, 0.3], [-0.01, 0.55, 0.2], [1e-3, 2e-3, 1.0]]) * [[level.scale], [1], [1]]
+        cols, rows = level.grid_size
+        plain = cv2.warpPerspective(
+            frame,
+            A @ level.norm @ level.grid,
+            (cols, rows),
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=float("nan"),
+        ).ravel()[level.index]
+        np.testing.assert_array_equal(aligner._warp(level, frame, A), plain)

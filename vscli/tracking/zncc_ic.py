@@ -643,7 +643,9 @@ class TemplateAligner:
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=float("nan"),
         )
-        return np.asarray(out, np.float32).ravel()[level.index]
+        flat = np.asarray(out, np.float32).ravel()
+        # a template filling its grid (a rectangle) samples every cell: no gather copy
+        return flat if level.mask_grid is None else flat[level.index]
 
     def _robust_weights(self, r: NDArray[np.float32], wv: NDArray[np.float32]) -> NDArray[np.float32]:
         """IRLS weights (n,) of the residual r (n,) for the pixels in view (wv = 1)."""
