@@ -108,3 +108,19 @@ def test_aligner_warp_samples_the_template_pixels_as_the_plain_gather(polygon: l
             borderValue=float("nan"),
         ).ravel()[level.index]
         np.testing.assert_array_equal(aligner._warp(level, frame, A), plain)
+
+
+def test_largest_vertex_motion_is_numpys_norm_and_max_to_the_bit() -> None:
+    from vscli.tracking.tracker import _max_motion
+
+    rng = np.random.default_rng(8)
+    for _ in range(500):
+        a, b = rng.normal(0, 100, (4, 2)), rng.normal(0, 100, (4, 2))
+        assert _max_motion(a, b) == float(np.max(np.linalg.norm(a - b, axis=1)))
+    a = np.zeros((4, 2))
+    for bad in (np.nan, np.inf):
+        b = np.zeros((4, 2))
+        b[2, 1] = bad
+        want = float(np.max(np.linalg.norm(a - b, axis=1)))
+        got = _max_motion(a, b)
+        assert got == want or (np.isnan(got) and np.isnan(want))

@@ -124,12 +124,13 @@ def _fit_plane_columns(P: FloatArray, inlier_m: float, seed: int) -> tuple[Float
     p0 = p0[:, ok]
     d = -(unit[0] * p0[0] + unit[1] * p0[1] + unit[2] * p0[2])
     # (N, hypotheses): OpenBLAS takes ~3x longer for the same product as (hypotheses, N); the
-    # inlier counts as one product with ones (exact integers in float64)
+    # inlier counts as one product with ones (integers, exact in float32 below 2^24 points)
     dist = P.T @ unit
     dist += d
     np.abs(dist, out=dist)
     close = dist < inlier_m
-    best = int(np.argmax(np.ones(N) @ close.astype(np.float64)))
+    exact = np.float32 if N < 2**24 else np.float64
+    best = int(np.argmax(np.ones(N, exact) @ close.astype(exact)))
     inliers = close[:, best]
     n_vec, d0 = unit[:, best], float(d[best])
     for _ in range(2):

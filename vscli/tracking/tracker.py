@@ -3,6 +3,7 @@ automatic re-initialisation and 3D features (17), one frame at a time."""
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -101,6 +102,13 @@ def _rank(fit: _Fit) -> tuple[int, float]:
     """Order of candidates: verified > doubted > lost, then by ZNCC."""
     level = 0 if fit.problem is not None else (1 if fit.doubt is not None else 2)
     return level, fit.zncc if np.isfinite(fit.zncc) else -2.0
+
+
+def _max_motion(a: FloatArray, b: FloatArray) -> float:
+    """Largest distance between matching rows of the pixels a, b (M, 2): ``np.max(np.linalg.norm(
+    a - b, axis=1))`` on Python floats (the same squares, sum and root; NaN when any is NaN)."""
+    norms = [math.sqrt(du * du + dv * dv) for du, dv in (a - b).tolist()]
+    return float("nan") if any(map(math.isnan, norms)) else max(norms)
 
 
 #: What :meth:`Tracker._keypoints` gives: the fit, the matches (target px, frame px), RANSAC inliers.
@@ -260,8 +268,8 @@ class Tracker:
             or not self.config.adaptive_levels
         ):
             return None
-        moved = map_pixels(pred, self.polygon) - map_pixels(self.H, self.polygon)
-        return start_level(float(np.max(np.linalg.norm(moved, axis=1))), self.aligner.n_levels)
+        moved = _max_motion(map_pixels(pred, self.polygon), map_pixels(self.H, self.polygon))
+        return start_level(moved, self.aligner.n_levels)
 
     def _refine(self, gray: NDArray[Any], H0: FloatArray, start_level: int | None = None) -> _Fit:
         """Align from H0 and check the result."""
