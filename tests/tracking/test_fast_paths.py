@@ -22,6 +22,7 @@ def _polygons(rng: np.random.Generator) -> list[np.ndarray]:
     out.append(np.c_[200 + radius * np.cos(star), 150 + radius * np.sin(star)])
     # convex by 1e-13 px at (1, 0): a shift of 1e4 px rounds it straight (lost convexity)
     out.append(np.array([[0.0, 0.0], [1.0, -1e-13], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]))
+    out.append(np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]))  # degenerate: zero area
     return out
 
 
@@ -36,6 +37,7 @@ def _homographies(rng: np.random.Generator) -> list[np.ndarray]:
     out += [np.diag([-1.0, 1.0, 1.0]), np.diag([1e-3, 1e-3, 1.0]), np.diag([1e3, 1e3, 1.0])]
     out += [np.full((3, 3), np.nan), np.array([[1, 0, 0], [0, 1, 0], [-0.01, 0, 1.0]])]
     out += [np.array([[1.0, 0, 0], [0, 1, 1e4], [0, 0, 1]])]
+    out += [np.array([[1e307, 0, 0], [0, 1e307, 0], [1e306, 1e306, 1.0]])]  # overflows to inf/NaN
     return out
 
 
@@ -46,7 +48,8 @@ def test_outline_matches_outline_problem_for_every_branch() -> None:
         outline = Outline(poly)
         for H in _homographies(rng):
             for bounds in ((1e-3, 1e3), (0.5, 2.0)):
-                want = outline_problem(H, poly, min_area_ratio=bounds[0], max_area_ratio=bounds[1])
+                with np.errstate(all="ignore"):
+                    want = outline_problem(H, poly, min_area_ratio=bounds[0], max_area_ratio=bounds[1])
                 got = outline.problem(H, min_area_ratio=bounds[0], max_area_ratio=bounds[1])
                 assert got == want, (poly.tolist(), H.tolist(), bounds)
                 kinds = ("non-finite", "infinity", "flipped", "area changed", "convex")

@@ -7,6 +7,7 @@ enough inliers and a plausible, non-flipped template outline.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import cv2
@@ -117,9 +118,15 @@ class Outline:
         H = np.asarray(H, dtype=np.float64)
         if not np.isfinite(H).all():
             return "non-finite homography"
-        pts = (self._homogeneous @ H.T).tolist()
+        if self._area == 0.0:  # a degenerate polygon: NumPy's division by zero, as the reference
+            return outline_problem(
+                H, self.polygon_px, min_area_ratio=min_area_ratio, max_area_ratio=max_area_ratio
+            )
+        with np.errstate(over="ignore", invalid="ignore"):
+            pts = (self._homogeneous @ H.T).tolist()
         w = [p[2] for p in pts]
-        w_max = max(abs(v) for v in w)
+        # np.max propagates NaN (an overflowing H), Python's max would not
+        w_max = math.nan if any(map(math.isnan, w)) else max(abs(v) for v in w)
         if any(v <= 1e-9 * w_max for v in w) or any(v <= 0 for v in w):
             return "the template crosses the homography's line at infinity"
         x = [p[0] / p[2] for p in pts]
