@@ -1,4 +1,4 @@
-"""fit_plane's fast path (3x3 scatter eigh, memo-free reseeded samples) equals the plain SVD fit."""
+"""fit_plane's fast path (3x3 scatter eigh, column layout, kept samples) equals the plain SVD fit."""
 
 from __future__ import annotations
 
