@@ -3,6 +3,7 @@ automatic re-initialisation and 3D features (17), one frame at a time."""
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -16,7 +17,7 @@ from vscli.recordings.sequence import CameraIntrinsics, Frame, Target
 from vscli.tracking.config import TrackConfig
 from vscli.tracking.ecc import EccAligner
 from vscli.tracking.features import lift_features, map_pixels
-from vscli.tracking.keypoints import KeypointMatcher, keypoint_support, outline_problem
+from vscli.tracking.keypoints import KeypointMatcher, Outline, keypoint_support
 from vscli.tracking.zncc_ic import (
     AlignResult,
     TemplateAligner,
@@ -103,9 +104,16 @@ def _rank(fit: _Fit) -> tuple[int, float]:
     return level, fit.zncc if np.isfinite(fit.zncc) else -2.0
 
 
+def _max_motion(a: FloatArray, b: FloatArray) -> float:
+    """Largest distance between matching rows of the pixels a, b (M, 2): ``np.max(np.linalg.norm(
+    a - b, axis=1))`` on Python floats (the same squares, sum and root; NaN when any is NaN)."""
+    norms = [math.sqrt(du * du + dv * dv) for du, dv in (a - b).tolist()]
+    return float("nan") if any(map(math.isnan, norms)) else max(norms)
+
 
 #: What :meth:`Tracker._keypoints` gives: the fit, the matches (target px, frame px), RANSAC inliers.
 _Matched = tuple[_Fit, FloatArray, FloatArray, int]
+
 
 class _Aligner(Protocol):
     def align(self, frame_gray: NDArray[np.generic], H_init: FloatArray) -> AlignResult: ...
@@ -161,6 +169,7 @@ class Tracker:
         cfg = self.config
         self.polygon = np.asarray(target.template_px, dtype=float)
         self.features = np.asarray(target.features_px, dtype=float).reshape(-1, 2)
+        self._outline = Outline(self.polygon)
         image = np.asarray(target.image)
         gray = _gray(image)
         self._mask = polygon_mask(self.polygon, gray.shape[:2])
@@ -222,8 +231,8 @@ class Tracker:
 
     def _problem(self, H: FloatArray, zncc: float, visible: float | None) -> str | None:
         cfg = self.config
-        problem = outline_problem(
-            H, self.polygon, min_area_ratio=cfg.min_area_ratio, max_area_ratio=cfg.max_area_ratio
+        problem = self._outline.problem(
+            H, min_area_ratio=cfg.min_area_ratio, max_area_ratio=cfg.max_area_ratio
         )
         if problem is not None:
             return problem
@@ -259,8 +268,8 @@ class Tracker:
             or not self.config.adaptive_levels
         ):
             return None
-        moved = map_pixels(pred, self.polygon) - map_pixels(self.H, self.polygon)
-        return start_level(float(np.max(np.linalg.norm(moved, axis=1))), self.aligner.n_levels)
+        moved = _max_motion(map_pixels(pred, self.polygon), map_pixels(self.H, self.polygon))
+        return start_level(moved, self.aligner.n_levels)
 
     def _refine(self, gray: NDArray[Any], H0: FloatArray, start_level: int | None = None) -> _Fit:
         """Align from H0 and check the result."""
