@@ -22,7 +22,7 @@ from vscli.scene.render import DeferredDepth, Renderer
 from vscli.simulation.config import SimulationConfig
 from vscli.simulation.scenario import Scenario
 from vscli.tracking.config import LiftConfig
-from vscli.tracking.features import lift_features, map_pixels
+from vscli.tracking.features import lift_features, map_pixels, plane_sample_box
 from vscli.tracking.tracker import FrameTrack, Tracker
 
 __all__ = ["TrackedFeatures"]
@@ -142,20 +142,13 @@ def _plane_grid(
     region_px: FloatArray, lift: LiftConfig, size: tuple[int, int]
 ) -> tuple[tuple[int, int, int, int], int] | None:
     """The pixels the plane fit of ``lift_features`` samples for this region polygon (M, 2): the
-    window ``(x0, y0, x1, y1)`` and the step of its regular sub-grid (those of
-    ``vscli.tracking.features._plane_in_region``: the region shrunk by 10 % towards its centre,
-    its pixel box clipped to the image, about 1.5 ``max_depth_points`` pixels), or None."""
+    window ``(x0, y0, x1, y1)`` (end exclusive) and the step of its regular sub-grid
+    (:func:`vscli.tracking.features.plane_sample_box`), or None."""
     poly = np.asarray(region_px, float)
     if not np.all(np.isfinite(poly)):
         return None
-    centre = poly.mean(axis=0)
-    poly = centre + 0.9 * (poly - centre)
-    (x0, y0), (x1, y1) = poly.min(axis=0).tolist(), poly.max(axis=0).tolist()
-    w, h = size
-    lo = (min(max(math.floor(x0), 0), w - 1), min(max(math.floor(y0), 0), h - 1))
-    hi = (min(max(math.ceil(x1), 0), w - 1), min(max(math.ceil(y1), 0), h - 1))
-    if hi[0] <= lo[0] or hi[1] <= lo[1]:
+    box = plane_sample_box(poly, size, lift)
+    if box is None:
         return None
-    n = (hi[1] - lo[1] + 1) * (hi[0] - lo[0] + 1)
-    step = max(1, int(np.sqrt(n / (1.5 * lift.max_depth_points))))
+    _, lo, hi, step = box
     return (lo[0], lo[1], hi[0] + 1, hi[1] + 1), step

@@ -219,13 +219,15 @@ def _good(depth: NDArray[np.float32], cfg: LiftConfig) -> NDArray[np.bool_]:
         return (depth > cfg.min_depth_m) & (depth < cfg.max_depth_m)
 
 
-def _plane_in_region(
-    depth: NDArray[np.float32],
-    K: CameraIntrinsics,
-    polygon: FloatArray,
-    cfg: LiftConfig,
-) -> tuple[FloatArray, float] | None:
-    h, w = depth.shape
+def plane_sample_box(
+    polygon: FloatArray, size: tuple[int, int], cfg: LiftConfig
+) -> tuple[FloatArray, tuple[int, int], tuple[int, int], int] | None:
+    """Where the plane fit of :func:`lift_features` samples depth for a region polygon (M, 2) in
+    an image of ``size`` (w, h): the polygon shrunk by 10 % towards its centre, its pixel box
+    ``lo``, ``hi`` (integer corners, inclusive, clipped to the image) and the step of the regular
+    sub-grid of about 1.5 ``max_depth_points`` pixels; None when the box is empty. The closed loop
+    renders depth only there (``vscli.simulation.tracked``)."""
+    w, h = size
     poly = _shrink(polygon, 0.9)
     (x0, y0), (x1, y1) = poly.min(axis=0).tolist(), poly.max(axis=0).tolist()
     # the pixel box (integer corners, clipped to the image), on Python ints
@@ -233,11 +235,26 @@ def _plane_in_region(
     hi = (min(max(math.ceil(x1), 0), w - 1), min(max(math.ceil(y1), 0), h - 1))
     if hi[0] <= lo[0] or hi[1] <= lo[1]:
         return None
+    # a regular sub-grid of about max_depth_points pixels: plenty for 3 plane parameters
+    n = (hi[1] - lo[1] + 1) * (hi[0] - lo[0] + 1)
+    step = max(1, int(np.sqrt(n / (1.5 * cfg.max_depth_points))))
+    return poly, lo, hi, step
+
+
+def _plane_in_region(
+    depth: NDArray[np.float32],
+    K: CameraIntrinsics,
+    polygon: FloatArray,
+    cfg: LiftConfig,
+) -> tuple[FloatArray, float] | None:
+    h, w = depth.shape
+    box = plane_sample_box(polygon, (w, h), cfg)
+    if box is None:
+        return None
+    poly, lo, hi, step = box
     mask = np.zeros((hi[1] - lo[1] + 1, hi[0] - lo[0] + 1), np.uint8)
     pts = np.round((poly - np.array(lo, float)) * 16.0).astype(np.int32).reshape(-1, 1, 2)
     cv2.fillPoly(mask, [pts], 1, shift=4)
-    # a regular sub-grid of about max_depth_points pixels: plenty for 3 plane parameters
-    step = max(1, int(np.sqrt(mask.size / (1.5 * cfg.max_depth_points))))
     sub = depth[lo[1] : hi[1] + 1 : step, lo[0] : hi[0] + 1 : step]
     sel = mask[::step, ::step].astype(bool) & _good(sub, cfg)
     vs, us = np.nonzero(sel)
