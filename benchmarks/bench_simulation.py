@@ -136,7 +136,10 @@ def main() -> None:
     cpu = next((ln.split(":", 1)[1].strip() for ln in info if ln.startswith("model name")), "?")
     print(f"machine: {platform.node()} nproc={os.cpu_count()} cpu={cpu} ({pinned})")
     print(f"date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; other jobs may share the cores")
-    d = [f"duration_s={args.duration}"]
+    # the loop's throughput with the compiled joint loop, as batch workers and runs of 900+ periods
+    # use it (the default `auto` keeps pinocchio's loop for shorter single runs, where loading the
+    # kernel would cost more than it saves)
+    d = [f"duration_s={args.duration}", "robot.compiled_joint_loop=true"]
     cases = [
         ("ideal, free camera", None, ["robot.kind=free_camera", *d]),
         ("ideal, iiwa7 1 kHz", None, d),

@@ -110,6 +110,8 @@ def test_commands_run_on_one_thread_unless_the_user_says_otherwise(
     for cv_threads, blas in json.loads(out.stdout):  # this process, then its spawned child
         assert cv_threads == expected
         assert blas and all(n == 1 for n in blas)
+
+
 HELP_COMMANDS = [
     ["track"],
     ["estimate"],

@@ -58,6 +58,12 @@ DEFAULT_HAND_EYE: list[list[float]] = [
 DEFAULT_Q0: list[float] = [0.0, 0.55, 0.0, -1.45, 0.0, 1.15, 0.0]
 
 
+# ``robot.compiled_joint_loop: auto`` runs the compiled joint loop from this many vision periods
+# on: loading it costs ~0.7-1.2 s of CPU once per process and saves ~1.1 ms per period of the
+# iiwa 7 at 1 kHz (docs/performance.md, round 3), so it pays for itself from ~700-1100 periods.
+COMPILED_LOOP_MIN_PERIODS = 900
+
+
 class RobotConfig(ConfigModel):
     """The robot carrying the camera and its low-level joint-velocity loop."""
 
@@ -103,17 +109,28 @@ class RobotConfig(ConfigModel):
         gt=0,
         description="task cap on the camera's angular speed ‖ω‖ (rad/s), on top of joint limits",
     )
-    compiled_joint_loop: bool = Field(
-        True,
+    compiled_joint_loop: bool | Literal["auto"] = Field(
+        "auto",
         description="run the low-level joint loop through the compiled kernel (numba; same arithmetic to "
-        "round-off, ~30x faster; loading it costs ~1 s of CPU once per process); false = pinocchio "
-        "per substep",
+        "round-off, ~10x faster per period; loading it costs ~1 s of CPU once per process); false = "
+        "pinocchio per substep; auto = compiled when the run has at least "
+        "COMPILED_LOOP_MIN_PERIODS (900) vision periods, where the load pays for itself",
     )
     check_path: bool = Field(
         True,
         description="before the run, follow the reference's camera path by inverse kinematics from q0 "
         "and refuse the task at the first point beyond a joint limit or out of reach",
     )
+
+    @field_validator("compiled_joint_loop", mode="before")
+    @classmethod
+    def _check_choice(cls, value: Any) -> bool | str:
+        text = str(value).strip().lower() if isinstance(value, str) else value
+        choices: dict[Any, bool | str] = {True: True, False: False, "true": True, "false": False}
+        choices["auto"] = "auto"
+        if isinstance(text, bool | str) and text in choices:
+            return choices[text]
+        raise ValueError("expected true, false or auto")
 
     @field_validator("hand_eye")
     @classmethod

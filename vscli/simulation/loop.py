@@ -643,6 +643,10 @@ def simulate_loop(
     }
     if scenario.robot is not None:
         extra["joint_limits"] = (scenario.robot.limits.lower, scenario.robot.limits.upper)
+        if cfg.robot.kind != "free_camera":
+            # which joint loop ran (robot.compiled_joint_loop), and why not the compiled one if asked
+            extra["joint_loop"] = "compiled" if scenario.robot.prepare() else "pinocchio"
+            extra["joint_loop_note"] = scenario.robot.kernel_error or None
     return SimulationResult(table, status, reason, wall, rows * T, loop.n, extra)
 
 

@@ -22,7 +22,7 @@ from vscli.robot.feasibility import PathCheck, follow_camera_path
 from vscli.robot.kinematics import DEFAULT_URDF, CameraLimits, RobotModel
 from vscli.scene.motion import ObjectMotion, make_object_motion
 from vscli.scene.target import build_target, target_points_object
-from vscli.simulation.config import SimulationConfig
+from vscli.simulation.config import COMPILED_LOOP_MIN_PERIODS, SimulationConfig
 
 __all__ = [
     "Scenario",
@@ -114,6 +114,18 @@ def _check_view(points: FloatArray, intrinsics: CameraIntrinsics, what: str, key
         )
 
 
+def uses_compiled_loop(cfg: SimulationConfig) -> bool:
+    """Whether the run asks for the compiled joint loop: ``robot.compiled_joint_loop`` itself, or
+    for ``auto`` whether the run is long enough for the kernel's load to pay
+    (:data:`~vscli.simulation.config.COMPILED_LOOP_MIN_PERIODS` vision periods; a free camera has
+    no joint loop). Deterministic in the config, so a rerun of a resolved config takes the same
+    path. The robot falls back to pinocchio's loop when the kernel cannot run (numba missing)."""
+    choice = cfg.robot.compiled_joint_loop
+    if choice == "auto":
+        return cfg.robot.kind != "free_camera" and cfg.n_periods >= COMPILED_LOOP_MIN_PERIODS
+    return bool(choice)
+
+
 def build_scenario(cfg: SimulationConfig) -> Scenario:
     """Build the task of ``cfg`` and check it can start: target in view at the start and at the goal,
     a loadable robot with ``q0`` inside its limits, and limits that let the reference be followed."""
@@ -127,7 +139,7 @@ def build_scenario(cfg: SimulationConfig) -> Scenario:
         flange_frame=cfg.robot.flange_frame,
         damping=cfg.robot.dls_damping,
         damping_threshold=cfg.robot.dls_threshold,
-        compiled=cfg.robot.compiled_joint_loop,
+        compiled=uses_compiled_loop(cfg),
     )
     q0 = robot.check_configuration(cfg.robot.q0)
     sigma_min = float(np.linalg.svd(robot.camera_jacobian(q0), compute_uv=False)[-1])
