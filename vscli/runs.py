@@ -62,7 +62,6 @@ _LIBRARIES = (
     "rosbags",
     "mcap",
     "mcap-ros2-support",
-    "filterpy",
     "pin",
     "pydantic",
     "matplotlib",

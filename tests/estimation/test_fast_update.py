@@ -1,14 +1,18 @@
 """The EKF's structured update equals filterpy's own ``ExtendedKalmanFilter.update`` (same Joseph
-form, same attributes) on random states, covariances and measured subsets."""
+form, same attributes) on random states, covariances and measured subsets. filterpy is the
+independent oracle here only: vscli's filter does not use it."""
 
 from __future__ import annotations
 
-import copy
+import math
 
 import numpy as np
 import pytest
+from filterpy.kalman import ExtendedKalmanFilter
 
 from vscli.estimation.ekf import VelocityEKF, _SampledDataEKF
+
+_ATTRIBUTES = ("x", "P", "S", "SI", "K", "y", "z", "x_post", "P_post")
 
 
 def _random_filter(rng: np.random.Generator, n: int) -> _SampledDataEKF:
@@ -20,14 +24,22 @@ def _random_filter(rng: np.random.Generator, n: int) -> _SampledDataEKF:
     return kf
 
 
-def _compare(fast: _SampledDataEKF, ref: _SampledDataEKF, nis: bool = True) -> None:
-    for name in ("x", "P", "S", "SI", "K", "y", "z", "x_post", "P_post"):
+def _filterpy_twin(kf: _SampledDataEKF) -> ExtendedKalmanFilter:
+    """filterpy's EKF in the state of ``kf`` (copies of ``x`` and ``P``)."""
+    ref = ExtendedKalmanFilter(dim_x=kf.dim_x, dim_z=kf.dim_z)
+    ref.x = kf.x.copy()
+    ref.P = kf.P.copy()
+    return ref
+
+
+def _compare(fast: _SampledDataEKF, ref: ExtendedKalmanFilter, nis: bool = True) -> None:
+    for name in _ATTRIBUTES:
         got, want = np.asarray(getattr(fast, name), float), np.asarray(getattr(ref, name), float)
         assert got.shape == want.shape, name
         scale = max(float(np.abs(want).max()), 1e-300)
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * scale, err_msg=name)
     if nis:
-        assert fast.mahalanobis == pytest.approx(ref.mahalanobis, rel=1e-10)
+        assert math.sqrt(fast.nis()) == pytest.approx(ref.mahalanobis, rel=1e-10)
 
 
 @pytest.mark.parametrize("n", [1, 4, 8, 16])
@@ -35,7 +47,7 @@ def test_update_features_equals_filterpy_update_all_measured(n: int) -> None:
     rng = np.random.default_rng(n)
     for _ in range(20):
         fast = _random_filter(rng, n)
-        ref = copy.deepcopy(fast)
+        ref = _filterpy_twin(fast)
         dim = fast.dim_x
         b = rng.normal(size=(3, 3)) * 1e-1
         R = np.kron(np.eye(n), b @ b.T + 1e-8 * np.eye(3))
@@ -51,7 +63,7 @@ def test_update_features_equals_filterpy_update_on_measured_subsets() -> None:
     n = 6
     for _ in range(40):
         fast = _random_filter(rng, n)
-        ref = copy.deepcopy(fast)
+        ref = _filterpy_twin(fast)
         valid = rng.random(n) < 0.6
         valid[rng.integers(n)] = True
         rows = 6 + np.flatnonzero(valid.repeat(3))
@@ -71,7 +83,7 @@ def test_a_non_positive_definite_innovation_covariance_uses_filterpys_update() -
     fast.P[6:, 6:] = -np.eye(6)
     fast.P[:6, 6:] = 0.0
     fast.P[6:, :6] = 0.0
-    ref = copy.deepcopy(fast)
+    ref = _filterpy_twin(fast)
     R = np.eye(6) * 1e-6
     z = rng.normal(size=6)
     H = np.hstack([np.zeros((6, 6)), np.eye(6)])
@@ -86,13 +98,15 @@ def test_velocity_ekf_run_equals_one_on_filterpys_update() -> None:
     rng = np.random.default_rng(3)
     n, T = 5, 1 / 30
     fast, ref = VelocityEKF(n), VelocityEKF(n)
-    ref.kf.update_features = lambda z, rows, R: _SampledDataEKF.update(  # type: ignore[method-assign]
-        ref.kf,
-        z,
-        HJacobian=lambda _x: np.eye(ref.kf.dim_x)[rows],
-        Hx=lambda x: x[rows],
-        R=R,
-    )
+
+    def filterpy_update(z: np.ndarray, rows: np.ndarray | slice, R: np.ndarray) -> None:
+        twin = _filterpy_twin(ref.kf)
+        H = np.eye(ref.kf.dim_x)[rows]
+        twin.update(z, HJacobian=lambda _x: H, Hx=lambda x: x[rows], R=R)
+        for name in _ATTRIBUTES:
+            setattr(ref.kf, name, getattr(twin, name))
+
+    ref.kf.update_features = filterpy_update  # type: ignore[method-assign]
     s = rng.normal(scale=0.1, size=(n, 3)) + np.array([0.0, 0.0, 0.6])
     twist = np.array([0.02, -0.01, 0.03, 0.1, -0.2, 0.15])
     for k in range(120):
@@ -119,7 +133,7 @@ def test_a_feature_far_wider_than_its_noise_takes_the_joseph_form() -> None:
     fast.P[6:9, :] = 0.0
     fast.P[:, 6:9] = 0.0
     fast.P[6:9, 6:9] = np.eye(3)  # feature 0 unknown: _UNKNOWN_FEATURE_VAR
-    ref = copy.deepcopy(fast)
+    ref = _filterpy_twin(fast)
     R = np.kron(np.eye(n), 1e-7 * np.eye(3))
     z = fast.x[6:] + rng.normal(scale=3e-4, size=3 * n)
     H = np.hstack([np.zeros((3 * n, 6)), np.eye(3 * n)])

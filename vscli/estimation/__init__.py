@@ -3,7 +3,7 @@
 :class:`VelocityEKF` is the filter the closed-loop simulation calls every vision period;
 :func:`run_estimation` is ``vscli estimate`` as a library call. See ``docs/estimation.md``.
 The names are imported on first use, so that loading the config alone (``vscli config dump
-estimate``) does not import filterpy and pandas.
+estimate``) does not import SciPy and pandas.
 """
 
 from __future__ import annotations

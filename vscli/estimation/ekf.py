@@ -8,11 +8,12 @@ Per vision period ``T`` with the commanded camera twist ``v_c`` held over it (ze
 - (20) ``s_k+1 = s_k + P(ω_c + ζ) L(s_k) (v_c + v_d) + σ_k``, ``σ ~ N(0, I_n ⊗ Σ)``;
 - (21) ``y_k = s_k + χ_k``, ``χ ~ N(0, I_n ⊗ X)``.
 
-The machinery is filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter`: its ``predict_x`` is
-overridden with the nonlinear model (20), which also sets ``F`` to the Jacobian (22) evaluated at
-the same (pre-prediction) state; ``update`` is called separately with the rows of the features
-measured in this frame. ``predict_update`` is never used (it evaluates the Jacobian at the wrong
-state).
+The machinery is a small extended Kalman filter of our own (:class:`_KalmanBase`, the attributes
+and equations of filterpy's ``ExtendedKalmanFilter`` that vscli uses; filterpy, which imports
+``scipy.stats`` at start-up, is the tests' oracle only): ``predict_x`` is the nonlinear model (20),
+which also sets ``F`` to the Jacobian (22) evaluated at the same (pre-prediction) state; the update
+is called separately with the rows of the features measured in this frame (never a combined
+predict-update, which would evaluate the Jacobian at the wrong state).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
+import scipy.linalg
 from numpy.lib.stride_tricks import as_strided
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg.lapack import dpotrf as _potrf
@@ -433,7 +434,7 @@ class EkfHistory:
             new[: self.rows] = old[: self.rows]
             setattr(self, name, new)
 
-    def record(self, kf: ExtendedKalmanFilter, active: bool, start: bool) -> None:
+    def record(self, kf: _SampledDataEKF, active: bool, start: bool) -> None:
         """Append the filter's state after one step (prior, posterior, Jacobian)."""
         if self.rows == len(self._start):
             self._grow()
@@ -486,11 +487,63 @@ class EkfHistory:
         return self._active[: self.rows]
 
 
-class _SampledDataEKF(ExtendedKalmanFilter):
-    """filterpy's EKF whose prediction is the nonlinear model (20) with its Jacobian (22).
+class _KalmanBase:
+    """The state of an extended Kalman filter and its dense Joseph-form update.
 
-    :meth:`update_features` is filterpy's :meth:`update` for the measurement (21), written for its
-    structure: the same equations (Joseph form), the same attributes set, fewer copies.
+    The attributes (names, shapes, defaults) and the update's arithmetic of filterpy's
+    ``ExtendedKalmanFilter`` (same operations in the same order) that vscli uses: ``x`` (dim_x,),
+    ``P``, ``F``, ``Q`` (dim_x, dim_x), and after an update ``y``, ``z``, ``S``, ``SI``, ``K``;
+    ``x_prior``, ``P_prior`` (after a prediction), ``x_post``, ``P_post`` (after an update).
+    """
+
+    def __init__(self, dim_x: int, dim_z: int) -> None:
+        self.dim_x = dim_x
+        self.dim_z = dim_z
+        self.x: FloatArray = np.zeros(dim_x)
+        self.P: FloatArray = np.eye(dim_x)
+        self.F: FloatArray | None = np.eye(dim_x)  # None: a model without a Jacobian
+        self.Q: FloatArray = np.eye(dim_x)
+        self.y: FloatArray = np.zeros(dim_z)
+        self.z: FloatArray = np.full(dim_z, np.nan)
+        self.S: FloatArray = np.zeros((dim_z, dim_z))
+        self.SI = np.zeros((dim_z, dim_z))
+        self.K = np.zeros((dim_x, dim_z))
+        self.x_prior = self.x.copy()
+        self.P_prior = self.P.copy()
+        self.x_post = self.x.copy()
+        self.P_post = self.P.copy()
+
+    def update_dense(
+        self,
+        z: FloatArray,
+        H: NDArray[np.floating[Any]],
+        hx: FloatArray,
+        R: NDArray[np.floating[Any]],
+    ) -> None:
+        """The EKF update for a measurement ``z`` with Jacobian ``H``, prediction ``hx = h(x)``
+        and noise ``R`` (eq. (21): ``h(x) = H x``), dense: ``S = H P Hᵀ + R``, ``K = P Hᵀ S⁻¹``
+        (S inverted), ``x += K (z - hx)`` and the Joseph form
+        ``P = (I - KH) P (I - KH)ᵀ + K R Kᵀ``; filterpy's ``update``, operation for operation.
+        Sets ``S``, ``SI``, ``K``, ``y``, ``z``, ``x``, ``P``, ``x_post``, ``P_post``."""
+        PHT = np.dot(self.P, H.T)
+        self.S = np.dot(H, PHT) + R
+        self.SI = SI = scipy.linalg.inv(self.S)
+        self.K = K = PHT.dot(SI)
+        self.y = z - hx
+        self.x = self.x + np.dot(K, self.y)
+        I_KH = np.eye(self.dim_x) - np.dot(K, H)
+        self.P = np.dot(I_KH, self.P).dot(I_KH.T) + np.dot(K, R).dot(K.T)
+        self.z = np.array(z, dtype=float)
+        self.x_post = self.x.copy()
+        self.P_post = self.P.copy()
+
+
+class _SampledDataEKF(_KalmanBase):
+    """The EKF whose prediction is the nonlinear model (20) with its Jacobian (22).
+
+    :meth:`update_features` is the update (:meth:`_KalmanBase.update_dense`, filterpy's) for the
+    measurement (21), written for its structure: the same equations (Joseph form), the same
+    attributes set, fewer copies.
     """
 
     def __init__(
@@ -500,9 +553,7 @@ class _SampledDataEKF(ExtendedKalmanFilter):
         self._k: FloatArray | None = None  # the gain (filterpy's K), None: not computed yet
         self._hp = np.zeros((dim_z, dim_x))  # H P of the last update, for K
         self._nis = math.nan  # uᵀu of the last update, NaN: compute from the factor
-        super().__init__(dim_x=dim_x, dim_z=dim_z)
-        self.x = np.zeros(dim_x)
-        self.P: FloatArray = np.eye(dim_x)  # filterpy's default, typed
+        super().__init__(dim_x, dim_z)
         self._chol = np.eye(dim_z)
         self.model: ProcessModel = model
         self.motion: MotionModel = motion
@@ -557,7 +608,7 @@ class _SampledDataEKF(ExtendedKalmanFilter):
             self.x, self.F = _propagate(self.x, v_c, T, self.model, self._jacobian)
 
     def predict(self, u: Any = 0) -> None:
-        """filterpy's :meth:`ExtendedKalmanFilter.predict`: ``x, F`` from :meth:`predict_x`,
+        """filterpy's ``ExtendedKalmanFilter.predict``: ``x, F`` from :meth:`predict_x`,
         ``P = F P Fᵀ + Q``, ``x_prior``, ``P_prior`` copies; the same products, fewer temporaries."""
         self.predict_x(u)
         F = self.F
@@ -575,25 +626,24 @@ class _SampledDataEKF(ExtendedKalmanFilter):
         """filterpy's EKF update for ``h(x) = x[rows]`` (``H = [0 | I]`` restricted to the measured
         coordinates ``rows`` of the state), ``z`` (m,), ``R`` (m, m).
 
-        The same equations as :meth:`ExtendedKalmanFilter.update` with ``H`` a row selection, so
-        ``H P`` and ``P Hᵀ`` are slices of ``P`` and ``S = P[r, r] + R``. With the Cholesky
-        factor ``S = Uᵀ U`` (LAPACK potrf), ``W = U⁻ᵀ H P`` and ``u = U⁻ᵀ y`` (two triangular
+        The same equations as :meth:`_KalmanBase.update_dense` (filterpy's ``update``) with ``H``
+        a row selection, so ``H P`` and ``P Hᵀ`` are slices of ``P`` and ``S = P[r, r] + R``. With
+        the Cholesky factor ``S = Uᵀ U`` (LAPACK potrf), ``W = U⁻ᵀ H P`` and ``u = U⁻ᵀ y`` (two triangular
         solves): ``x += K y = Wᵀ u``, ``P -= K H P = Wᵀ W`` and the NIS is ``uᵀ u``. filterpy's
         Joseph form ``(I - KH) P (I - KH)ᵀ + K R Kᵀ`` differs from this by a term that vanishes
         but for rounding; it is used when an innovation variance exceeds ``_JOSEPH_ABOVE`` times
         the smallest measurement variance (a feature whose prior is far wider than its noise, as
         after a loss), where ``P - KHP`` cancels. Sets ``S``, ``SI``, ``K``, ``y``, ``z``, ``x``,
-        ``P``, ``x_post``, ``P_post`` (``SI`` and ``K`` on demand) and clears the cached
-        likelihoods, as filterpy does. Falls back to filterpy's own update when S is not
-        positive definite.
+        ``P``, ``x_post``, ``P_post`` (``SI`` and ``K`` on demand), as filterpy does. Falls back to
+        the dense update (:meth:`_KalmanBase.update_dense`, filterpy's) when S is not positive
+        definite.
         """
         P = self.P
         hp = P[rows]  # H P (m, dim)
         S = hp[:, rows] + R
         chol, info = _potrf(S, lower=0, clean=0)
         if info != 0:
-            H = np.eye(self.dim_x)[rows]
-            self.update(z, HJacobian=lambda _x: H, Hx=lambda x: x[rows], R=R)
+            self.update_dense(z, np.eye(self.dim_x)[rows], self.x[rows], R)
             self._nis = math.nan
             return
         y = z - self.x[rows]
@@ -613,9 +663,6 @@ class _SampledDataEKF(ExtendedKalmanFilter):
             self.P = P - wt @ w
             self._nis = float(u @ u)
         self.S, self.y = S, y
-        self._log_likelihood = None
-        self._likelihood = None
-        self._mahalanobis = None
         self.z = np.array(z, dtype=float)
         self.x_post = self.x.copy()
         self.P_post = self.P.copy()
