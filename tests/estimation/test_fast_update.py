@@ -5,6 +5,10 @@ independent oracle here only: vscli's filter does not use it."""
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -148,3 +152,16 @@ def test_a_feature_far_wider_than_its_noise_takes_the_joseph_form() -> None:
     short_err = abs(short[6, 6] - ref.P[6, 6]) / ref.P[6, 6]
     assert joseph_err < 1e-12
     assert short_err > 100 * max(joseph_err, 1e-16)
+
+
+def test_the_filter_does_not_import_filterpy() -> None:
+    """vscli's EKF runs on its own base class: importing it loads neither filterpy nor scipy.stats
+    (filterpy imports scipy.stats, ~0.85 s of start-up CPU; docs/performance.md)."""
+    code = (
+        "import sys, vscli.estimation.ekf\n"
+        "print(sorted(m for m in ('filterpy', 'scipy.stats') if m in sys.modules))"
+    )
+    root = str(Path(__file__).resolve().parents[2])
+    env = {**os.environ, "PYTHONPATH": root}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    assert out.stdout.strip() == "[]", out.stdout
