@@ -77,13 +77,7 @@ class _Problem:
     def _terms(self, v: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, float, float]:
         """P (3, 3), ``l_i = L(s_i) v`` (n, 3), S(ω), ω, a, b at the twist ``v``."""
         w = v[3:]
-        T = self.T
-        ww = float(w @ w)
-        _, f, g = _coefficients(math.sqrt(ww) * T)
-        a, b = T * T * f, T**3 * g
-        sw = _skew(w)
-        block = np.outer(w * b, w) - a * sw
-        block.flat[::4] += T - b * ww
+        block, sw, a, b = _p_block(w, self.T)
         lv = self.pts @ sw - v[:3]  # s_i × ω - v_lin (Sᵀ(ω) = -S(ω))
         return block, lv, sw, w, a, b
 
@@ -330,15 +324,21 @@ def _feedforward(pts: FloatArray, ds: FloatArray, T: float, x0: ArrayLike | None
     return v - _error_terms_fast(s_next - target, s_next, 0.0).lpinv_e / T
 
 
-def _step_points(pts: FloatArray, T: float, v: FloatArray) -> FloatArray:
-    """The exact step (10) ``s + P(ω) L(s) v`` (n, 3), with P as in :meth:`_Problem._terms`."""
-    w = v[3:]
+def _p_block(w: FloatArray, T: float) -> tuple[FloatArray, FloatArray, float, float]:
+    """P(ω) of (23) (3, 3) ``= T I - a S(ω) + b S(ω)²`` (as ``b ω ωᵀ - a S(ω) + (T - b|ω|²) I``),
+    S(ω), and the coefficients a = T² f(|ω|T), b = T³ g(|ω|T)."""
     ww = float(w @ w)
     _, f, g = _coefficients(math.sqrt(ww) * T)
     a, b = T * T * f, T**3 * g
     sw = _skew(w)
     block = np.outer(w * b, w) - a * sw
     block.flat[::4] += T - b * ww
+    return block, sw, a, b
+
+
+def _step_points(pts: FloatArray, T: float, v: FloatArray) -> FloatArray:
+    """The exact step (10) ``s + P(ω) L(s) v`` (n, 3)."""
+    block, sw, _, _ = _p_block(v[3:], T)
     out: FloatArray = pts + (pts @ sw - v[:3]) @ block.T
     return out
 
