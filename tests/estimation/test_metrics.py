@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from scipy.stats import chi2
@@ -9,6 +11,7 @@ from scipy.stats import chi2
 from vscli.estimation.metrics import (
     chi2_fraction_inside,
     cross_correlation_lag,
+    cross_correlation_peak,
     estimation_metrics,
     settling_index,
 )
@@ -27,6 +30,20 @@ def test_lag_of_a_delayed_signal_is_recovered(delay_s: float) -> None:
     truth[:5] = np.nan  # rows without ground truth are ignored
     assert cross_correlation_lag(estimate, truth, T, 1.0) == pytest.approx(delay_s, abs=0.004)
     assert cross_correlation_lag(estimate[:, 0], truth[:, 0], T, 1.0) == pytest.approx(delay_s, abs=0.006)
+
+
+def test_a_peak_beside_an_unscored_lag_keeps_its_lag() -> None:
+    """Only 11 estimate rows are valid, so lags beyond ±1 row have under 10 rows of overlap and no
+    score; the estimate is the truth one row late, so the peak is at +1, beside an unscored lag.
+    The parabola through that neighbour made the lag NaN (with a RuntimeWarning)."""
+    truth = np.cumsum(np.random.default_rng(3).normal(size=30))
+    estimate = np.full(30, np.nan)
+    estimate[1:11] = truth[0:10]
+    estimate[0] = truth[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        lag, peak = cross_correlation_peak(estimate, truth, 0.1, 10.0)
+    assert lag == pytest.approx(0.1) and peak == pytest.approx(1.0)
 
 
 def test_lag_is_undefined_for_a_constant_truth() -> None:

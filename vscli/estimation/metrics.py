@@ -91,7 +91,8 @@ def cross_correlation_peak(
     if 0 < best < len(lags) - 1:
         left, mid, right = score[best - 1], score[best], score[best + 1]
         denom = left - 2.0 * mid + right
-        if denom < 0.0:
+        # a neighbour without a score (too few rows in its overlap) gives no parabola: keep the lag
+        if math.isfinite(left) and math.isfinite(right) and denom < 0.0:
             shift = 0.5 * (left - right) / denom
     return float((lags[best] + shift) * period_s), float(score[best])
 
