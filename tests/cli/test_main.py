@@ -68,6 +68,22 @@ def test_config_dump_to_file(tmp_path: Path) -> None:
     assert out.read_text().startswith("# vscli scene config")
 
 
+def test_config_dump_does_not_replace_an_existing_file_without_force(tmp_path: Path) -> None:
+    """A copy the user has edited survives a re-run of the same `config dump -o` command."""
+    out = tmp_path / "mine.yaml"
+    out.write_text("duration_s: 3.0  # my edit\n")
+    result = runner.invoke(app, ["config", "dump", "paper_exp2", "-o", str(out)])
+    assert result.exit_code == 1
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert lines == [f"error: {out}: --out: exists; pass --force to replace it"]
+    assert out.read_text() == "duration_s: 3.0  # my edit\n"
+    result = runner.invoke(app, ["config", "dump", "paper_exp2", "-o", str(out), "--force"])
+    assert result.exit_code == 0, result.output
+    assert "my edit" not in out.read_text()
+    result = runner.invoke(app, ["config", "dump", "scene", "-o", str(tmp_path)])
+    assert result.exit_code == 1 and "is a folder" in result.output
+
+
 def test_library_does_not_import_typer_or_rich() -> None:
     root = Path(vscli.__file__).parent
     offenders = [

@@ -29,8 +29,12 @@ def dump(
         ),
     ],
     out: Annotated[
-        Path | None, typer.Option("--out", "-o", help="Write to this file instead of stdout.")
+        Path | None,
+        typer.Option("--out", "-o", help="Write to this file instead of stdout (a new file, see --force)."),
     ] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Replace the --out file if it exists (else it is refused).")
+    ] = False,
 ) -> None:
     """Print the commented defaults of a config kind, or a shipped config (YAML that loads back).
 
@@ -60,6 +64,11 @@ def dump(
         if out is None:
             typer.echo(text, nl=False)
         else:
+            if out.is_dir():
+                raise ConfigError(f"{out}: --out: is a folder, expected a file name")
+            if out.exists() and not force:
+                # an edited copy is easily lost to a re-run of the same command
+                raise ConfigError(f"{out}: --out: exists; pass --force to replace it")
             atomic_write_text(out, text)
             typer.echo(f"wrote {out}", err=True)
 
