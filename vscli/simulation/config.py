@@ -125,11 +125,12 @@ class RobotConfig(ConfigModel):
     @field_validator("compiled_joint_loop", mode="before")
     @classmethod
     def _check_choice(cls, value: Any) -> bool | str:
-        text = str(value).strip().lower() if isinstance(value, str) else value
-        choices: dict[Any, bool | str] = {True: True, False: False, "true": True, "false": False}
-        choices["auto"] = "auto"
-        if isinstance(text, bool | str) and text in choices:
-            return choices[text]
+        # one message for the union bool | "auto" (pydantic would report each member)
+        if isinstance(value, bool):
+            return value
+        text = value.strip().lower() if isinstance(value, str) else None
+        if text in ("true", "false", "auto"):
+            return {"true": True, "false": False}.get(text, "auto")
         raise ValueError("expected true, false or auto")
 
     @field_validator("hand_eye")

@@ -71,18 +71,15 @@ class TrackedFeatures:
         start = time.perf_counter()
         grey, depth = self.renderer.render_grey(world_from_camera, world_from_object, t, twist)
         self.render_ms += (time.perf_counter() - start) * 1e3
-        stamp_ns = round(t * 1e9)
+        frame_depth = None
         if self.tracker.intrinsics.distorted:  # the tracker undistorts the whole depth image
             start = time.perf_counter()
             frame_depth = depth.frame()
             self.render_ms += (time.perf_counter() - start) * 1e3
-            track = self.tracker.step(Frame(stamp_ns, grey, frame_depth))
-            self.track_ms += track.time_ms
-        else:
-            track = self.tracker.step(Frame(stamp_ns, grey, None))
-            self.track_ms += track.time_ms
-            if track.ok:
-                track = self._lift(track, depth)
+        track = self.tracker.step(Frame(round(t * 1e9), grey, frame_depth))
+        self.track_ms += track.time_ms
+        if frame_depth is None and track.ok:  # tracked without depth: lift where the fit reads
+            track = self._lift(track, depth)
         self.frames += 1
         if not track.ok:
             self.lost += 1
