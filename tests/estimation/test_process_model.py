@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from vscli.estimation.ekf import _zoh_blocks, process_jacobian, process_model
+from vscli.estimation.ekf import process_jacobian, process_model
 from vscli.estimation.synthetic import rigid_motion_features, square_target
 from vscli.model import dp3_domega, exp_neg_skew, p3, step, step_euler, step_jacobian_twist
 
@@ -67,16 +67,23 @@ def test_jacobian_structure_of_eq_22() -> None:
     np.testing.assert_allclose(jac[6:, :6], twist_block, atol=1e-14)
 
 
-def test_fused_blocks_equal_the_model_functions() -> None:
+def test_jacobian_blocks_equal_the_model_functions_at_every_rotation_speed() -> None:
+    """The filter's closed-form blocks of (22), -P and e^{-S(ω)T}, equal the model's p3 and
+    exp_neg_skew on both branches of (23) and around the series switch (|ω|T = 0.5 at 15 rad/s
+    for T = 1/30), and the ζ block the ∂P/∂ω route of dp3_domega."""
     rng = np.random.default_rng(5)
     for magnitude in (0.0, 1e-12, 1e-4, 0.1, 3.0, 14.9, 15.1, 40.0):
         omega = rng.normal(size=3)
         omega *= magnitude / max(np.linalg.norm(omega), 1e-300)
         for T in (1 / 30, 0.1):
-            p, e, dp = _zoh_blocks(omega, T)
-            np.testing.assert_allclose(p, p3(omega, T), rtol=0, atol=1e-14)
-            np.testing.assert_allclose(e, exp_neg_skew(omega, T), rtol=0, atol=1e-14)
-            np.testing.assert_allclose(dp, np.moveaxis(dp3_domega(omega, T), 2, 0), rtol=0, atol=1e-14)
+            x, v_c = _random_state(rng, 1, 0.0)
+            x[3:6] = omega - v_c[3:]  # the relative twist's ω is exactly ``omega``
+            jac = process_jacobian(x, v_c, T)
+            w = v_c[3:] + x[3:6]
+            np.testing.assert_allclose(-jac[6:, :3], p3(w, T), rtol=0, atol=1e-14)
+            np.testing.assert_allclose(jac[6:, 6:], exp_neg_skew(w, T), rtol=0, atol=1e-14)
+            want = _jacobian_via_dp3(x, v_c, T)[6:, 3:6]
+            assert np.abs(jac[6:, 3:6] - want).max() <= 1e-13 * max(np.abs(want).max(), 1.0)
 
 
 def test_process_model_moves_features_like_rigid_motion() -> None:

@@ -84,15 +84,6 @@ def _skew3(a: FloatArray) -> FloatArray:
 
 
 _EYE3 = np.eye(3)
-_G = np.array([_skew3(np.eye(3)[j]) for j in range(3)])  # G[j] = S(e_j) = ∂S(ω)/∂ω_j
-# _SYM @ ω = [G_j S(ω) + S(ω) G_j]_j flattened (27,), i.e. w_a δ_jb + δ_ja w_b - 2 w_j δ_ab
-_SYM = (
-    np.einsum("ac,jb->jabc", _EYE3, _EYE3)
-    + np.einsum("ja,bc->jabc", _EYE3, _EYE3)
-    - 2.0 * np.einsum("jc,ab->jabc", _EYE3, _EYE3)
-).reshape(27, 3)
-_I1 = np.array([1, 2, 0])
-_I2 = np.array([2, 0, 1])
 
 
 class _Jacobian:
@@ -125,42 +116,6 @@ _SERIES = np.array(
         [(-1) ** (k + 1) * 2 * (k + 1) / math.factorial(2 * k + 5) for k in range(9)],
     ]
 )
-_POWERS = np.arange(9)
-
-
-def _zoh_core(
-    w: FloatArray, T: float, sw: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray, float, float]:
-    """p3(ω, T), e^{-S(ω)T}, the radial part of ∂p3/∂ω and a = T² f, b = T³ g, with ``sw`` = S(ω)."""
-    x2 = float(w @ w) * T * T
-    if x2 < _SERIES_BELOW**2:
-        sinc, f, g, df, dg = (_SERIES @ (x2**_POWERS)).tolist()
-    else:
-        x = math.sqrt(x2)
-        sx, cx = math.sin(x), math.cos(x)
-        sinc, f, g = sx / x, (1.0 - cx) / x2, (x - sx) / (x2 * x)
-        df = (x * sx - 2.0 * (1.0 - cx)) / (x2 * x2)
-        dg = (1.0 - cx) / (x2 * x2) - 3.0 * (x - sx) / (x2 * x2 * x)
-    sw2 = sw @ sw
-    a, b = T * T * f, T**3 * g
-    p = T * _EYE3 - a * sw + b * sw2
-    e = _EYE3 - (T * sinc) * sw + a * sw2
-    # ∂p3/∂ω_j = -a G_j - (∂a/∂ω_j) S + (∂b/∂ω_j) S² + b (G_j S + S G_j), ∂a/∂ω_j = T⁴ (f'/x) ω_j.
-    radial = (-(T**4) * df) * sw + (T**5 * dg) * sw2
-    return p, e, radial, a, b
-
-
-def _zoh_blocks(w: FloatArray, T: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """p3(ω, T), e^{-S(ω)T} and ∂p3/∂ω (3, 3, 3) ``[j]`` = ∂p3/∂ω_j, in one pass.
-
-    The same closed form (23) and derivative as :func:`vscli.model.p3`, :func:`exp_neg_skew` and
-    :func:`dp3_domega` (the tests hold them equal to 1e-14), fused and vectorised because the
-    filter evaluates them every frame and the separate calls dominated its cost.
-    """
-    p, e, radial, a, b = _zoh_core(w, T, _skew3(w))
-    # G_j S + S G_j = w e_j^T + e_j w^T - 2 ω_j I, linear in ω: one product with a constant
-    dp = -a * _G + w[:, None, None] * radial + b * (_SYM @ w).reshape(3, 3, 3)
-    return p, e, dp
 
 
 # The rows of _SERIES as Python floats, for the unrolled Horner evaluation in _zoh_scalars.
@@ -174,7 +129,7 @@ def _horner9(c: tuple[float, ...], x2: float) -> float:
 
 def _zoh_scalars(x2: float) -> tuple[float, float, float, float, float]:
     """sinc(x), f(x), g(x), f'(x)/x, g'(x)/x of (23) at ``x² = |ω|² T²``, as Python floats (the
-    series of _SERIES below x = 0.5, the closed forms above, as in _zoh_core)."""
+    series of _SERIES below x = 0.5, the closed forms above)."""
     if x2 < _SERIES_BELOW**2:
         r0, r1, r2, r3, r4 = _SERIES_ROWS
         return _horner9(r0, x2), _horner9(r1, x2), _horner9(r2, x2), _horner9(r3, x2), _horner9(r4, x2)
