@@ -313,12 +313,6 @@ def quantity_unit(key: str, kind: str = "") -> tuple[float, str]:
     return 1.0, ""
 
 
-def _display_name(key: str, kind: str = "") -> str:
-    """``key`` with its unit, e.g. ``rmse (mm)``."""
-    _, unit = quantity_unit(key, kind)
-    return f"{key} ({unit})" if unit else key
-
-
 def _display_table(table: pd.DataFrame, kind: str, *, keep: Sequence[str] = ()) -> pd.DataFrame:
     """Numeric result columns scaled to their display unit and renamed ``name (unit)``."""
     out = table.copy()
@@ -331,14 +325,6 @@ def _display_table(table: pd.DataFrame, kind: str, *, keep: Sequence[str] = ()) 
             out[col] = out[col] * scale
             renames[col] = f"{col} ({unit})"
     return out.rename(columns=renames)
-
-
-def _round_table(table: pd.DataFrame) -> pd.DataFrame:
-    out = table.copy()
-    for col in out.columns:
-        if pd.api.types.is_float_dtype(out[col]):
-            out[col] = out[col].map(lambda v: float(f"{v:.4g}") if np.isfinite(v) else v)
-    return out
 
 
 def _scalars_table(data: dict[str, Any], *, skip: Sequence[str] = (), kind: str = "") -> pd.DataFrame:

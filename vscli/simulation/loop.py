@@ -36,7 +36,6 @@ from vscli.geometry import TWIST_COMPONENTS, se3_log
 from vscli.recordings.sequence import CameraIntrinsics
 from vscli.reference import ReferenceTrajectory, quintic
 from vscli.robot.kinematics import CameraLimits
-from vscli.scene.motion import ObjectMotion
 from vscli.simulation.config import SimulationConfig
 from vscli.simulation.motion_batch import object_poses_at
 from vscli.simulation.plant import ArmPlant, FreeCameraPlant, PeriodMotion, Plant, exp_twist_batch
@@ -737,14 +736,6 @@ def _blend_plan(m: int, every: int = 4) -> tuple[NDArray[np.int64], NDArray[np.i
 def _blend_poses(knot_poses: FloatArray, seg: NDArray[np.int64], w: FloatArray) -> FloatArray:
     """``world_from_object`` (m, 4, 4) blended from the poses at the knots (k, 4, 4)."""
     return np.asarray((1.0 - w) * knot_poses[seg] + w * knot_poses[seg + 1])
-
-
-def _object_poses(motion: ObjectMotion, first: FloatArray, times: FloatArray, every: int = 4) -> FloatArray:
-    """``world_from_object`` (m, 4, 4) at ``times`` (m,) s, blended as in :func:`_blend_plan`
-    (``first`` is the pose at ``times[0]``)."""
-    knots, seg, w = _blend_plan(len(times), every)
-    poses = np.concatenate([first[None], object_poses_at(motion, times[knots[1:]])])
-    return _blend_poses(poses, seg, w)
 
 
 def _all_finite(a: FloatArray) -> bool:

@@ -122,24 +122,6 @@ def homography_from_params(p: FloatArray) -> FloatArray:
     return np.array([[1.0 + p[0], p[3], p[6]], [p[1], 1.0 + p[4], p[7]], [p[2], p[5], 1.0]], dtype=np.float64)
 
 
-def _inv3(m: FloatArray) -> FloatArray:
-    """Inverse of a 3x3 matrix by its adjugate (a fraction of np.linalg.inv's call overhead)."""
-    (a, b, c), (d, e, f), (g, h, i) = m.tolist()
-    co = [
-        e * i - f * h,
-        c * h - b * i,
-        b * f - c * e,
-        f * g - d * i,
-        a * i - c * g,
-        c * d - a * f,
-        d * h - e * g,
-        b * g - a * h,
-        a * e - b * d,
-    ]
-    det = a * co[0] + b * co[3] + c * co[6]
-    return np.array(co, dtype=np.float64).reshape(3, 3) / det
-
-
 def _inv_warp(p: FloatArray) -> FloatArray:
     """Inverse of :func:`homography_from_params` (p), by the adjugate, without temporaries."""
     p0, p1, p2, p3, p4, p5, p6, p7 = p.tolist()
