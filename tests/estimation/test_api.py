@@ -18,7 +18,10 @@ def test_public_names_exist() -> None:
 def test_filter_signatures_and_step_fields() -> None:
     init = inspect.signature(estimation.VelocityEKF.__init__)
     assert list(init.parameters)[:3] == ["self", "n_features", "config"]
-    assert list(inspect.signature(estimation.VelocityEKF.step).parameters) == ["self", "y", "v_c", "T"]
+    step = inspect.signature(estimation.VelocityEKF.step).parameters
+    assert list(step)[:4] == ["self", "y", "v_c", "T"]
+    # anything after the documented four is optional (the Student-t smoother's gamma_scale)
+    assert all(p.default is not inspect.Parameter.empty for p in list(step.values())[4:])
     assert list(inspect.signature(estimation.VelocityEKF.initialise).parameters) == ["self", "s0", "vd0"]
     fields = {f.name for f in dataclasses.fields(estimation.EkfStep)}
     expected = {

@@ -192,6 +192,39 @@ def test_verdict_line_and_smooth_columns(tmp_path: Path) -> None:
     assert summary["verdict"] == "over-confident" and "smooth_relative_rmse_linear" in summary
 
 
+@pytest.mark.parametrize("case", ["one pass", "paper covariances", "tuned"])
+def test_student_t_smoother_line_says_whether_to_trust_it(tmp_path: Path, case: str) -> None:
+    """``--set smoother.process_noise=student_t``: one line with the degrees of freedom found and
+    the passes. It says NOT converged when the passes ran out, and names --tune when the degrees
+    of freedom ran to their lower bound (the paper's Γ, far too small here, makes every increment
+    an outlier: measured ν 1.0, 20 passes, not converged); tuned, neither (ν 35, 7 passes)."""
+    out = tmp_path / "run"
+    config = tmp_path / "est.yaml"
+    camera = "{fx: 307.5, fy: 307.5, cx: 160, cy: 120, width: 320, height: 240}"
+    config.write_text(f"features: ideal\nscene:\n  duration_s: 2.5\n  camera: {camera}\n", encoding="utf-8")
+    args = ["estimate", str(config), "--smooth", "--out", str(out)]
+    args += ["--set", "smoother.process_noise=student_t"]
+    extra = {"one pass": ["--set", "smoother.max_iterations=1"], "paper covariances": [], "tuned": ["--tune"]}
+    result = runner.invoke(app, [*args, *extra[case]])
+    assert result.exit_code == 0, result.output
+    lines = [line for line in result.output.splitlines() if "smoother: Student-t" in line]
+    assert len(lines) == 1, result.output
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["smoother"] == "student_t"
+    assert ("NOT converged" in lines[0]) == (not summary["smoother_converged"])
+    assert ("try --tune" in lines[0]) == summary["smoother_dof_at_bound"]
+    if case == "one pass":
+        assert not summary["smoother_converged"] and summary["smoother_iterations"] == 1
+    elif case == "paper covariances":
+        assert summary["smoother_dof_at_bound"]
+    else:
+        assert summary["smoother_converged"] and not summary["smoother_dof_at_bound"]
+        # the verdict does not advise --smooth to a run that has the smoothed estimate
+        assert "try --smooth" not in result.output
+    table = pd.read_csv(out / "estimate.csv")
+    assert "gamma_scale_smooth" in table.columns and "vd_smooth_vx" in table.columns
+
+
 @pytest.mark.slow
 def test_report_shows_the_verdict_and_the_smoother(tmp_path: Path) -> None:
     """The report shows the same verdict next to the velocity plots, and the smoother's panels."""

@@ -204,3 +204,20 @@ def test_verdict_names_the_direction_and_the_option_that_helps() -> None:
     assert mixed["status"] == "over-confident"
     tuned = consistency_verdict({"nis": _block(0.3, 0.0, 0.7)}, None, T, tuned=True)
     assert "--tune" not in tuned["text"] and "already tuned" in tuned["text"]
+
+
+def test_verdict_of_a_smoothed_run_names_the_smoothed_estimate_not_the_option() -> None:
+    from vscli.estimation.metrics import consistency_verdict
+
+    blocks = {"nis": _block(0.93, 0.03, 0.04), "nees": _block(0.9, 0.05, 0.05)}
+    lag = {"linear": 196.0, "angular": 412.0}
+    plain = consistency_verdict(blocks, lag, 1 / 30)
+    smoothed = consistency_verdict(blocks, lag, 1 / 30, smoothed=True)
+    assert "try --smooth" in plain["text"] and "vd_smooth" not in plain["text"]
+    assert "--smooth" not in smoothed["text"] and "the smoothed estimate (vd_smooth_*)" in smoothed["text"]
+    # a short lag names neither
+    short = consistency_verdict(blocks, {"linear": 10.0, "angular": 20.0}, 1 / 30, smoothed=True)
+    assert "smooth" not in short["text"]
+    # tuned and still over-confident: the offline answer to velocity steps is named
+    tuned = consistency_verdict({"nis": _block(0.3, 0.0, 0.7)}, None, 1 / 30, tuned=True)
+    assert "student_t" in tuned["text"]

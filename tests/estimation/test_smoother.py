@@ -38,7 +38,7 @@ def test_rts_equals_filterpy_on_a_linear_gaussian_model() -> None:
     xs_ref, ps_ref, _, _ = rts_smoother(
         np.array(post_x), np.array(post_P), np.array([F] * 200), np.array([Q] * 200)
     )
-    xs, ps = rts_smooth(
+    xs, ps, _ = rts_smooth(
         np.array(post_x), np.array(post_P), np.array(prior_x), np.array(prior_P), np.array([F] * 200)
     )
     assert np.max(np.abs(xs - xs_ref)) < 1e-9

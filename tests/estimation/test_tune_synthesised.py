@@ -21,6 +21,7 @@ from vscli.estimation.run import run_estimation
 
 pytestmark = pytest.mark.slow
 
+STUDENT_T = "student_t"
 SMALL_CAMERA = {"fx": 307.5, "fy": 307.5, "cx": 160.0, "cy": 120.0, "width": 320, "height": 240}
 T = 1 / 30
 
@@ -63,7 +64,12 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, dict[s
     for name, motion in scenes.items():
         scene = {"duration_s": 10.0, "camera": SMALL_CAMERA, **motion}
         out[name] = {}
-        for variant, extra in (("paper", {}), ("tuned", {"tune": {"enabled": True}, "smooth": True})):
+        variants: tuple[tuple[str, dict[str, Any]], ...] = (
+            ("paper", {}),
+            ("tuned", {"tune": {"enabled": True}, "smooth": True}),
+            ("robust", {"tune": {"enabled": True}, "smooth": True, "smoother": {"process_noise": STUDENT_T}}),
+        )
+        for variant, extra in variants:
             folder = root / f"{name}_{variant}"
             run_estimation(EstimateConfig(scene=scene, features="tracked", **extra), folder)
             out[name][variant] = json.loads((folder / "metrics.json").read_text())
@@ -95,18 +101,43 @@ def test_handheld_nees_and_the_smoother_halves_the_error_again(runs: dict[str, A
         assert tuned["smooth"]["rmse"]["unshifted"][part] <= 0.5 * tuned["rmse"]["unshifted"][part], part
 
 
+@pytest.mark.parametrize("motion", ["handheld", "piecewise"])
+def test_the_student_t_smoother_halves_the_tuned_error(runs: dict[str, Any], motion: str) -> None:
+    """``smoother.process_noise: student_t`` (ν estimated): the velocity steps of the teach pendant
+    become single large increments, the hand-held motion keeps the Gaussian smoother's accuracy.
+    Measured (unshifted relative RMSE, linear / angular, against the tuned causal filter): teach
+    pendant 0.048 / 0.049 against 0.22 / 0.25 (0.22 / 0.20; the Gaussian smoother 0.69), ν 3.9;
+    hand-held 0.068 / 0.068 against 0.21 / 0.21 (0.33 / 0.32), ν 14.8."""
+    tuned, robust = runs[motion]["tuned"], runs[motion]["robust"]
+    assert robust["smooth"]["model"]["process_noise"] == "student_t"
+    assert robust["smooth"]["model"]["converged"]
+    for part in ("linear", "angular"):
+        assert abs(robust["smooth"]["lag_ms"][part]) <= 1e3 * T, part
+        rel = f"relative_{part}"
+        assert robust["smooth"]["rmse"]["unshifted"][rel] <= 0.5 * tuned["rmse"]["unshifted"][rel], part
+    # the causal filter is the same filter: the smoother's model does not change it
+    assert robust["rmse"] == tuned["rmse"]
+
+
 @pytest.mark.xfail(
     strict=True,
-    reason="piecewise-constant teach-pendant motion: the random walk (19) misfits velocity steps. "
-    "NEES inside 59% (not 60%): 0.5 s or more after a step 41% of it lies below the interval and "
-    "none above (Γ is tuned to the steps' average rate), within 0.5 s of a step 22% above; the "
-    "smoother, with the same random walk, spreads each step over both sides: 0.15 / 0.17 against "
-    "the tuned 0.22 / 0.24 (0.69, not 0.5). With ideal features (white noise, NIS inside 93%) the "
-    "same: NEES 48%, smoother 0.55 of the filter, so the tracker is not the cause; "
-    "docs/estimation.md, known limits",
+    reason="piecewise-constant teach-pendant motion: the causal filter's random walk (19) misfits "
+    "velocity steps. NEES inside 59% (not 60%): 0.5 s or more after a step 41% of it lies below "
+    "the interval and none above (Γ is tuned to the steps' average rate), within 0.5 s of a step "
+    "22% above. With ideal features (white noise, NIS inside 93%) the same: NEES 48%, so the "
+    "tracker is not the cause; the offline Student-t smoother fixes the smoothed estimate (above), "
+    "a causal filter would need a jump model (IMM); docs/estimation.md, known limits",
 )
-def test_piecewise_nees_and_the_smoother_halves_the_error_again(runs: dict[str, Any]) -> None:
+def test_piecewise_nees(runs: dict[str, Any]) -> None:
+    assert runs["piecewise"]["tuned"]["consistency"]["nees"]["inside"] >= 0.6
+
+
+def test_the_gaussian_smoother_on_steps_stays_above_half(runs: dict[str, Any]) -> None:
+    """The known limit the Student-t smoother answers, pinned: the RTS smoother under the random
+    walk spreads each step over both sides (measured 0.15 / 0.17 against 0.22 / 0.24, 0.69)."""
     tuned = runs["piecewise"]["tuned"]
-    assert tuned["consistency"]["nees"]["inside"] >= 0.6
-    for part in ("relative_linear", "relative_angular"):
-        assert tuned["smooth"]["rmse"]["unshifted"][part] <= 0.5 * tuned["rmse"]["unshifted"][part], part
+    ratio = [
+        tuned["smooth"]["rmse"]["unshifted"][f"relative_{p}"] / tuned["rmse"]["unshifted"][f"relative_{p}"]
+        for p in ("linear", "angular")
+    ]
+    assert all(0.5 < r < 1.0 for r in ratio), ratio

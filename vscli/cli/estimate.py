@@ -45,7 +45,8 @@ def estimate(
         typer.Option(
             "--smooth",
             help="Also run the offline Rauch-Tung-Striebel smoother (vd_smooth_*, var_smooth_* columns): "
-            "no lag, since the whole recording is there.",
+            "no lag, since the whole recording is there. For velocities with steps add "
+            "--set smoother.process_noise=student_t (heavy-tailed increments, iterated passes).",
         ),
     ] = False,
     set_: SetEstimate = None,
@@ -87,6 +88,17 @@ def estimate(
         note = f"; at the search bound: {', '.join(bound)}" if bound else ""
         typer.echo(f"  tuned covariances (see {out / 'tuning.json'}){note}")
     typer.echo(f"  consistency: {summary['verdict_text']}")
+    if summary.get("smoother") == "student_t":
+        passes = f"{summary['smoother_iterations']} passes"
+        notes = []
+        if not summary["smoother_converged"]:
+            notes.append("NOT converged: raise smoother.max_iterations")
+        if summary["smoother_dof_at_bound"]:
+            notes.append("degrees of freedom at their lower bound: Γ is too small here, try --tune")
+        typer.echo(
+            f"  smoother: Student-t increments, {_fmt(summary['smoother_dof'])} degrees of freedom, {passes}"
+            + (f" ({'; '.join(notes)})" if notes else "")
+        )
     if summary["ground_truth"]:
         rel = summary.get("relative_rmse_linear_unshifted")
         if isinstance(rel, float) and math.isfinite(rel):  # n/a when the run is shorter than rmse_from_s

@@ -12,7 +12,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # the real names for type checkers; at run time they load on first use
-    from vscli.estimation.config import EstimateConfig, ResetConfig, SettlingConfig
+    from vscli.estimation.config import EstimateConfig, ResetConfig, SettlingConfig, SmootherConfig
     from vscli.estimation.ekf import EkfStep, VelocityEKF, process_jacobian, process_model
     from vscli.estimation.metrics import estimation_metrics
     from vscli.estimation.run import read_tracking_table, run_estimation
@@ -22,6 +22,7 @@ __all__ = [
     "EstimateConfig",
     "ResetConfig",
     "SettlingConfig",
+    "SmootherConfig",
     "VelocityEKF",
     "estimation_metrics",
     "process_jacobian",
@@ -35,6 +36,7 @@ _HOME = {
     "EstimateConfig": "config",
     "ResetConfig": "config",
     "SettlingConfig": "config",
+    "SmootherConfig": "config",
     "VelocityEKF": "ekf",
     "estimation_metrics": "metrics",
     "process_jacobian": "ekf",

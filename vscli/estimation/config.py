@@ -19,6 +19,7 @@ __all__ = [
     "EstimateConfig",
     "ResetConfig",
     "SettlingConfig",
+    "SmootherConfig",
     "TuneConfig",
     "covariance_block",
 ]
@@ -154,6 +155,42 @@ class TuneConfig(ConfigModel):
         return value
 
 
+class SmootherConfig(ConfigModel):
+    """The offline smoother (``--smooth``): the model of the velocity's increments it assumes.
+
+    ``gaussian`` is the Rauch-Tung-Striebel smoother over the filter's stored passes, under the
+    paper's random walk (19): Gaussian increments of covariance Γ. ``student_t`` lets the
+    increments be heavy-tailed, Student-t with ``dof`` degrees of freedom and scale Γ (a Gaussian
+    scale mixture ``ν_k ~ N(0, Γ / λ_k)``, ``λ_k ~ Gamma(dof/2, dof/2)``), so that a step in the
+    velocity is one large increment and not a slow drift: each iteration runs the filter with
+    ``Γ / λ_k`` and the RTS smoother, then sets ``λ_k = (dof + 6) / (dof + tr(Γ⁻¹ E[ν_k ν_kᵀ]))``
+    from the smoothed increments (variational EM) and, unless ``dof`` is given, re-estimates
+    ``dof`` (ECME), until the smoothed velocity stops moving. Smooth motion drives ``dof`` up
+    (towards the Gaussian smoother), steps drive it down.
+    """
+
+    process_noise: Literal["gaussian", "student_t"] = Field(
+        default="gaussian",
+        description="increments of v_d: gaussian = the paper's random walk (19), one RTS pass; "
+        "student_t = heavy-tailed (steps in the velocity), iterated filter + RTS passes",
+    )
+    dof: float | None = Field(
+        default=None,
+        ge=1.0,
+        le=1000.0,
+        description="student_t: degrees of freedom of the increments (small: heavier tails); null: "
+        "estimated from the recording (ECME, between 1 and 1000, started at 4)",
+    )
+    max_iterations: int = Field(
+        default=20, ge=1, le=1000, description="student_t: most filter + smoother passes"
+    )
+    tolerance: float = Field(
+        default=1e-3,
+        gt=0.0,
+        description="student_t: stop when the smoothed v_d moves by less than this fraction of its RMS",
+    )
+
+
 class EstimateConfig(ConfigModel):
     """EKF of the object's relative velocity v_d on the exact sampled-data model (eqs. (19)-(23))."""
 
@@ -246,6 +283,9 @@ class EstimateConfig(ConfigModel):
     smooth: bool = Field(
         default=False,
         description="also run the Rauch-Tung-Striebel smoother (--smooth): vd_smooth_*, var_smooth_* columns",
+    )
+    smoother: SmootherConfig = Field(
+        default=SmootherConfig(), description="the smoother's model of the velocity increments (with smooth)"
     )
     max_lag_s: float = Field(
         default=1.0, gt=0.0, description="largest lag (s) searched by the cross-correlation metric"

@@ -364,9 +364,10 @@ class EkfHistory:
     posterior of row k-1), ``FP[k]`` the product ``F[k] P_post[k-1]`` the prediction computed
     (the smoother's gain needs it), ``x_prior[k]``, ``P_prior[k]`` the predicted state and covariance,
     ``x_post[k]``, ``P_post[k]`` those after the update (equal to the prior on a predicted-only
-    row). ``start[k]``: the filter (re)started at row k (no prediction into it; ``F`` is the
-    identity and the prior the posterior); ``active[k]``: the filter had started by row k (False
-    while waiting for a first measurement). Stored in arrays grown by doubling, read as views.
+    row), ``Q6[k]`` the velocity block of the process noise of that prediction. ``start[k]``:
+    the filter (re)started at row k (no prediction into it; ``F`` is the identity and the prior
+    the posterior); ``active[k]``: the filter had started by row k (False while waiting for a
+    first measurement). Stored in arrays grown by doubling, read as views.
     """
 
     def __init__(self, dim: int) -> None:
@@ -378,12 +379,13 @@ class EkfHistory:
         self._P_prior = np.empty((0, dim, dim))
         self._x_post = np.empty((0, dim))
         self._P_post = np.empty((0, dim, dim))
+        self._Q6 = np.empty((0, 6, 6))
         self._start = np.empty(0, bool)
         self._active = np.empty(0, bool)
 
     def _grow(self) -> None:
         cap = max(64, 2 * len(self._start))
-        for name in ("_F", "_FP", "_x_prior", "_P_prior", "_x_post", "_P_post", "_start", "_active"):
+        for name in ("_F", "_FP", "_x_prior", "_P_prior", "_x_post", "_P_post", "_Q6", "_start", "_active"):
             old = getattr(self, name)
             new = np.empty((cap, *old.shape[1:]), dtype=old.dtype)  # rows >= self.rows unread
             new[: self.rows] = old[: self.rows]
@@ -402,11 +404,13 @@ class EkfHistory:
             self._FP[k] = kf.P
             self._x_prior[k] = kf.x
             self._P_prior[k] = kf.P
+            self._Q6[k] = np.nan
         else:
             self._F[k] = kf.F
             self._FP[k] = kf.FP
             self._x_prior[k] = kf.x_prior
             self._P_prior[k] = kf.P_prior
+            self._Q6[k] = kf.Q[:6, :6]
         self.rows = k + 1
 
     @property
@@ -432,6 +436,12 @@ class EkfHistory:
     @property
     def P_post(self) -> FloatArray:
         return self._P_post[: self.rows]
+
+    @property
+    def Q6(self) -> FloatArray:
+        """The velocity block of the process noise of the prediction into each row (Γ over that
+        period, times the step's ``gamma_scale``); NaN on rows without a prediction."""
+        return self._Q6[: self.rows]
 
     @property
     def start(self) -> NDArray[np.bool_]:
@@ -664,6 +674,7 @@ class VelocityEKF:
         self._rows_full = slice(o, self.dim)
         self._outliers = 0
         self._q_period = math.nan
+        self._q_scale = 1.0
         self._none_valid = np.zeros(n_features, bool)
         self._all_valid = np.ones(n_features, bool)
         self._last_seen = np.full((n_features, 3), np.nan)
@@ -723,19 +734,21 @@ class VelocityEKF:
         self.initialised = True
 
     # -- one frame ---------------------------------------------------------------------------
-    def step(self, y: ArrayLike | None, v_c: ArrayLike, T: float) -> EkfStep:
+    def step(self, y: ArrayLike | None, v_c: ArrayLike, T: float, gamma_scale: float = 1.0) -> EkfStep:
         """Process one frame: predict over ``T`` (s) with ``v_c`` (6,), then update with ``y``.
 
         ``y`` (n, 3) are the measured features in m (camera frame); rows with a NaN or a
         non-positive depth are not measured; ``None`` is a lost frame (predict only). ``v_c`` is
         the camera twist held over the period that ended with this frame (zeros: open loop).
+        ``gamma_scale`` multiplies Γ over this period only (the Student-t smoother's weights
+        ``1 / λ_k``, :mod:`vscli.estimation.smoother`); 1 is the paper's filter.
         """
-        out = self._step(y, v_c, T)
+        out = self._step(y, v_c, T, gamma_scale)
         if self.history is not None:
             self.history.record(self.kf, self.initialised, out.reset)
         return out
 
-    def _step(self, y: ArrayLike | None, v_c: ArrayLike, T: float) -> EkfStep:
+    def _step(self, y: ArrayLike | None, v_c: ArrayLike, T: float, gamma_scale: float) -> EkfStep:
         meas = None if y is None else np.asarray(y, dtype=float)
         if meas is not None and meas.shape != (self.n, 3):
             raise ValueError(f"y: expected shape ({self.n}, 3), got {meas.shape}")
@@ -763,9 +776,9 @@ class VelocityEKF:
             raise ValueError(f"T: expected a finite period > 0 s, got {T}")
         if self._t_ref is None:
             self._t_ref = T
-        if self._q_period != T:
-            self.kf.Q = self._process_noise(T)
-            self._q_period = T
+        if self._q_period != T or self._q_scale != gamma_scale:
+            self.kf.Q = self._process_noise(T, gamma_scale)
+            self._q_period, self._q_scale = T, gamma_scale
         self.kf.predict(u=(vc, T))
         if not self._finite():
             return self._restart(meas, valid, n_meas, "non-finite state after the prediction")
@@ -812,11 +825,14 @@ class VelocityEKF:
         return self._output(innovation_norm, nis, n_meas, False, "")
 
     # -- helpers -----------------------------------------------------------------------------
-    def _process_noise(self, T: float) -> FloatArray:
-        """Q over a period T: Γ and Σ scaled by T / reference period; with constant acceleration
-        also the white-jerk blocks ``q [[T³/3, T²/2], [T²/2, T]]`` on (v_d, a_d)."""
+    def _process_noise(self, T: float, gamma_scale: float = 1.0) -> FloatArray:
+        """Q over a period T: Γ and Σ scaled by T / reference period (Γ also by ``gamma_scale``);
+        with constant acceleration also the white-jerk blocks ``q [[T³/3, T²/2], [T²/2, T]]`` on
+        (v_d, a_d)."""
         assert self._t_ref is not None
         Q = self._q_ref * (T / self._t_ref)
+        if gamma_scale != 1.0:
+            Q[:6, :6] *= gamma_scale
         if self._o == 12:
             q = self._jerk
             Q[:6, :6] += q * T**3 / 3.0

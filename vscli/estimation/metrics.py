@@ -296,7 +296,12 @@ def rmse_block(
 
 
 def consistency_verdict(
-    consistency: dict[str, Any], lag_ms: dict[str, float] | None, period_s: float, *, tuned: bool = False
+    consistency: dict[str, Any],
+    lag_ms: dict[str, float] | None,
+    period_s: float,
+    *,
+    tuned: bool = False,
+    smoothed: bool = False,
 ) -> dict[str, Any]:
     """One-line judgement of the filter's covariances from its NIS and NEES inside-fractions.
 
@@ -305,7 +310,8 @@ def consistency_verdict(
     above the interval dominate (errors larger than the covariance claims: Γ or X too small) and
     *under-confident* when those below dominate (covariance too large). NEES (ground truth) decides
     when known; NIS alone otherwise. The advice names the option that helps: ``--tune`` for the
-    covariances, ``--smooth`` for a lag of more than two frames.
+    covariances, ``--smooth`` for a lag of more than two frames (``smoothed``: the run has the
+    smoothed estimate already, which it names instead).
     """
     parts: dict[str, str] = {}
     for name in ("nis", "nees"):
@@ -331,7 +337,8 @@ def consistency_verdict(
     if status == "over-confident":
         what = "the errors are larger than the covariance claims (Γ or X too small)"
         advice.append(
-            "a larger gamma by hand (already tuned: the motion is not a random walk in v_d)"
+            "a larger gamma by hand (already tuned: the motion is not a random walk in v_d; offline, "
+            "smoother.process_noise=student_t handles steps in the velocity)"
             if tuned
             else "--tune (chooses Γ and X from the recording)"
         )
@@ -346,7 +353,7 @@ def consistency_verdict(
         what = "the covariance matches the errors"
     else:
         what = "no NIS or NEES to judge"
-    if lagging:
+    if lagging and not smoothed:
         advice.append("--smooth (an offline estimate without the lag)")
 
     def pct(name: str) -> str:
@@ -366,6 +373,8 @@ def consistency_verdict(
         text += f", {what}"
     if advice:
         text += "; try " + " or ".join(advice)
+    if lagging and smoothed:
+        text += "; the smoothed estimate (vd_smooth_*) has no such lag"
     return {
         "status": status,
         "per_statistic": parts,
@@ -395,6 +404,7 @@ def estimation_metrics(
     tol_floor: tuple[float, float] = (0.005, 0.01),
     score_from_s: float = 2.0,
     tuned: bool = False,
+    smoothed: bool = False,
 ) -> dict[str, Any]:
     """metrics.json of ``vscli estimate``.
 
@@ -418,7 +428,7 @@ def estimation_metrics(
     }
     if vd_true is None or not np.isfinite(np.asarray(vd_true, dtype=float)).any():
         out["ground_truth"] = False
-        out["verdict"] = consistency_verdict(out["consistency"], None, period, tuned=tuned)
+        out["verdict"] = consistency_verdict(out["consistency"], None, period, tuned=tuned, smoothed=smoothed)
         return out
     true = np.asarray(vd_true, dtype=float)
     err = hat - true
@@ -470,5 +480,5 @@ def estimation_metrics(
     out["rise_time_s"] = rise
     if nees is not None:
         out["consistency"]["nees"] = chi2_fraction_inside(nees, 6.0)
-    out["verdict"] = consistency_verdict(out["consistency"], lag, period, tuned=tuned)
+    out["verdict"] = consistency_verdict(out["consistency"], lag, period, tuned=tuned, smoothed=smoothed)
     return out

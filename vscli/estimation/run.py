@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from vscli.errors import EstimationError
 from vscli.estimation.config import EstimateConfig
-from vscli.estimation.ekf import EkfStep, VelocityEKF
+from vscli.estimation.ekf import EkfHistory, EkfStep, VelocityEKF
 from vscli.estimation.metrics import COMPONENTS, estimation_metrics
 from vscli.geometry import body_twist_between, invert_pose
 from vscli.recordings.sequence import Sequence, TwistTrack
@@ -379,13 +379,16 @@ def _table_input(
 
 def estimate_features(
     data: EstimationInput, config: EstimateConfig, *, progress: ProgressCallback | None = None
-) -> tuple[pd.DataFrame, list[dict[str, Any]]]:
-    """Run :class:`VelocityEKF` over every row; the estimate table and the reset events.
+) -> tuple[pd.DataFrame, list[dict[str, Any]], dict[str, Any] | None]:
+    """Run :class:`VelocityEKF` over every row; the estimate table, the reset events and (with
+    ``config.smooth``) a record of the smoother's model, else None.
 
     With ``config.smooth`` the filter records its priors, posteriors and Jacobians and the
-    Rauch-Tung-Striebel smoother adds ``vd_smooth_*``, ``var_smooth_*`` (and ``nees_smooth``)."""
+    Rauch-Tung-Striebel smoother adds ``vd_smooth_*``, ``var_smooth_*`` (and ``nees_smooth``);
+    ``smoother.process_noise: student_t`` iterates weighted filter passes and adds the weights
+    ``gamma_scale_smooth`` (:func:`~vscli.estimation.smoother.student_t_smooth`)."""
     stamps = data.stamps_ns
-    n_rows, n_feat = data.features.shape[:2]
+    n_rows = data.features.shape[0]
     if n_rows < 2:
         raise EstimationError(f"{data.description.get('source', 'input')}: expected at least 2 frames")
     periods = np.diff(stamps) / 1e9
@@ -398,7 +401,6 @@ def estimate_features(
             "valid 3D features (finite x, y, z with z > 0); a sequence without depth?"
         )
     reference = config.reference_period_s or float(np.median(periods))
-    ekf = VelocityEKF(n_feat, config, reference_period_s=reference, record=config.smooth)
     hat = np.full((n_rows, 6), np.nan)
     var = np.full((n_rows, 6), np.nan)
     innov = np.full(n_rows, np.nan)
@@ -407,10 +409,8 @@ def estimate_features(
     n_meas = np.zeros(n_rows, np.int64)
     reset = np.zeros(n_rows, bool)
     events: list[dict[str, Any]] = []
-    for k in range(n_rows):
-        y = data.features[k] if data.frame_ok[k] else None
-        T = float(periods[k - 1]) if k else reference
-        out: EkfStep = ekf.step(y, data.v_c[k], T)
+
+    def row(k: int, out: EkfStep) -> None:
         hat[k], var[k] = out.vd_hat, out.vd_var
         innov[k], nis[k], n_meas[k], reset[k] = out.innovation_norm, out.nis, out.n_measured, out.reset
         if out.reset:
@@ -427,6 +427,9 @@ def estimate_features(
                 nees[k] = math.nan
         if progress is not None and (k % 50 == 0 or k == n_rows - 1):
             progress(k + 1, n_rows)
+
+    gaussian = config.smoother.process_noise == "gaussian"
+    ekf = _filter_pass(data, config, periods, reference, record=config.smooth and gaussian, on_row=row)
     columns: dict[str, Any] = {"stamp_ns": stamps}
     for i, c in enumerate(COMPONENTS):
         columns[f"vd_hat_{c}"] = hat[:, i]
@@ -439,10 +442,24 @@ def estimate_features(
     if data.vd_true is not None:
         columns["nees"] = nees
     columns.update(reset=reset.astype(np.int64), n_measured=n_meas)
-    if ekf.history is not None:
-        from vscli.estimation.smoother import smooth_history
+    smoother: dict[str, Any] | None = None
+    if config.smooth:
+        from vscli.estimation.smoother import smooth_history, student_t_smooth
 
-        xs_state, ps_state = smooth_history(ekf.history)
+        if gaussian:
+            assert ekf.history is not None
+            xs_state, ps_state = smooth_history(ekf.history)
+            smoother = {"process_noise": "gaussian"}
+        else:
+
+            def weighted_pass(scale: FloatArray) -> EkfHistory:
+                ekf = _filter_pass(data, config, periods, reference, record=True, gamma_scale=scale)
+                assert ekf.history is not None
+                return ekf.history
+
+            result = student_t_smooth(weighted_pass, n_rows, config.smoother)
+            xs_state, ps_state, smoother = result.x, result.P, result.record
+            columns["gamma_scale_smooth"] = result.gamma_scale
         # In the model (19)-(20) the state's v_d,k moves the features from frame k to k+1. The
         # causal estimate cannot tell v_d,k from v_d,k-1 (random walk), the smoothed one can: row
         # k (the period (t_{k-1}, t_k]) gets the smoothed v_d,k-1.
@@ -455,7 +472,29 @@ def estimate_features(
             columns[f"var_smooth_{c}"] = ps[:, i, i]
         if data.vd_true is not None:
             columns["nees_smooth"] = _nees(xs[:, :6], ps[:, :6, :6], data.vd_true)
-    return pd.DataFrame(columns), events
+    return pd.DataFrame(columns), events, smoother
+
+
+def _filter_pass(
+    data: EstimationInput,
+    config: EstimateConfig,
+    periods: FloatArray,
+    reference: float,
+    *,
+    record: bool,
+    gamma_scale: FloatArray | None = None,
+    on_row: Callable[[int, EkfStep], None] | None = None,
+) -> VelocityEKF:
+    """One pass of :class:`VelocityEKF` over every row (``gamma_scale[k]`` multiplies Γ into row
+    k, the Student-t smoother's weights); ``on_row(k, step)`` sees each row's output."""
+    ekf = VelocityEKF(data.features.shape[1], config, reference_period_s=reference, record=record)
+    for k in range(len(data.stamps_ns)):
+        y = data.features[k] if data.frame_ok[k] else None
+        T = float(periods[k - 1]) if k else reference
+        out = ekf.step(y, data.v_c[k], T, 1.0 if gamma_scale is None else float(gamma_scale[k]))
+        if on_row is not None:
+            on_row(k, out)
+    return ekf
 
 
 def _nees(hat: FloatArray, cov: FloatArray, truth: FloatArray) -> FloatArray:
@@ -480,6 +519,11 @@ def run_estimation(
         raise EstimationError(
             f"tune: supports motion_model random_walk only (the paper's (19)), got {config.motion_model}"
         )
+    if config.smooth and config.smoother.process_noise != "gaussian" and config.motion_model != "random_walk":
+        raise EstimationError(
+            "smoother.process_noise: student_t supports motion_model random_walk only (the paper's "
+            f"(19)), got {config.motion_model}"
+        )
     with run_folder(out, command="estimate", config=config, inputs=inputs, seed=config.seed) as run:
         data = resolve_input(config, run.path)
         tuning = None
@@ -489,7 +533,7 @@ def run_estimation(
             tuning = tune_covariances(data.features, data.frame_ok, data.v_c, data.stamps_ns, config)
             config = tuning.config(config)
             write_json(run.file("tuning.json"), tuning.record)
-        table, events = estimate_features(data, config, progress=progress)
+        table, events, smoother = estimate_features(data, config, progress=progress)
         metrics = _score(table, data, config, "vd_hat", "nees", tuned=tuning is not None)
         if config.smooth:
             smooth = _score(table, data, config, "vd_smooth", "nees_smooth", tuned=tuning is not None)
@@ -498,6 +542,7 @@ def run_estimation(
                 for k in ("error", "rmse", "lag_ms", "lag_peak_correlation", "rise_time_s")
                 if k in smooth
             }
+            metrics["smooth"]["model"] = smoother
             if "nees" in smooth["consistency"]:  # the NIS belongs to the causal filter only
                 metrics["smooth"]["consistency"] = {"nees": smooth["consistency"]["nees"]}
         metrics["model"] = config.model
@@ -557,6 +602,7 @@ def _score(
         tol_floor=(config.settling.linear_floor, config.settling.angular_floor),
         score_from_s=config.score_from_s,
         tuned=tuned,
+        smoothed=config.smooth,
     )
 
 
@@ -602,6 +648,14 @@ def _summary(metrics: dict[str, Any]) -> dict[str, Any]:
         out["rise_time_linear_s"] = rise["linear"]["median"]
         out["rise_time_angular_s"] = rise["angular"]["median"]
     sm = metrics.get("smooth")
+    model = (sm or {}).get("model") or {}
+    if model:
+        out["smoother"] = model["process_noise"]
+        if model["process_noise"] == "student_t":
+            out["smoother_dof"] = model["dof"]
+            out["smoother_iterations"] = model["iterations"]
+            out["smoother_converged"] = model["converged"]
+            out["smoother_dof_at_bound"] = model["dof_at_bound"]
     if sm and sm.get("rmse"):
         out["smooth_relative_rmse_linear"] = sm["rmse"]["unshifted"]["relative_linear"]
         out["smooth_relative_rmse_angular"] = sm["rmse"]["unshifted"]["relative_angular"]
