@@ -8,7 +8,8 @@
    target) at 30 Hz and 10 Hz: velocity RMSE after 2 s, ideal features with the paper's noise.
 3. Offline (``--offline-only`` runs just this): ``--tune`` on a 600-frame, 6-feature sequence
    drawn from the filter's own model, and the RTS smoother's cost against the filter pass it
-   smooths (the filter with and without recording its history, in the same run).
+   smooths (the filter with and without recording its history, in the same run), and the
+   Student-t smoother's whole cost (its weighted filter passes) in plain filter passes.
 """
 
 from __future__ import annotations
@@ -28,8 +29,9 @@ from functools import partial  # noqa: E402
 import numpy as np  # noqa: E402
 from filterpy.kalman import ExtendedKalmanFilter  # noqa: E402
 
-from vscli.estimation.config import EstimateConfig  # noqa: E402
+from vscli.estimation.config import EstimateConfig, SmootherConfig  # noqa: E402
 from vscli.estimation.ekf import VelocityEKF, process_model  # noqa: E402
+from vscli.estimation.run import EstimationInput, estimate_features  # noqa: E402
 from vscli.estimation.smoother import smooth_history  # noqa: E402
 from vscli.estimation.synthetic import orbit_twist, rigid_motion_features, square_target  # noqa: E402
 from vscli.estimation.tuning import tune_covariances  # noqa: E402
@@ -183,6 +185,22 @@ def _offline(repeats: int) -> None:
         f"- filter pass: {1e3 * min(plain_s):.1f} ms, recording its history {1e3 * min(filt_s):.1f} ms; "
         f"smoother {1e3 * min(smooth_s):.1f} ms = {min(smooth_s) / min(filt_s):.3f} of the recording "
         f"filter ({min(smooth_s) / min(plain_s):.3f} of the plain one); best of {repeats}"
+    )
+    # The Student-t smoother (smoother.process_noise: student_t): weighted filter passes + RTS
+    data = EstimationInput(
+        stamps_ns=stamps, features=y, frame_ok=np.ones(k_max, bool), v_c=zero, vd_true=None
+    )
+    robust = cfg.model_copy(update={"smooth": True, "smoother": SmootherConfig(process_noise="student_t")})
+    robust_s, record = [], None
+    for _ in range(repeats):
+        t0 = time.process_time()
+        _, _, record = estimate_features(data, robust)
+        robust_s.append(time.process_time() - t0)
+    assert record is not None
+    print(
+        f"- Student-t smoother (the whole estimate, its causal pass included): {min(robust_s):.2f} s = "
+        f"{min(robust_s) / min(plain_s):.1f} plain filter passes, {record['iterations']} weighted "
+        f"passes, ν {record['dof']:.1f} (Gaussian increments: large), converged {record['converged']}"
     )
 
 
