@@ -231,3 +231,28 @@ def test_student_t_refuses_the_constant_acceleration_model(tmp_path: Path) -> No
     with pytest.raises(EstimationError, match="student_t supports motion_model random_walk only"):
         run_estimation(cfg, tmp_path / "run")
     assert not (tmp_path / "run").exists()
+
+
+def test_student_t_over_a_restart_and_lost_frames() -> None:
+    """Lost frames (predicted only) and a restart of the filter (six frames far off): the
+    Student-t smoother runs, each segment on its own (no weight on the restart's row or before
+    the first measurement), and the rows the Gaussian smoother leaves NaN stay NaN."""
+    a = np.array([0.06, 0.0, 0.02, 0.0, 0.15, 0.0])
+    b = np.array([-0.03, 0.04, 0.0, 0.1, 0.0, -0.1])
+    data = _input(lambda t: a if t % 4.0 < 2.0 - 1e-9 else b, 6.0)
+    data.features[40:46] += 1.0  # the filter restarts after five outliers
+    data.frame_ok[100:104] = False  # four lost frames
+    data.frame_ok[0] = False  # waiting for a first measurement
+    table_g, events, _ = estimate_features(data, EstimateConfig(gamma=GAMMA, smooth=True))
+    cfg = EstimateConfig(gamma=GAMMA, smooth=True, smoother=SmootherConfig(process_noise="student_t"))
+    table, events_t, record = estimate_features(data, cfg)
+    assert record is not None and record["converged"]
+    assert [e["row"] for e in events_t] == [e["row"] for e in events]  # the causal pass is the same
+    restart = next(e["row"] for e in events if e["reason"] != "initialised")
+    scale = table["gamma_scale_smooth"].to_numpy()
+    assert scale[restart] == 1.0 and scale[0] == 1.0 and scale[1] == 1.0  # no increment into them
+    assert np.all(np.isfinite(scale)) and np.all(scale > 0)
+    smooth = table[[f"vd_smooth_{c}" for c in ("vx", "vy", "vz", "wx", "wy", "wz")]].to_numpy()
+    smooth_g = table_g[[f"vd_smooth_{c}" for c in ("vx", "vy", "vz", "wx", "wy", "wz")]].to_numpy()
+    assert np.array_equal(np.isnan(smooth), np.isnan(smooth_g))
+    assert np.all(np.isfinite(smooth[restart + 2 :]))

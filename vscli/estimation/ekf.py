@@ -733,6 +733,19 @@ class VelocityEKF:
         self._outliers = 0
         self.initialised = True
 
+    def restart(self, y: ArrayLike, reason: str = "restarted by the caller") -> EkfStep:
+        """Start again from the measured features ``y`` (n, 3) as a divergence restart does,
+        without a prediction (recorded as a start row); the Student-t smoother's weighted passes
+        restart where the causal filter did, so that their segments are the causal filter's."""
+        meas = np.asarray(y, dtype=float)
+        if meas.shape != (self.n, 3):
+            raise ValueError(f"y: expected shape ({self.n}, 3), got {meas.shape}")
+        valid = np.isfinite(meas).all(axis=1) & (meas[:, 2] > 0.0)
+        out = self._restart(meas, valid, int(valid.sum()), reason)
+        if self.history is not None:
+            self.history.record(self.kf, True, True)
+        return out
+
     # -- one frame ---------------------------------------------------------------------------
     def step(self, y: ArrayLike | None, v_c: ArrayLike, T: float, gamma_scale: float = 1.0) -> EkfStep:
         """Process one frame: predict over ``T`` (s) with ``v_c`` (6,), then update with ``y``.

@@ -451,9 +451,15 @@ def estimate_features(
             xs_state, ps_state = smooth_history(ekf.history)
             smoother = {"process_noise": "gaussian"}
         else:
+            # The weighted passes keep the causal filter's segments: they restart where it did
+            # and nowhere else (a large Γ weight must not turn a restart into a velocity jump).
+            restarts = {e["row"] for e in events if e["reason"] != "initialised"}
+            weighted = config.model_copy(update={"reset": config.reset.model_copy(update={"consecutive": 0})})
 
             def weighted_pass(scale: FloatArray) -> EkfHistory:
-                ekf = _filter_pass(data, config, periods, reference, record=True, gamma_scale=scale)
+                ekf = _filter_pass(
+                    data, weighted, periods, reference, record=True, gamma_scale=scale, restart_rows=restarts
+                )
                 assert ekf.history is not None
                 return ekf.history
 
@@ -483,13 +489,20 @@ def _filter_pass(
     *,
     record: bool,
     gamma_scale: FloatArray | None = None,
+    restart_rows: set[int] | None = None,
     on_row: Callable[[int, EkfStep], None] | None = None,
 ) -> VelocityEKF:
     """One pass of :class:`VelocityEKF` over every row (``gamma_scale[k]`` multiplies Γ into row
-    k, the Student-t smoother's weights); ``on_row(k, step)`` sees each row's output."""
+    k, the Student-t smoother's weights; at ``restart_rows`` the filter restarts from the
+    measurement instead of stepping); ``on_row(k, step)`` sees each row's output."""
     ekf = VelocityEKF(data.features.shape[1], config, reference_period_s=reference, record=record)
     for k in range(len(data.stamps_ns)):
         y = data.features[k] if data.frame_ok[k] else None
+        if restart_rows and k in restart_rows and y is not None and ekf.initialised:
+            out = ekf.restart(y)
+            if on_row is not None:
+                on_row(k, out)
+            continue
         T = float(periods[k - 1]) if k else reference
         out = ekf.step(y, data.v_c[k], T, 1.0 if gamma_scale is None else float(gamma_scale[k]))
         if on_row is not None:
