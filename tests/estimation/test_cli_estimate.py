@@ -239,3 +239,12 @@ def test_report_shows_the_verdict_and_the_smoother(tmp_path: Path) -> None:
     html = make_report([out], tmp_path / "report").read_text(encoding="utf-8")
     assert "Consistency verdict: NIS inside 95%" in html and "over-confident" in html
     assert list((tmp_path / "report" / "figures").glob("estimate__*__smooth.png"))
+    assert "Offline RTS smoother" in html and not list((tmp_path / "report").rglob("*smooth_weights*"))
+    # the Student-t smoother adds its Γ scales against the truth's speeds
+    robust = tmp_path / "robust"
+    args = ["estimate", str(config), "--smooth", "--tune", "--out", str(robust)]
+    result = runner.invoke(app, [*args, "--set", "smoother.process_noise=student_t"])
+    assert result.exit_code == 0, result.output
+    html = make_report([robust], tmp_path / "report_t").read_text(encoding="utf-8")
+    assert "Student-t increments" in html
+    assert list((tmp_path / "report_t" / "figures").glob("estimate__*__smooth_weights.png"))

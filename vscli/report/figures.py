@@ -761,11 +761,21 @@ def estimate_section(run: Run) -> Section:
     )
     section.notes.extend(_estimate_verdict_notes(run))
     if "vd_smooth_vx" in table.columns:
-        section.items.append(
-            FigureItem(
-                f"estimate__{slug}__smooth", _smooth_panels(t, table), "Offline RTS smoother (--smooth)."
-            )
+        student_t = "gamma_scale_smooth" in table.columns
+        caption = (
+            "Offline smoother (--smooth, Student-t increments: steps in v_d kept sharp)."
+            if student_t
+            else "Offline RTS smoother (--smooth)."
         )
+        section.items.append(FigureItem(f"estimate__{slug}__smooth", _smooth_panels(t, table), caption))
+        if student_t:
+            section.items.append(
+                FigureItem(
+                    f"estimate__{slug}__smooth_weights",
+                    _smooth_weights(t, table),
+                    "Γ scale 1/λ_k the Student-t smoother gave each period: large where v_d steps.",
+                )
+            )
     if stats_rows:
         section.items.append(
             TableItem(
@@ -1735,6 +1745,26 @@ def _estimate_verdict_notes(run: Run) -> list[str]:
     if isinstance(verdict, dict) and isinstance(verdict.get("text"), str):
         return [f"Consistency verdict: {verdict['text']}"]
     return []
+
+
+def _smooth_weights(t: FloatArray, table: pd.DataFrame) -> Figure:
+    """The Student-t smoother's Γ scale per period (log axis) above the true linear and angular
+    speeds, so that its large increments can be set against the steps of the truth."""
+    fig = _figure(2, 1, height=4.6)
+    top, bottom = _axes(fig)
+    scale = _col(table, "gamma_scale_smooth")
+    if scale is not None:
+        top.semilogy(t, np.where(scale > 0, scale, np.nan), color="C2", lw=1.0, label="Γ scale 1/λ_k")
+        top.axhline(1.0, color="0.5", lw=0.6)
+    _finish(top, "Γ scale", legend=False)
+    for part, colour, label in ((TWIST[:3], "k", "truth |η| (m/s)"), (TWIST[3:], "C1", "truth |ω| (rad/s)")):
+        cols = [_col(table, f"vd_true_{c}") for c in part]
+        if all(v is not None for v in cols):
+            speed = np.sqrt(sum(v**2 for v in cols if v is not None))
+            bottom.plot(t, speed, color=colour, lw=1.0, label=label)
+    _finish(bottom, "speed", legend=True)
+    fig.suptitle("Student-t smoother: where it let v_d jump")
+    return fig
 
 
 def _smooth_panels(t: FloatArray, table: pd.DataFrame) -> Figure:
