@@ -75,12 +75,12 @@ def _kernel_load() -> str:
     """Whether the compiled joint loop runs, and the CPU time of loading it in this process
     (numba's import and its cached machine code; a first compile after an install is longer)."""
     cpu = time.process_time()
-    robot = build_scenario(load_config(SimulationConfig, None, [])).robot
+    robot = build_scenario(load_config(SimulationConfig, None, ["robot.compiled_joint_loop=true"])).robot
     assert robot is not None
     built = time.process_time()
     used = robot.prepare()
     if not used:
-        return "compiled joint loop: not used (numba missing or robot.compiled_joint_loop=false)"
+        return "compiled joint loop: not used (numba missing or a joint not 1-DoF: pinocchio's loop runs)"
     load = time.process_time() - built
     return f"compiled joint loop: loaded in {load:.2f} s CPU (scenario built in {built - cpu:.2f} s)"
 
