@@ -181,6 +181,8 @@ def test_verdict_line_and_smooth_columns(tmp_path: Path) -> None:
     assert len(lines) == 1 and "over-confident" in lines[0] and "--tune" in lines[0], result.output
     assert "NIS inside 95%" in lines[0] and "NEES inside 95%" in lines[0] and "lag" in lines[0]
     assert "smoothed: relative RMSE" in result.output
+    smoothed_line = next(line for line in result.output.splitlines() if "smoothed: relative RMSE" in line)
+    assert "NEES inside 95%" in smoothed_line and "n/a" not in smoothed_line.split("NEES")[1]
     table = pd.read_csv(out / "estimate.csv")
     for c in ("vx", "vy", "vz", "wx", "wy", "wz"):
         assert f"vd_smooth_{c}" in table.columns and f"var_smooth_{c}" in table.columns

@@ -114,7 +114,8 @@ def estimate(
                 f"  smoothed: relative RMSE {_fmt(summary['smooth_relative_rmse_linear'])} / "
                 f"{_fmt(summary['smooth_relative_rmse_angular'])}, lag "
                 f"{_fmt(summary['smooth_lag_linear_ms'], unit=' ms')} / "
-                f"{_fmt(summary['smooth_lag_angular_ms'], unit=' ms')}"
+                f"{_fmt(summary['smooth_lag_angular_ms'], unit=' ms')}, NEES inside 95% "
+                f"{_fmt(100 * summary.get('smooth_nees_inside_95', math.nan), unit='%')}"
             )
         typer.echo(
             f"  RMSE linear {_fmt(summary['rmse_linear_mps'], unit=' m/s')}, "

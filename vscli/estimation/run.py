@@ -674,4 +674,5 @@ def _summary(metrics: dict[str, Any]) -> dict[str, Any]:
         out["smooth_relative_rmse_angular"] = sm["rmse"]["unshifted"]["relative_angular"]
         out["smooth_lag_linear_ms"] = sm["lag_ms"].get("linear", math.nan)
         out["smooth_lag_angular_ms"] = sm["lag_ms"].get("angular", math.nan)
+        out["smooth_nees_inside_95"] = sm.get("consistency", {}).get("nees", {}).get("inside", math.nan)
     return out
