@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from vscli.evaluation.stats import stats_block
 from vscli.geometry import TWIST_COMPONENTS
+from vscli.report.quantiles import chi2_quantile
 from vscli.report.runs import Run, config_differences, flatten, get_path, safe_load_yaml
 
 __all__ = [
@@ -367,12 +368,10 @@ def _metrics_items(prefix: str, data: dict[str, Any], what: str, kind: str = "")
 
 
 def _chi2_bounds(dof: FloatArray, probability: float = 0.95) -> tuple[FloatArray, FloatArray]:
-    """Chi-square quantiles, ``2 P⁻¹(dof/2, q)`` (scipy.special: scipy.stats takes seconds to import)."""
-    from scipy.special import gammaincinv
-
+    """Chi-square quantiles ``2 P⁻¹(dof/2, q)`` at the two tails (:mod:`vscli.report.quantiles`:
+    importing scipy.special cost more CPU than drawing the figure)."""
     tail = (1.0 - probability) / 2.0
-    half = np.asarray(dof, dtype=float) / 2.0
-    return 2.0 * gammaincinv(half, tail), 2.0 * gammaincinv(half, 1.0 - tail)
+    return chi2_quantile(dof, tail), chi2_quantile(dof, 1.0 - tail)
 
 
 def _shade(ax: Axes, t: FloatArray, mask: FloatArray | NDArray[np.bool_], color: str, label: str) -> None:
@@ -842,19 +841,82 @@ def _norm3(table: pd.DataFrame, prefix: str, comps: Sequence[str]) -> FloatArray
     return np.linalg.norm(table[cols].to_numpy(dtype=float), axis=1)
 
 
+# vscli.robot.DEFAULT_URDF without importing vscli.robot (pinocchio and scipy.linalg: 0.5 s of CPU
+# in every worker that draws a closed loop, for three rows of numbers; a test holds the two equal)
+_DEFAULT_URDF = Path(__file__).resolve().parents[1] / "robot" / "iiwa7.urdf"
+_MOVABLE_JOINTS = ("revolute", "prismatic")
+
+
+def _urdf_chain_limits(path: Path) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+    """Position limits ``lower``/``upper`` (rad or m) and speed limits (rad/s or m/s) of the movable
+    joints of a URDF that is one chain, root to tip, read from its XML: the joints and order
+    ``RobotModel(path).limits`` has. None when the file is anything else (a branch, a continuous,
+    floating, planar or mimic joint, a missing or invalid limit): the caller asks pinocchio then.
+    """
+    import xml.etree.ElementTree as ElementTree
+
+    try:
+        root = ElementTree.parse(path).getroot()
+    except (OSError, ElementTree.ParseError):
+        return None
+    below: dict[str | None, list[Any]] = {}
+    children = set()
+    for joint in root.iter("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is None or child is None:
+            return None
+        below.setdefault(parent.get("link"), []).append(joint)
+        children.add(child.get("link"))
+    roots = [link.get("name") for link in root.iter("link") if link.get("name") not in children]
+    if len(roots) != 1:
+        return None
+    rows: list[list[float]] = []
+    link = roots[0]
+    while link in below:
+        if len(below[link]) != 1:
+            return None
+        (joint,) = below[link]
+        kind = joint.get("type")
+        if kind in _MOVABLE_JOINTS:
+            limit = joint.find("limit")
+            if limit is None or joint.find("mimic") is not None:
+                return None
+            try:
+                row = [float(limit.get(key, "")) for key in ("lower", "upper", "velocity")]
+            except ValueError:
+                return None
+            rows.append(row)
+        elif kind != "fixed":
+            return None
+        link = joint.find("child").get("link")
+    values = np.array(rows, dtype=float).reshape(-1, 3)
+    lower, upper, speed = values.T
+    if not rows or not (np.all(np.isfinite(values)) and np.all(speed > 0) and np.all(lower < upper)):
+        return None
+    return lower, upper, speed
+
+
 def _joint_limits(run: Run, n: int) -> tuple[FloatArray, FloatArray, FloatArray] | None:
     if get_path(run.config, "robot.kind", "iiwa7") != "iiwa7":
         return None
     try:
-        from vscli.robot import DEFAULT_URDF, RobotModel
+        urdf = Path(get_path(run.config, "robot.urdf") or _DEFAULT_URDF)
+    except TypeError:
+        return None
+    chain = _urdf_chain_limits(urdf)
+    if chain is not None:
+        lower, upper, speed = chain
+    else:
+        try:
+            from vscli.robot import RobotModel
 
-        urdf = get_path(run.config, "robot.urdf") or DEFAULT_URDF
-        limits = RobotModel(Path(urdf)).limits
-    except Exception:  # a report still shows the joints when the robot model cannot be built
+            limits = RobotModel(urdf).limits
+        except Exception:  # a report still shows the joints when the robot model cannot be built
+            return None
+        lower, upper, speed = limits.lower, limits.upper, limits.velocity
+    if len(lower) != n:
         return None
-    if len(limits.lower) != n:
-        return None
-    return limits.lower, limits.upper, limits.velocity
+    return lower, upper, speed
 
 
 def _project(run: Run, xyz: FloatArray) -> tuple[FloatArray, FloatArray, bool]:
