@@ -1,9 +1,17 @@
 """Wall and CPU time of ``make_report`` on run folders (default: the demo's four runs).
 
     python benchmarks/bench_report.py DEMO_DIR [--svg] [--repeat N]
+    python benchmarks/bench_report.py DEMO_DIR --trees /tmp/base /tmp/head [--rounds N]
 
-Imports are timed apart from the report itself (a fresh process pays both). Run it with another
-tree on PYTHONPATH for a before/after ratio in the same session.
+The first form times the import and ``make_report`` in this process (the workers' CPU is read
+from ``RUSAGE_CHILDREN``); run it with another tree on PYTHONPATH for a before/after ratio.
+
+The second form times what a user waits for: the whole ``python -m vscli report RUNS --out DIR``
+process (interpreter start, imports, drawing, writing, exit), once per tree per round, the trees
+interleaved (A B A B ...) so that both see the same load on a shared machine; each process runs
+from a temporary folder with that tree first on PYTHONPATH. It prints every run, then per tree
+the minimum, median and spread (max - min) of the wall time and of the CPU time (user + system,
+workers included), and the load average before and after.
 """
 
 from __future__ import annotations
@@ -12,29 +20,41 @@ import argparse
 import os
 import resource
 import shutil
+import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
+
+RUNS = ["track", "estimate", "closed_loop_ekf", "closed_loop_no_ekf"]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("demo", type=Path, help="a `vscli demo` folder, or run folders with --runs")
-    parser.add_argument(
-        "--runs", nargs="*", default=["track", "estimate", "closed_loop_ekf", "closed_loop_no_ekf"]
-    )
+    parser.add_argument("--runs", nargs="*", default=RUNS)
     parser.add_argument("--svg", action="store_true")
     parser.add_argument("--repeat", type=int, default=1)
+    parser.add_argument("--trees", nargs="+", type=Path, help="source trees to compare, whole CLI process")
+    parser.add_argument("--rounds", type=int, default=3, help="with --trees: rounds of A B ...")
     args = parser.parse_args()
+    runs = [(args.demo / r).resolve() for r in args.runs]
+    if args.trees:
+        compare_trees(args.trees, runs, rounds=args.rounds, svg=args.svg)
+    else:
+        in_process(runs, repeat=args.repeat, svg=args.svg)
+
+
+def in_process(runs: list[Path], *, repeat: int, svg: bool) -> None:
     t0, c0 = time.perf_counter(), time.process_time()
     import inspect
 
     from vscli.report import make_report
 
     print(f"imports: {time.perf_counter() - t0:.2f} s wall, {time.process_time() - c0:.2f} s CPU")
-    runs = [args.demo / r for r in args.runs]
-    kwargs = {"svg": True} if args.svg and "svg" in inspect.signature(make_report).parameters else {}
-    for _ in range(args.repeat):
+    kwargs = {"svg": True} if svg and "svg" in inspect.signature(make_report).parameters else {}
+    for _ in range(repeat):
         out = Path(tempfile.mkdtemp()) / "report"
         t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu()
         make_report(runs, out, **kwargs)
@@ -47,10 +67,48 @@ def main() -> None:
         shutil.rmtree(out.parent)
 
 
+def compare_trees(trees: list[Path], runs: list[Path], *, rounds: int, svg: bool) -> None:
+    results: dict[Path, list[tuple[float, float]]] = {tree: [] for tree in trees}
+    print(f"{os.cpu_count()} CPUs, load average {_load()} before")
+    for k in range(rounds):
+        for tree in trees:
+            wall, cpu, figures = _one_process(tree.resolve(), runs, svg=svg)
+            results[tree].append((wall, cpu))
+            print(f"round {k + 1} {tree}: {wall:.2f} s wall, {cpu:.2f} s CPU, {figures} PNG, load {_load()}")
+    print(f"load average {_load()} after")
+    for tree, values in results.items():
+        walls, cpus = [v[0] for v in values], [v[1] for v in values]
+        print(
+            f"{tree}: wall min {min(walls):.2f} median {statistics.median(walls):.2f} "
+            f"spread {max(walls) - min(walls):.2f} s; CPU min {min(cpus):.2f} "
+            f"median {statistics.median(cpus):.2f} spread {max(cpus) - min(cpus):.2f} s"
+        )
+
+
+def _one_process(tree: Path, runs: list[Path], *, svg: bool) -> tuple[float, float, int]:
+    """Wall and CPU (user + system, children included) of one ``python -m vscli report``."""
+    with tempfile.TemporaryDirectory() as work:
+        out = Path(work) / "report"
+        command = [sys.executable, "-m", "vscli", "report", *map(str, runs), "--out", str(out)]
+        command += ["--svg"] if svg else []
+        env = {**os.environ, "PYTHONPATH": str(tree)}
+        before = _children_cpu()
+        t0 = time.perf_counter()
+        subprocess.run(command, cwd=work, env=env, check=True, capture_output=True)
+        wall = time.perf_counter() - t0
+        cpu = _children_cpu() - before
+        figures = len(list((out / "figures").glob("*.png")))
+    return wall, cpu, figures
+
+
 def _children_cpu() -> float:
-    """User + system CPU of the finished worker processes (reaped when the pool shuts down)."""
+    """User + system CPU of the finished child processes (reaped when the pool shuts down)."""
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
     return usage.ru_utime + usage.ru_stime
+
+
+def _load() -> str:
+    return " ".join(f"{v:.2f}" for v in os.getloadavg())
 
 
 if __name__ == "__main__":
