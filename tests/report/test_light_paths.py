@@ -2,11 +2,13 @@
 
 The chi-square bounds of the NIS/NEES figure and the joint limits of the closed-loop figure used
 to import scipy.special and pinocchio (through vscli.robot) in the worker processes: 0.4-0.55 s of
-CPU each, more than their figures took to draw (docs/performance.md, round 4).
+CPU each, more than their figures took to draw; Pillow's PNG encoder took twice the time of one
+zlib pass (docs/performance.md, round 4).
 """
 
 from __future__ import annotations
 
+import io
 import json
 import subprocess
 import sys
@@ -15,9 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vscli.report.figures import _DEFAULT_URDF, _joint_limits, _urdf_chain_limits
+from vscli.report.figures import _DEFAULT_URDF, DPI, FigureItem, _figure, _joint_limits, _urdf_chain_limits
+from vscli.report.png import encode_png
 from vscli.report.quantiles import chi2_quantile, gamma_p
-from vscli.report.runs import load_run
+from vscli.report.runs import load_run, read_png
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from report_fixtures import write_estimate_run, write_sim_run
@@ -114,3 +117,46 @@ def test_estimate_and_closed_loop_figures_import_neither_scipy_nor_pinocchio(tmp
     names, heavy = json.loads(out.stdout)
     assert any(n.endswith("__consistency") for n in names) and any(n.endswith("__joints") for n in names)
     assert heavy == []
+
+
+def _decoded(data: bytes) -> tuple[np.ndarray, dict[str, object], str]:
+    from PIL import Image
+
+    with Image.open(io.BytesIO(data)) as image:
+        return np.asarray(image.convert("RGBA")), dict(image.info), image.mode
+
+
+def test_png_writer_keeps_every_pixel_and_the_alpha_channel_when_needed(tmp_path: Path) -> None:
+    rng = np.random.default_rng(3)
+    opaque = rng.integers(0, 256, (37, 53, 4), dtype=np.uint8)
+    opaque[..., 3] = 255
+    pixels, info, mode = _decoded(encode_png(opaque, dpi=100))
+    np.testing.assert_array_equal(pixels, opaque)
+    assert mode == "RGB" and info["dpi"] == pytest.approx((100, 100), abs=1e-3)
+    see_through = opaque.copy()
+    see_through[5, 7, 3] = 128
+    pixels, _, mode = _decoded(encode_png(see_through, dpi=72, level=9))
+    np.testing.assert_array_equal(pixels, see_through)
+    assert mode == "RGBA"
+    path = tmp_path / "a.png"
+    path.write_bytes(encode_png(opaque, dpi=100))
+    assert read_png(path) == path.read_bytes()  # the report's own checker: signature, CRCs, IEND
+    with pytest.raises(ValueError, match="RGBA"):
+        encode_png(opaque[..., :3], dpi=100)
+
+
+def test_figure_png_has_the_pixels_and_metadata_of_savefig() -> None:
+    fig = _figure(2, 1)
+    for ax in fig.axes:
+        ax.plot([0, 1, 2], [0, 1, 4], label="a line")
+        ax.fill_between([0, 1, 2], [0, 0, 0], [1, 2, 3], alpha=0.2, label="a band")
+        ax.legend()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=DPI)
+    item = FigureItem("f", fig, "caption")
+    item.draw()
+    assert item.png is not None
+    ours, our_info, _ = _decoded(item.png)
+    theirs, their_info, _ = _decoded(buffer.getvalue())
+    np.testing.assert_array_equal(ours, theirs)
+    assert our_info == their_info

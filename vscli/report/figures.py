@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from vscli.evaluation.stats import stats_block
 from vscli.geometry import TWIST_COMPONENTS
+from vscli.report.png import encode_png
 from vscli.report.quantiles import chi2_quantile
 from vscli.report.runs import Run, config_differences, flatten, get_path, safe_load_yaml
 
@@ -67,12 +68,15 @@ class FigureItem:
     svg: bytes | None = None
 
     def draw(self, *, svg: bool = False) -> None:
-        """Draw the figure once to PNG (zlib level 3: half the time of the default for +8% size)."""
+        """Draw the figure once on the Agg canvas and encode its pixels as PNG (:mod:`.png`)."""
         if self.figure is None:
             return
-        buffer = io.BytesIO()
-        self.figure.savefig(buffer, format="png", dpi=DPI, pil_kwargs={"compress_level": 3})
-        self.png = buffer.getvalue()
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+        self.figure.set_dpi(DPI)
+        canvas = FigureCanvasAgg(self.figure)
+        canvas.draw()
+        self.png = encode_png(np.asarray(canvas.buffer_rgba()), dpi=DPI)
         if svg:
             buffer = io.BytesIO()
             self.figure.savefig(buffer, format="svg")
