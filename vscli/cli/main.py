@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 from typing import Annotated
@@ -79,4 +80,10 @@ help_texts.install()  # no <bool> beside flags
 def main() -> None:
     """Console-script entry point."""
     one_thread_per_process()  # before the commands import numpy and OpenCV
-    app()
+    try:
+        app()
+    finally:
+        # The process ends here. Its finalisation would run the cyclic collector over every object
+        # of matplotlib, pandas, numpy... (0.2-0.25 s after a report, docs/performance.md round 4);
+        # frozen, they are left to the OS. Files are closed by the commands themselves.
+        gc.freeze()
