@@ -160,3 +160,29 @@ def test_figure_png_has_the_pixels_and_metadata_of_savefig() -> None:
     theirs, their_info, _ = _decoded(buffer.getvalue())
     np.testing.assert_array_equal(ours, theirs)
     assert our_info == their_info
+
+
+def _broken_section(run: object) -> None:  # module level: pickled to the worker processes
+    raise RuntimeError("a figure that cannot be drawn")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_section_that_fails_while_drawing_leaves_the_earlier_report(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, jobs: int
+) -> None:
+    """Sections are written into the staging folder as they are drawn: a failure in a later one
+    still leaves ``out`` as it was and no staging folder behind."""
+    from vscli.report import build, make_report
+
+    estimate = write_estimate_run(tmp_path / "estimate")
+    sim = write_sim_run(tmp_path / "sim", use_ekf=True)
+    out = tmp_path / "report"
+    make_report([estimate], out, jobs=1)
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    monkeypatch.setattr(build, "simulate_section", _broken_section)  # the estimate one draws fine
+    with pytest.raises(RuntimeError, match="cannot be drawn"):
+        make_report([estimate, sim], out, jobs=jobs)
+    after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert after == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["estimate", "report", "sim"]

@@ -202,9 +202,15 @@ def _jobs_default() -> int:
 
 
 def _sections(
-    runs: list[Run], progress: Progress | None = None, *, svg: bool = False, jobs: int | None = None
+    runs: list[Run],
+    progress: Progress | None = None,
+    *,
+    svg: bool = False,
+    jobs: int | None = None,
+    on_section: Callable[[int, Section], None] | None = None,
 ) -> list[Section]:
-    """Every section, built and drawn; sections are spread over ``jobs`` forked processes."""
+    """Every section, built and drawn; sections are spread over ``jobs`` forked processes.
+    ``on_section(index, section)`` is called here as each one is ready (in completion order)."""
     work = _section_jobs(runs)
     weights = [_weight(job) for job in work]
     tally = _Tally(weights, progress)
@@ -219,6 +225,8 @@ def _sections(
         sections = []
         for i, job in enumerate(work):
             sections.append(_build_and_draw(job, svg, i, tally.figure))
+            if on_section is not None:
+                on_section(i, sections[-1])
             tally.section(i)
         return sections
     results: dict[int, Section] = {}
@@ -239,6 +247,8 @@ def _sections(
             for future in finished:
                 i = futures[future]
                 results[i] = future.result()
+                if on_section is not None:  # written while the other workers still draw
+                    on_section(i, results[i])
                 tally.section(i)
     return [results[i] for i in range(len(work))]
 
@@ -288,14 +298,20 @@ def _overview(runs: list[Run]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _render(stage: Path, sections: list[Section], runs: list[Run]) -> tuple[str, dict[str, Any]]:
-    figures_dir, tables_dir = stage / "figures", stage / "tables"
-    figures_dir.mkdir()
-    tables_dir.mkdir()
-    body: list[str] = []
-    written: dict[str, list[str]] = {"figures": [], "tables": [], "images": []}
-    for section in sections:
-        body.append(f'<section id="{html.escape(section.anchor)}"><h2>{html.escape(section.title)}</h2>')
+class _Writer:
+    """Writes each section's figures and tables into the staging folder and keeps its HTML, as
+    the sections arrive (while the workers still draw the others); :meth:`page` joins them."""
+
+    def __init__(self, stage: Path) -> None:
+        self.figures_dir, self.tables_dir = stage / "figures", stage / "tables"
+        self.figures_dir.mkdir()
+        self.tables_dir.mkdir()
+        self.html: dict[int, str] = {}
+        self.written: dict[str, list[str]] = {"figures": [], "tables": [], "images": []}
+
+    def section(self, index: int, section: Section) -> None:
+        """Write ``section``'s files; its HTML is kept under ``index`` (its place on the page)."""
+        body = [f'<section id="{html.escape(section.anchor)}"><h2>{html.escape(section.title)}</h2>']
         if section.intro:
             body.append(f"<p>{_inline(section.intro)}</p>")
         for note in section.notes:
@@ -304,26 +320,26 @@ def _render(stage: Path, sections: list[Section], runs: list[Run]) -> tuple[str,
             if isinstance(item, FigureItem):
                 item.draw()  # drawn already with its section; a no-op then
                 assert item.png is not None
-                atomic_write_bytes(figures_dir / f"{item.name}.png", item.png)
+                atomic_write_bytes(self.figures_dir / f"{item.name}.png", item.png)
                 if item.svg is not None:
-                    atomic_write_bytes(figures_dir / f"{item.name}.svg", item.svg)
-                written["figures"].append(item.name)
+                    atomic_write_bytes(self.figures_dir / f"{item.name}.svg", item.svg)
+                self.written["figures"].append(item.name)
                 body.append(
                     f'<figure><img alt="{html.escape(item.caption)}" src="{_png_data_uri(item.png)}">'
                     f"<figcaption>{_inline(item.caption)}</figcaption></figure>"
                 )
             elif isinstance(item, ImageItem):
                 data = read_png(item.path)
-                atomic_write_bytes(figures_dir / f"{item.name}.png", data)
-                written["images"].append(item.name)
+                atomic_write_bytes(self.figures_dir / f"{item.name}.png", data)
+                self.written["images"].append(item.name)
                 body.append(
                     f'<figure><img alt="{html.escape(item.caption)}" src="{_png_data_uri(data)}">'
                     f"<figcaption>{_inline(item.caption)}</figcaption></figure>"
                 )
             elif isinstance(item, TableItem):
-                write_csv(tables_dir / f"{item.name}.csv", item.table)
-                atomic_write_text(tables_dir / f"{item.name}.md", markdown_table(item.table))
-                written["tables"].append(item.name)
+                write_csv(self.tables_dir / f"{item.name}.csv", item.table)
+                atomic_write_text(self.tables_dir / f"{item.name}.md", markdown_table(item.table))
+                self.written["tables"].append(item.name)
                 if item.collapsed:
                     body.append(
                         f"<details><summary>{_inline(item.caption)} ({len(item.table)} rows)</summary>"
@@ -332,23 +348,28 @@ def _render(stage: Path, sections: list[Section], runs: list[Run]) -> tuple[str,
                 else:
                     body.append(f'<p class="caption">{_inline(item.caption)}</p>{_html_table(item.table)}')
         body.append("</section>")
-    toc = "".join(f'<li><a href="#{html.escape(s.anchor)}">{html.escape(s.title)}</a></li>' for s in sections)
-    stamp = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
-    overview = _overview(runs)
-    write_csv(tables_dir / "overview.csv", overview)
-    atomic_write_text(tables_dir / "overview.md", markdown_table(overview))
-    page = (
-        '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
-        '<meta name="viewport" content="width=device-width, initial-scale=1">'
-        f"<title>vscli report</title><style>{_CSS}</style></head><body>"
-        f"<header><h1>vscli report</h1><p>{len(runs)} run folder(s) · made {stamp} · vscli "
-        f"{html.escape(vscli.__version__)}</p></header><main>"
-        f'<nav><strong>Contents</strong><ul><li><a href="#overview">Runs</a></li>{toc}</ul></nav>'
-        f'<section id="overview"><h2>Runs</h2>{_html_table(overview)}</section>'
-        + "".join(body)
-        + "</main></body></html>\n"
-    )
-    return page, written
+        self.html[index] = "".join(body)
+
+    def page(self, sections: list[Section], runs: list[Run]) -> str:
+        """The overview table's files and the whole page, sections in their order."""
+        toc = "".join(
+            f'<li><a href="#{html.escape(s.anchor)}">{html.escape(s.title)}</a></li>' for s in sections
+        )
+        stamp = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+        overview = _overview(runs)
+        write_csv(self.tables_dir / "overview.csv", overview)
+        atomic_write_text(self.tables_dir / "overview.md", markdown_table(overview))
+        return (
+            '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
+            '<meta name="viewport" content="width=device-width, initial-scale=1">'
+            f"<title>vscli report</title><style>{_CSS}</style></head><body>"
+            f"<header><h1>vscli report</h1><p>{len(runs)} run folder(s) · made {stamp} · vscli "
+            f"{html.escape(vscli.__version__)}</p></header><main>"
+            f'<nav><strong>Contents</strong><ul><li><a href="#overview">Runs</a></li>{toc}</ul></nav>'
+            f'<section id="overview"><h2>Runs</h2>{_html_table(overview)}</section>'
+            + "".join(self.html[i] for i in range(len(sections)))
+            + "</main></body></html>\n"
+        )
 
 
 def make_report(
@@ -380,12 +401,13 @@ def make_report(
             raise ReportError(f"--out {out}: is one of the run folders; choose another --out")
     check_out(out, kind="report", inputs=[r.path for r in runs], error=ReportError)  # before drawing
     config = {"runs": [str(r.path) for r in runs], "svg": svg}
-    sections = _sections(runs, progress, svg=svg, jobs=jobs)
     with run_folder(
         out, command="report", config=config, inputs=[r.path / "meta.json" for r in runs]
     ) as stage:
-        page, written = _render(stage.path, sections, runs)
-        atomic_write_text(stage.file("report.html"), page)
+        writer = _Writer(stage.path)
+        sections = _sections(runs, progress, svg=svg, jobs=jobs, on_section=writer.section)
+        written = writer.written
+        atomic_write_text(stage.file("report.html"), writer.page(sections, runs))
         write_json(
             stage.file("summary.json"),
             {
