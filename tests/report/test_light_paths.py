@@ -13,6 +13,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -186,3 +187,40 @@ def test_a_section_that_fails_while_drawing_leaves_the_earlier_report(
     after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
     assert after == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["estimate", "report", "sim"]
+
+
+_FIGURES_MADE: list[Any] = []
+
+
+def _estimate_section_watched(run: Any) -> Any:
+    """estimate_section, remembering a weak reference to each figure it makes."""
+    import weakref
+
+    from vscli.report.figures import FigureItem, estimate_section
+
+    section = estimate_section(run)
+    _FIGURES_MADE.extend(weakref.ref(i.figure) for i in section.items if isinstance(i, FigureItem))
+    return section
+
+
+@pytest.mark.slow
+def test_sections_leave_the_collector_as_they_found_it_and_free_their_figures(tmp_path: Path) -> None:
+    """The collector is paused while a section is drawn (docs/performance.md, round 4): its
+    figures (reference cycles) are freed right after, and the caller's setting is kept."""
+    import gc
+
+    from vscli.report.build import _build_and_draw
+
+    run = load_run(write_estimate_run(tmp_path / "estimate"))
+    was = gc.isenabled()
+    try:
+        for enabled in (True, False):
+            (gc.enable if enabled else gc.disable)()
+            _FIGURES_MADE.clear()
+            section = _build_and_draw((_estimate_section_watched, (run,)), False)
+            assert gc.isenabled() is enabled
+            assert len(_FIGURES_MADE) >= 2 and all(i.png for i in section.items if hasattr(i, "png"))
+            if enabled:
+                assert all(ref() is None for ref in _FIGURES_MADE), "figures left for a later collection"
+    finally:
+        (gc.enable if was else gc.disable)()

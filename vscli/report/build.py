@@ -166,9 +166,9 @@ def _young_garbage_collected_after() -> Iterator[None]:
     try:
         yield
     finally:
-        if enabled:
+        if enabled:  # a caller that turned the collector off keeps it off, uncollected
             gc.enable()
-        gc.collect(0)
+            gc.collect(0)
 
 
 class _Tally:
