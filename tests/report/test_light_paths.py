@@ -71,7 +71,14 @@ def test_urdf_limits_read_without_pinocchio_equal_the_robot_models(tmp_path: Pat
     start, end = text.index("<joint"), text.rindex("</joint>") + len("</joint>")
     joints = [j + "</joint>" for j in text[start:end].split("</joint>") if "<joint" in j]
     shuffled = tmp_path / "shuffled.urdf"
-    shuffled.write_text(text[:start] + "\n".join(reversed(joints)) + text[end:], encoding="utf-8")
+    transmission = (  # names a joint inside another element: not a joint of the chain
+        '<transmission name="t1"><type>transmission_interface/SimpleTransmission</type>'
+        '<joint name="iiwa_joint_1"><hardwareInterface>PositionJointInterface</hardwareInterface>'
+        "</joint></transmission>"
+    )
+    shuffled.write_text(
+        text[:start] + "\n".join(reversed(joints)) + transmission + text[end:], encoding="utf-8"
+    )
     chain = _urdf_chain_limits(shuffled)
     model = RobotModel(shuffled).limits
     assert chain is not None

@@ -865,13 +865,13 @@ def _urdf_chain_limits(path: Path) -> tuple[FloatArray, FloatArray, FloatArray] 
         return None
     below: dict[str | None, list[Any]] = {}
     children = set()
-    for joint in root.iter("joint"):
+    for joint in root.findall("joint"):  # the robot's own (a <transmission> names joints too)
         parent, child = joint.find("parent"), joint.find("child")
         if parent is None or child is None:
             return None
         below.setdefault(parent.get("link"), []).append(joint)
         children.add(child.get("link"))
-    roots = [link.get("name") for link in root.iter("link") if link.get("name") not in children]
+    roots = [link.get("name") for link in root.findall("link") if link.get("name") not in children]
     if len(roots) != 1:
         return None
     rows: list[list[float]] = []
