@@ -15,6 +15,9 @@ from vscli.cli.main import app
 sys.path.insert(0, str(Path(__file__).resolve().parent / "report"))
 from report_browser import assert_visible, open_report
 
+# one worker builds the module fixture (pyproject: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("demo")
+
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory: pytest.TempPathFactory) -> Path:

@@ -20,6 +20,9 @@ from vscli.recordings import open_sequence, write_sequence
 from vscli.scene.config import SceneConfig
 from vscli.scene.synth import synthesise
 
+# one worker builds the module fixture (pyproject: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("estimation_run")
+
 # A small, fast scene: 320x240 camera, hand-held-like scripted camera motion, object fixed.
 SMALL_CAMERA = {"fx": 307.5, "fy": 307.5, "cx": 160.0, "cy": 120.0, "width": 320, "height": 240}
 

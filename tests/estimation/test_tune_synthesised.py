@@ -19,7 +19,8 @@ import pytest
 from vscli.estimation.config import EstimateConfig
 from vscli.estimation.run import run_estimation
 
-pytestmark = pytest.mark.slow
+# one worker builds the module fixture (pyproject: --dist loadgroup)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("tune_synthesised")]
 
 STUDENT_T = "student_t"
 SMALL_CAMERA = {"fx": 307.5, "fy": 307.5, "cx": 160.0, "cy": 120.0, "width": 320, "height": 240}

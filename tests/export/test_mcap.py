@@ -23,6 +23,9 @@ from vscli.recordings.tum import read_rgb
 
 from .conftest import Runs
 
+# one worker builds the module fixture (pyproject: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("export_mcap")
+
 mcap_protobuf = pytest.importorskip("mcap_protobuf.decoder", reason="mcap-protobuf-support is not installed")
 
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "export.md"

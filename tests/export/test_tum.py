@@ -22,6 +22,9 @@ from vscli.recordings import read_pose_file
 
 from .conftest import Runs
 
+# one worker builds the module fixture (pyproject: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("export_tum")
+
 evo_metrics = pytest.importorskip(
     "evo.core.metrics", reason="evo is not installed (pip install -e '.[test]')"
 )

@@ -30,6 +30,9 @@ from vscli.report.figures import (
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from report_fixtures import write_estimate_run, write_sim_run, write_sweep_folder, write_tracking_run
 
+# one worker builds the module fixture (pyproject: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("report_figures")
+
 REFERENCE = Path(__file__).resolve().parent / "reference"
 CHECK_DPI = 50  # extents scale with the dpi; a low one keeps the checks fast
 REFERENCE_DPI = 30  # small, deterministic reference images

@@ -24,6 +24,9 @@ from vscli.recordings.sequence import Frame
 from vscli.tracking.config import TrackConfig
 from vscli.tracking.tracker import Tracker
 
+# one worker builds the module fixture (pyproject: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("real_verification")
+
 WRONG_PX = 5.0
 REPO = Path(__file__).resolve().parents[2]
 
