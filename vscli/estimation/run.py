@@ -428,8 +428,7 @@ def estimate_features(
         if progress is not None and (k % 50 == 0 or k == n_rows - 1):
             progress(k + 1, n_rows)
 
-    gaussian = config.smoother.process_noise == "gaussian"
-    ekf = _filter_pass(data, config, periods, reference, record=config.smooth and gaussian, on_row=row)
+    ekf = _filter_pass(data, config, periods, reference, record=config.smooth, on_row=row)
     columns: dict[str, Any] = {"stamp_ns": stamps}
     for i, c in enumerate(COMPONENTS):
         columns[f"vd_hat_{c}"] = hat[:, i]
@@ -446,8 +445,8 @@ def estimate_features(
     if config.smooth:
         from vscli.estimation.smoother import smooth_history, student_t_smooth
 
-        if gaussian:
-            assert ekf.history is not None
+        assert ekf.history is not None
+        if config.smoother.process_noise == "gaussian":
             xs_state, ps_state = smooth_history(ekf.history)
             smoother = {"process_noise": "gaussian"}
         else:
@@ -463,7 +462,8 @@ def estimate_features(
                 assert ekf.history is not None
                 return ekf.history
 
-            result = student_t_smooth(weighted_pass, n_rows, config.smoother)
+            # the causal pass is the first (unweighted) pass: its history is not computed again
+            result = student_t_smooth(weighted_pass, ekf.history, config.smoother)
             xs_state, ps_state, smoother = result.x, result.P, result.record
             columns["gamma_scale_smooth"] = result.gamma_scale
         # In the model (19)-(20) the state's v_d,k moves the features from frame k to k+1. The

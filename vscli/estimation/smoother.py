@@ -221,16 +221,18 @@ class StudentTResult:
 
 
 def student_t_smooth(
-    filter_pass: Callable[[FloatArray], EkfHistory], n_rows: int, config: SmootherConfig
+    filter_pass: Callable[[FloatArray], EkfHistory], first: EkfHistory, config: SmootherConfig
 ) -> StudentTResult:
     """The Student-t smoother (module docstring) by variational EM.
 
-    ``filter_pass(gamma_scale)`` runs the filter over the whole input with Γ multiplied by
-    ``gamma_scale[k]`` (N,) over the period into row k and returns its history. Starts from the
-    Gaussian smoother (all scales 1) and stops when the smoothed velocity moves by less than
-    ``config.tolerance`` of its RMS between two passes, or after ``config.max_iterations``.
+    ``first`` is the history of the unweighted filter pass (all scales 1, the causal filter's),
+    the EM's start: the Gaussian smoother. ``filter_pass(gamma_scale)`` runs the filter over the
+    whole input with Γ multiplied by ``gamma_scale[k]`` (N,) over the period into row k and
+    returns its history (with the same restarts as ``first``). Stops when the smoothed velocity
+    moves by less than ``config.tolerance`` of its RMS between two passes, or after
+    ``config.max_iterations``.
     """
-    scale = np.ones(n_rows)
+    scale = np.ones(first.rows)
     dof = DOF_START if config.dof is None else config.dof
     dofs: list[float] = []
     previous: FloatArray | None = None
@@ -238,7 +240,7 @@ def student_t_smooth(
     iterations = 0
     converged = False
     while True:
-        history = filter_pass(scale)
+        history = first if iterations == 0 else filter_pass(scale)
         xs, Ps, cross = _smooth_segments(history, lag_one=True)
         iterations += 1
         v = xs[:, :6]
