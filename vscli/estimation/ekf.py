@@ -737,11 +737,10 @@ class VelocityEKF:
         """Start again from the measured features ``y`` (n, 3) as a divergence restart does,
         without a prediction (recorded as a start row); the Student-t smoother's weighted passes
         restart where the causal filter did, so that their segments are the causal filter's."""
-        meas = np.asarray(y, dtype=float)
-        if meas.shape != (self.n, 3):
-            raise ValueError(f"y: expected shape ({self.n}, 3), got {meas.shape}")
-        valid = np.isfinite(meas).all(axis=1) & (meas[:, 2] > 0.0)
-        out = self._restart(meas, valid, int(valid.sum()), reason)
+        meas, valid, n_meas = self._measured(y)
+        if meas is None:
+            raise ValueError("y: expected the measured features (n, 3), got None")
+        out = self._restart(meas, valid, n_meas, reason)
         if self.history is not None:
             self.history.record(self.kf, True, True)
         return out
@@ -761,21 +760,22 @@ class VelocityEKF:
             self.history.record(self.kf, self.initialised, out.reset)
         return out
 
-    def _step(self, y: ArrayLike | None, v_c: ArrayLike, T: float, gamma_scale: float) -> EkfStep:
-        meas = None if y is None else np.asarray(y, dtype=float)
-        if meas is not None and meas.shape != (self.n, 3):
+    def _measured(self, y: ArrayLike | None) -> tuple[FloatArray | None, NDArray[np.bool_], int]:
+        """The measurement as an array (None: a lost frame), which features it measures (finite
+        with a positive depth) and how many."""
+        if y is None:
+            return None, self._none_valid, 0
+        meas = np.asarray(y, dtype=float)
+        if meas.shape != (self.n, 3):
             raise ValueError(f"y: expected shape ({self.n}, 3), got {meas.shape}")
-        if meas is not None:
-            flat = meas.ravel().tolist()  # n x 3 floats: Python's sum and min beat two reductions
-            if math.isfinite(sum(flat)) and min(flat[2::3]) > 0.0:
-                valid, n_meas = self._all_valid, self.n  # the usual frame: every feature measured
-            else:
-                valid = np.isfinite(meas).all(axis=1) & (meas[:, 2] > 0.0)
-                n_meas = int(valid.sum())
-        else:
-            valid = self._none_valid
-            n_meas = 0
+        flat = meas.ravel().tolist()  # n x 3 floats: Python's sum and min beat two reductions
+        if math.isfinite(sum(flat)) and min(flat[2::3]) > 0.0:
+            return meas, self._all_valid, self.n  # the usual frame: every feature measured
+        valid = np.isfinite(meas).all(axis=1) & (meas[:, 2] > 0.0)
+        return meas, valid, int(valid.sum())
 
+    def _step(self, y: ArrayLike | None, v_c: ArrayLike, T: float, gamma_scale: float) -> EkfStep:
+        meas, valid, n_meas = self._measured(y)
         if not self.initialised:
             if meas is None or n_meas < self.config.min_features:
                 return self._output(math.nan, math.nan, 0, False, "waiting for a first measurement")

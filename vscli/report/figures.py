@@ -1824,9 +1824,8 @@ def _smooth_weights(t: FloatArray, table: pd.DataFrame) -> Figure:
         top.axhline(1.0, color="0.5", lw=0.6)
     _finish(top, "Γ scale", legend=False)
     for part, colour, label in ((TWIST[:3], "k", "truth |η| (m/s)"), (TWIST[3:], "C1", "truth |ω| (rad/s)")):
-        cols = [_col(table, f"vd_true_{c}") for c in part]
-        if all(v is not None for v in cols):
-            speed = np.sqrt(sum(v**2 for v in cols if v is not None))
+        speed = _norm3(table, "vd_true_", part)
+        if speed is not None:
             bottom.plot(t, speed, color=colour, lw=1.0, label=label)
     _finish(bottom, "speed", legend=True)
     fig.suptitle("Student-t smoother: where it let v_d jump")
