@@ -6,20 +6,15 @@ stability margins, comparisons of several runs and sweep summaries. Figures are 
 matplotlib without pyplot (headless) and saved as PNG (SVG on request); tables as CSV and Markdown.
 """
 
-import gc as _gc
+from vscli.report._gc import collector_paused
 
 # matplotlib and pandas make ~100 000 long-lived objects on import, and the cyclic collector walked
 # them again and again while they were made: 0.1-0.2 s of the report's 1.3 s of imports
-# (docs/performance.md, round 4). Paused for the import only; the caller's setting is restored.
-_collecting = _gc.isenabled()
-_gc.disable()
-try:
+# (docs/performance.md, round 4). Paused for the import only.
+with collector_paused(collect_young=False):
     from vscli.report.build import make_report, markdown_table
     from vscli.report.figures import precision_curve, tracking_errors
     from vscli.report.runs import RESULT_FILES, Run, load_run
-finally:
-    if _collecting:
-        _gc.enable()
 
 __all__ = [
     "RESULT_FILES",

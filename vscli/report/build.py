@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import base64
-import contextlib
-import gc
 import html
 import multiprocessing
 import os
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
@@ -18,6 +16,7 @@ import pandas as pd
 
 import vscli
 from vscli.errors import ReportError
+from vscli.report._gc import collector_paused
 from vscli.report.figures import (
     FigureItem,
     ImageItem,
@@ -138,7 +137,7 @@ def _build_and_draw(
     """Build one section and draw each of its figures once (in a worker process when parallel);
     ``on_figure(index)`` (or the worker's queue) is told after each figure, for the progress bar."""
     builder, args = job
-    with _young_garbage_collected_after():
+    with collector_paused(collect_young=True):  # a section's garbage collected once, after it
         section = builder(*args)
         for item in section.items:
             if isinstance(item, FigureItem):
@@ -148,27 +147,6 @@ def _build_and_draw(
                 elif _FIGURE_DONE is not None:
                     _FIGURE_DONE.put(index)
     return section
-
-
-@contextlib.contextmanager
-def _young_garbage_collected_after() -> Iterator[None]:
-    """Python's cyclic garbage collector paused while a section is built and drawn, then one
-    collection of the objects made meanwhile (its figures' reference cycles).
-
-    matplotlib allocates so many containers that the collector ran hundreds of times per report
-    (each pass walks every young object, a full pass every object of matplotlib and pandas):
-    5-9 % of the report's CPU (docs/performance.md, round 4). Paused, nothing is promoted, so a
-    generation-0 pass afterwards finds all of a section's garbage; at most one section's figures
-    wait for it. The caller's collector state is restored.
-    """
-    enabled = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if enabled:  # a caller that turned the collector off keeps it off, uncollected
-            gc.enable()
-            gc.collect(0)
 
 
 class _Tally:
