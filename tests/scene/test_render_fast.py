@@ -8,7 +8,15 @@ import pytest
 
 from vscli.recordings.sequence import CameraIntrinsics
 from vscli.scene.config import DefectsConfig, IlluminationConfig, OccluderConfig, TargetConfig
-from vscli.scene.render import Renderer, _apply, _draw_over, _GreyTexture, _wall_border, noise_texture
+from vscli.scene.render import (
+    Renderer,
+    _apply,
+    _draw_over,
+    _GreyTexture,
+    _output_in_source,
+    _wall_border,
+    noise_texture,
+)
 from vscli.scene.target import build_target
 
 from .conftest import camera_looking_at_target
@@ -71,6 +79,32 @@ def test_the_wall_border_is_constant_only_when_it_is_never_read() -> None:
     assert _wall_border(np.linalg.inv(beyond), (160, 120), wall.shape) == cv2.BORDER_REFLECT
     behind = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-0.01, 0.0, 1.0]])  # horizon inside the frame
     assert _wall_border(behind, (160, 120), wall.shape) == cv2.BORDER_REFLECT
+
+
+def test_the_output_corners_in_the_source_are_those_of_the_inverse_warp() -> None:
+    """The wall's crop and border decisions map the output's corners through the warp's
+    adjugate on Python floats; the oracle is NumPy's inverse, and a horizon in the output (z of
+    both signs at the corners, or 0) gives None."""
+    rng = np.random.default_rng(11)
+    corners = np.array([[0.0, 0.0, 1.0], [159.0, 0.0, 1.0], [159.0, 119.0, 1.0], [0.0, 119.0, 1.0]])
+    seen = {True: 0, False: 0}
+    for _ in range(400):
+        M = np.eye(3) + rng.normal(0.0, 0.3, (3, 3)) * [[1, 1, 100], [1, 1, 100], [0.01, 0.01, 0.3]]
+        src = corners @ np.linalg.inv(M).T
+        z = src[:, 2]
+        got = _output_in_source(M, (160, 120))
+        one_sign = bool(np.all(z > 0) or np.all(z < 0))
+        seen[one_sign] += 1
+        if not one_sign:
+            assert got is None
+            continue
+        assert got is not None
+        np.testing.assert_allclose(got[0], src[:, 0] / z, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(got[1], src[:, 1] / z, rtol=1e-9, atol=1e-9)
+    assert min(seen.values()) > 20  # both kinds were drawn
+    to_source = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0 / 119.0, 1.0]])
+    # the output's bottom corners map to z = 0: to infinity in the source
+    assert _output_in_source(np.linalg.inv(to_source), (160, 120)) is None
 
 
 def _scene_renderer(defects: DefectsConfig) -> Renderer:

@@ -1040,22 +1040,42 @@ def _rigid_inverse(pose: FloatArray) -> FloatArray:
     return out
 
 
+def _output_in_source(
+    src_to_dst: FloatArray, dst_size: tuple[int, int]
+) -> tuple[list[float], list[float]] | None:
+    """Where the corner pixels of a ``dst_size`` output map in the source of the warp
+    ``src_to_dst`` (x's and y's, through the adjugate, on Python floats: this runs for every
+    frame's wall), or None when their homogeneous z's differ in sign (the output sees the plane's
+    horizon). With z of one sign the output rectangle maps to the convex quad of these corners."""
+    (a, b, c), (d, e, f), (g, h, i) = src_to_dst.tolist()
+    # the adjugate: the inverse up to the factor 1 / det, which the division by z cancels
+    inv = (e * i - f * h, c * h - b * i, b * f - c * e, f * g - d * i, a * i - c * g, c * d - a * f,
+           d * h - e * g, b * g - a * h, a * e - b * d)  # fmt: skip
+    w, ht = dst_size
+    xs, ys, signs = [], [], set()
+    for u, v in ((0.0, 0.0), (w - 1.0, 0.0), (w - 1.0, ht - 1.0), (0.0, ht - 1.0)):
+        z = inv[6] * u + inv[7] * v + inv[8]
+        if not z or z != z:
+            return None
+        signs.add(z > 0)
+        xs.append((inv[0] * u + inv[1] * v + inv[2]) / z)
+        ys.append((inv[3] * u + inv[4] * v + inv[5]) / z)
+    return (xs, ys) if len(signs) == 1 else None
+
+
 def _texels_under(
     src_to_dst: FloatArray, dst_size: tuple[int, int], src_shape: tuple[int, ...], margin: int = 3
 ) -> _Window | None:
     """The texture window ``(x0, y0, x1, y1)`` (texels, end exclusive) holding every texel that a
     bilinear warp by ``src_to_dst`` onto ``dst_size`` pixels reads, with ``margin`` texels to spare
     (clipped to the texture); None when the output sees the plane's horizon (use it all)."""
-    w, h = dst_size
-    corners = np.array([[0.0, 0.0, 1.0], [w - 1.0, 0.0, 1.0], [w - 1.0, h - 1.0, 1.0], [0.0, h - 1.0, 1.0]])
-    src = corners @ np.linalg.inv(src_to_dst).T
-    z = src[:, 2]
-    if not (np.all(z > 0) or np.all(z < 0)):
+    src = _output_in_source(src_to_dst, dst_size)
+    if src is None:
         return None
-    x, y = src[:, 0] / z, src[:, 1] / z
+    x, y = src
     sh, sw = src_shape[:2]
-    x0, y0 = max(math.floor(x.min()) - margin, 0), max(math.floor(y.min()) - margin, 0)
-    x1, y1 = min(math.ceil(x.max()) + margin + 1, sw), min(math.ceil(y.max()) + margin + 1, sh)
+    x0, y0 = max(math.floor(min(x)) - margin, 0), max(math.floor(min(y)) - margin, 0)
+    x1, y1 = min(math.ceil(max(x)) + margin + 1, sw), min(math.ceil(max(y)) + margin + 1, sh)
     if x1 - x0 < 2 or y1 - y0 < 2:
         return None
     return (x0, y0, x1, y1)
@@ -1065,16 +1085,12 @@ def _wall_border(src_to_dst: FloatArray, dst_size: tuple[int, int], src_shape: t
     """The border mode for warping the wall: BORDER_CONSTANT (OpenCV's fast path) when every output
     pixel's bilinear support lies inside the texture, so the border is never read and the result is
     that of BORDER_REFLECT (up to the kernels' fixed-point round-off); otherwise BORDER_REFLECT."""
-    w, h = dst_size
-    corners = np.array([[0.0, 0.0, 1.0], [w - 1.0, 0.0, 1.0], [w - 1.0, h - 1.0, 1.0], [0.0, h - 1.0, 1.0]])
-    src = corners @ np.linalg.inv(src_to_dst).T
-    z = src[:, 2]
-    # with z of one sign on the corners the rectangle maps to the convex quad of the mapped corners
-    if not (np.all(z > 0) or np.all(z < 0)):
+    src = _output_in_source(src_to_dst, dst_size)
+    if src is None:
         return cv2.BORDER_REFLECT
-    x, y = src[:, 0] / z, src[:, 1] / z
+    x, y = src
     sh, sw = src_shape[:2]
-    inside = x.min() >= 1.0 and y.min() >= 1.0 and x.max() <= sw - 2.0 and y.max() <= sh - 2.0
+    inside = min(x) >= 1.0 and min(y) >= 1.0 and max(x) <= sw - 2.0 and max(y) <= sh - 2.0
     return cv2.BORDER_CONSTANT if inside else cv2.BORDER_REFLECT
 
 
