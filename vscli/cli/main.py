@@ -10,6 +10,7 @@ from typing import Annotated
 import typer
 
 import vscli
+from vscli._heap import start_up
 from vscli.cli import batch, config, dataset, demo, estimate, export, report, simulate, track
 from vscli.cli import help as help_texts
 
@@ -79,6 +80,7 @@ help_texts.install()  # no <bool> beside flags
 
 def main() -> None:
     """Console-script entry point."""
+    start_up()  # few collections while the command imports (vscli._heap)
     one_thread_per_process()  # before the commands import numpy and OpenCV
     try:
         app()

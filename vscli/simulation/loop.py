@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from vscli._heap import settled_heap
 from vscli.control import (
     ClassicController,
     ControlStep,
@@ -607,6 +608,13 @@ def simulate_loop(
 ) -> SimulationResult:
     """Run the closed loop of ``cfg`` (:class:`ClosedLoop`: measure, estimate, control, apply, log
     per vision period) and return its time series (see the module docstring)."""
+    with settled_heap():  # the objects alive now stay out of the collector's walks (vscli._heap)
+        return _simulate(cfg, progress, scenario)
+
+
+def _simulate(
+    cfg: SimulationConfig, progress: Progress | None, scenario: Scenario | None
+) -> SimulationResult:
     scenario = build_scenario(cfg) if scenario is None else scenario
     loop = ClosedLoop(cfg, scenario)
     n_periods = cfg.n_periods
