@@ -390,3 +390,42 @@ def test_the_blur_shortcut_only_skips_frames_the_exact_motion_would_not_blur() -
             skipped += 1
             assert exact < 0.25
     assert 20 < skipped < 180
+
+
+@pytest.mark.parametrize("k", [0, 1, 2])
+def test_the_target_alone_is_the_full_rendering_inside_the_target(k: int) -> None:
+    """render_grey(target_only=True): the full rendering's grey levels and depth on the target's
+    interior (beyond the motion blur's reach of the border), no wall and nothing outside the
+    target's bounding box; the depth job's planes without the wall's."""
+    _, loop = _paper_exp2_like(occluder=k == 1)
+    poses = [(0.5, (4.0, -6.0, 3.0)), (0.35, (10.0, 15.0, -20.0)), (0.3, (-8.0, 5.0, 30.0))]
+    cam = camera_looking_at_target(*poses[k])
+    twist = np.array([0.05, -0.02, 0.01, 0.2, 0.3, -0.1])
+    grey, depth = loop.render_grey(cam, np.eye(4), 0.5 + k, twist, rng=np.random.default_rng(k))
+    full_grey, full_depth = grey.copy(), depth.frame().copy()
+    alone, alone_depth = loop.render_grey(
+        cam, np.eye(4), 0.5 + k, twist, rng=np.random.default_rng(k), target_only=True
+    )
+    h = loop.homography(cam, np.eye(4))
+    th, tw = loop.target.image.shape[:2]
+    quad = np.array([[0, 0, 1], [tw - 1, 0, 1], [tw - 1, th - 1, 1], [0, th - 1, 1]], float) @ h.T
+    quad = (quad[:, :2] / quad[:, 2:]).astype(np.float32)
+    inside = np.zeros(grey.shape, np.uint8)
+    cv2.fillConvexPoly(inside, np.round(quad).astype(np.int32), 1)
+    interior = cv2.erode(inside, np.ones((15, 15), np.uint8)).astype(bool)  # blur reach + 2 px
+    assert interior.mean() > 0.1
+    np.testing.assert_array_equal(alone[interior], full_grey[interior])
+    whole_depth = alone_depth.frame()
+    np.testing.assert_array_equal(whole_depth[interior], full_depth[interior])
+    x0, y0, x1, y1 = alone_depth.view
+    box = np.zeros(grey.shape, bool)
+    box[y0:y1, x0:x1] = True
+    fx0, fy0, fx1, fy1 = depth.view  # the full rendering's region: the margin around the box
+    assert fx0 <= x0 and fy0 <= y0 and x1 <= fx1 and y1 <= fy1
+    assert (x1 - x0) * (y1 - y0) < (fx1 - fx0) * (fy1 - fy0)
+    assert not alone[~box].any() and np.isnan(whole_depth[~box]).all()
+    if k != 1:  # (the occluder card floats in front of the target: seen beside it at an angle)
+        # no wall: outside the target the region holds only noise on black, and no depth
+        around = box & ~cv2.dilate(inside, np.ones((5, 5), np.uint8)).astype(bool)
+        assert around.any() and np.isnan(whole_depth[around]).all()
+        assert alone[around].mean() < 5.0 < full_grey[around].mean()

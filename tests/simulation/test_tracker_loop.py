@@ -56,6 +56,57 @@ def test_roi_rendering_gives_the_same_closed_loop_as_whole_frames() -> None:
     np.testing.assert_allclose(features(roi, "s"), features(whole, "s"), atol=1e-5)
 
 
+_SHORT_TRACKED = [
+    "features.source=tracker",
+    "duration_s=0.6",
+    "controller.t_f=1.2",
+    "task.goal.position_m=[0.04,-0.03,0.48]",
+    "features.defects.noise_sigma=2",
+    "features.defects.motion_blur_exposure_s=0.01",
+]
+
+
+def _tracked_loop(extra: list[str]) -> tuple[object, object]:
+    from vscli.simulation import tracked
+
+    made: list[tracked.TrackedFeatures] = []
+    create = tracked.TrackedFeatures.create
+
+    def keep(*args: object, **kwargs: object) -> tracked.TrackedFeatures:
+        made.append(create(*args, **kwargs))  # type: ignore[arg-type]
+        return made[-1]
+
+    tracked.TrackedFeatures.create = keep  # type: ignore[method-assign]
+    try:
+        table = simulate_loop(load_config(SimulationConfig, None, [*_SHORT_TRACKED, *extra])).table
+    finally:
+        tracked.TrackedFeatures.create = create  # type: ignore[method-assign]
+    return table, made[0]
+
+
+def test_rendering_the_target_alone_while_locked_on_keeps_the_full_renderings_loop() -> None:
+    """While the tracker is locked on the target it reads the target's interior only, so the
+    frames without the wall and the margin (the default) give the full rendering's loop."""
+    alone, features_alone = _tracked_loop([])
+    full, features_full = _tracked_loop(["features.render_target_only=false"])
+    assert features_alone.alone == len(alone) - 1  # type: ignore[attr-defined, arg-type]
+    assert features_full.alone == 0  # type: ignore[attr-defined]
+    assert len(alone) == len(full) == 18  # type: ignore[arg-type]
+    np.testing.assert_allclose(features(alone, "s"), features(full, "s"), atol=2e-5)
+    np.testing.assert_allclose(alone["rmse_true"], full["rmse_true"], rtol=1e-3)  # type: ignore[index]
+
+
+def test_a_frame_searched_for_keypoints_is_tracked_again_on_the_full_rendering() -> None:
+    """With every fit doubted (zncc_confident = 1) the tracker verifies each frame by keypoints
+    over the whole image, which needs the wall: each such frame is tracked again, from the same
+    state, on the full rendering, so the loop is the full rendering's to the bit."""
+    doubt = ["features.tracking.zncc_confident=1.0"]
+    alone, features_alone = _tracked_loop(doubt)
+    full, _ = _tracked_loop([*doubt, "features.render_target_only=false"])
+    assert features_alone.retracked == len(alone) - 1  # type: ignore[attr-defined, arg-type]
+    np.testing.assert_array_equal(alone.to_numpy(), full.to_numpy())  # type: ignore[attr-defined]
+
+
 def test_the_loops_fast_render_gives_the_tracker_what_whole_frames_give() -> None:
     """TrackedFeatures renders grey frames and the depth over the tracked template only; the
     tracker's 3D features are bit for bit those it lifts from the whole rendered depth frame."""

@@ -35,6 +35,7 @@ FloatArray = NDArray[np.float64]
 _PAD = 64  # margin of the pre-drawn noise fields, so each frame reads them at a random offset
 _LEVELS_PER_OCTAVE = 2
 _SHIFT = 4  # fixed-point bits for sub-pixel polygon filling
+_ALONE_MARGIN = 2  # px around the target alone: its drawing window (1 px) is not clipped
 _Window = tuple[int, int, int, int]
 _LEVELS = np.arange(256, dtype=np.uint8).reshape(16, 16)  # every 8-bit level, to probe a pixel map
 _GREY_WEIGHTS = np.array([0.299, 0.587, 0.114])  # cv2.COLOR_RGB2GRAY's luma weights
@@ -469,13 +470,14 @@ class Renderer:
         x1, y1 = min(int(hi[0]), vx1), min(int(hi[1]), vy1)
         return (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else None
 
-    def _roi(self, corners: FloatArray) -> _Window | None:
-        """The region rendered in ROI mode: the target's bounding box grown by ``roi_margin_px``, on
-        even pixel bounds (the wall's half-resolution grid), or None (render the whole frame)."""
+    def _roi(self, corners: FloatArray, margin: int | None = None) -> _Window | None:
+        """The region rendered in ROI mode: the target's bounding box grown by ``roi_margin_px`` (or
+        ``margin``), on even pixel bounds (the wall's half-resolution grid), or None (render the
+        whole frame)."""
         w_px, h_px = self.size
         if self.roi_margin_px is None or w_px % 2 or h_px % 2:
             return None
-        win = self._window(corners, margin=self.roi_margin_px)
+        win = self._window(corners, margin=self.roi_margin_px if margin is None else margin)
         if win is None:
             return None
         x0, y0, x1, y1 = win
@@ -521,9 +523,15 @@ class Renderer:
         camera_twist: ArrayLike | None = None,
         *,
         rng: np.random.Generator | None = None,
+        target_only: bool = False,
     ) -> tuple[NDArray[np.uint8], DeferredDepth]:
         """What a grey-level tracker reads, for the closed loop: the grey frame (H, W) uint8 and its
         depth, made on demand over the pixels asked for (:class:`DeferredDepth`).
+
+        ``target_only`` (ROI mode, the whole target in front of the camera): the target alone, over
+        its bounding box (even bounds), with its defects: no wall and no margin around it, where a
+        tracker locked on the target's interior reads nothing (``vscli.simulation.tracked``); the
+        target's own pixels, but its border, are those of the full rendering.
 
         The same scene, defects and random draws as :meth:`render`, so the depth is bit-identical
         to its depth on every pixel; the image is rendered on grey textures: it is
@@ -531,7 +539,9 @@ class Renderer:
         noise enters as its grey projection ``round(0.299 n_R + 0.587 n_G + 0.114 n_B)``). The grey
         frame is a buffer of this renderer, overwritten by its next ``render_grey``; in ROI mode only
         the rendered region changes (the rest stays 0)."""
-        image, job = self._compose(world_from_camera, world_from_object, t, camera_twist, rng, grey=True)
+        image, job = self._compose(
+            world_from_camera, world_from_object, t, camera_twist, rng, grey=True, target_only=target_only
+        )
         w_px, h_px = self.size
         if self._loop_grey is None:
             self._loop_grey = np.zeros((h_px, w_px), np.uint8)
@@ -551,6 +561,7 @@ class Renderer:
         rng: np.random.Generator | None,
         *,
         grey: bool,
+        target_only: bool = False,
     ) -> tuple[NDArray[np.uint8], _DepthJob]:
         """The image of the rendered region (``job.view``, frame pixels): colour (h, w, 3) or grey
         (h, w) uint8; and what its depth needs (the random draws of the depth defects included)."""
@@ -566,7 +577,8 @@ class Renderer:
         corners, corner_w = _apply(h_raw, self._tex_corners)
         in_front = bool(np.all(corner_w > 0))
         # the rendered region (frame pixels): the whole frame unless in the opt-in ROI mode
-        roi = self._roi(corners) if in_front else None
+        roi = self._roi(corners, _ALONE_MARGIN if target_only else None) if in_front else None
+        target_only = target_only and roi is not None  # else the frame as always
         view = roi if roi is not None else (0, 0, self.size[0], self.size[1])
         vx0, vy0, vx1, vy1 = view
         vw, vh = vx1 - vx0, vy1 - vy0
@@ -574,7 +586,7 @@ class Renderer:
         gain, offset = self._illumination(t)
 
         # background wall
-        if self._background is not None:
+        if self._background is not None and not target_only:
             cam_from_bg = cam_from_world @ self.world_from_background
             job.cam_from_bg = cam_from_bg
             if roi is not None:

@@ -225,6 +225,13 @@ class FeaturesConfig(ConfigModel):
         "of the frame black, no depth): about 1.5x faster frames, summaries within 2e-5 of the whole "
         "frame's (docs/performance.md); null = the whole frame",
     )
+    render_target_only: bool = Field(
+        True,
+        description="tracker: while it is locked on the target, render the target alone (no wall, no "
+        "margin: it reads the target's interior only); a frame on which it searches keypoints is "
+        "tracked again on the full rendering. Homographies within 0.003 px of the full rendering's "
+        "on paper_exp2 (docs/scene.md); false = the full rendering on every frame",
+    )
 
 
 class GainConfig(ConfigModel):

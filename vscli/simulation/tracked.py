@@ -6,6 +6,12 @@ colour frame up to each step's round-off, with the same noise, blur, illuminatio
 and the depth only over the tracked template, where the 3D features are lifted (17), with the
 values the whole frame has there. The lifting is the tracker's own ``lift_features`` with its
 own inputs, called here once the homography is known.
+
+While the tracker is locked on the target it reads the target's interior only (its aligners'
+samples and their support stay inside the target), so those frames are rendered as the target
+alone (``render_grey(..., target_only=True)``: no wall, no margin; ``features.render_target_only``).
+A frame on which the tracker searches keypoints over the whole image (a doubted fit's
+verification) is tracked again from the same state on the full rendering.
 """
 
 from __future__ import annotations
@@ -42,6 +48,9 @@ class TrackedFeatures:
     lost: int = 0
     render_ms: float = 0.0
     track_ms: float = 0.0
+    target_only: bool = True  # features.render_target_only
+    alone: int = 0  # frames rendered as the target alone
+    retracked: int = 0  # ... of which tracked again on the full rendering (keypoints searched)
 
     @classmethod
     def create(cls, cfg: SimulationConfig, scenario: Scenario, rng: np.random.Generator) -> TrackedFeatures:
@@ -58,7 +67,7 @@ class TrackedFeatures:
             roi_margin_px=cfg.features.render_roi_margin_px,
         )
         tracker = Tracker(scenario.target, scenario.intrinsics, cfg.features.tracking)
-        return cls(renderer, tracker)
+        return cls(renderer, tracker, target_only=cfg.features.render_target_only)
 
     def measure(
         self,
@@ -68,8 +77,41 @@ class TrackedFeatures:
         world_from_object: FloatArray,
         twist: FloatArray,
     ) -> tuple[FloatArray, str]:
+        tracker = self.tracker
+        # locked on the target, the tracker reads its interior only: the target alone is rendered
+        # (no wall, no margin); a frame on which it searches keypoints over the whole image (a
+        # doubted fit's verification) is tracked again from the same state on the full rendering
+        target_only = self.target_only and tracker.tracking and not tracker.intrinsics.distorted
+        before, searched = tracker.state(), tracker.matcher.frames_matched
+        track, depth = self._track(t, world_from_camera, world_from_object, twist, target_only)
+        self.alone += target_only
+        if target_only and tracker.matcher.frames_matched != searched:
+            self.retracked += 1
+            tracker.restore(before)
+            track, depth = self._track(t, world_from_camera, world_from_object, twist, False)
+        if track.ok and depth is not None:  # tracked without depth: lift where the fit reads
+            track = self._lift(track, depth)
+        self.frames += 1
+        if not track.ok:
+            self.lost += 1
+            return np.full((len(track.valid), 3), np.nan), "lost"
+        points = np.where(track.valid[:, None], track.points, np.nan)
+        return np.asarray(points, dtype=float), ""
+
+    def _track(
+        self,
+        t: float,
+        world_from_camera: FloatArray,
+        world_from_object: FloatArray,
+        twist: FloatArray,
+        target_only: bool,
+    ) -> tuple[FrameTrack, DeferredDepth | None]:
+        """Render and track one frame; the depth to lift from (None: the tracker lifted from the
+        whole depth image, with a distorted lens)."""
         start = time.perf_counter()
-        grey, depth = self.renderer.render_grey(world_from_camera, world_from_object, t, twist)
+        grey, depth = self.renderer.render_grey(
+            world_from_camera, world_from_object, t, twist, target_only=target_only
+        )
         self.render_ms += (time.perf_counter() - start) * 1e3
         frame_depth = None
         if self.tracker.intrinsics.distorted:  # the tracker undistorts the whole depth image
@@ -78,14 +120,7 @@ class TrackedFeatures:
             self.render_ms += (time.perf_counter() - start) * 1e3
         track = self.tracker.step(Frame(round(t * 1e9), grey, frame_depth))
         self.track_ms += track.time_ms
-        if frame_depth is None and track.ok:  # tracked without depth: lift where the fit reads
-            track = self._lift(track, depth)
-        self.frames += 1
-        if not track.ok:
-            self.lost += 1
-            return np.full((len(track.valid), 3), np.nan), "lost"
-        points = np.where(track.valid[:, None], track.points, np.nan)
-        return np.asarray(points, dtype=float), ""
+        return track, (depth if frame_depth is None else None)
 
     def _lift(self, track: FrameTrack, depth: DeferredDepth) -> FrameTrack:
         """The tracker's 3D features of ``track`` (tracked without depth): ``lift_features`` on the

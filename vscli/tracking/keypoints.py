@@ -159,6 +159,7 @@ class KeypointMatcher:
     ) -> None:
         self.config = config or KeypointConfig()
         self.polygon_px = polygon_px
+        self.frames_matched = 0  # calls of match_points: the frames searched for keypoints
         gray = _gray_u8(np.asarray(target_image))
         self._detector = self._make_detector()
         mask = np.asarray(template_mask, dtype=np.uint8) * 255
@@ -188,6 +189,7 @@ class KeypointMatcher:
         """As :meth:`match`, plus every ratio-test match: target px (m, 2) and frame px (m, 2),
         with which a fit can be checked independently of RANSAC (:func:`keypoint_support`)."""
         cfg = self.config
+        self.frames_matched += 1
         gray = _gray_u8(np.asarray(frame_image))
         kps, desc = self._detector.detectAndCompute(gray, None)
         if desc is None or len(kps) < cfg.min_inliers:

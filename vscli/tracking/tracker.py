@@ -253,6 +253,15 @@ class Tracker:
         """True while the template is tracked."""
         return self.H is not None
 
+    def state(self) -> tuple[Any, ...]:
+        """What :meth:`step` changes in the tracker, for :meth:`restore` (the aligners keep only
+        value caches, the same whatever the order of the frames)."""
+        return (self.H, self._H_prev, self._ever_tracked, self._lost_frames, self.last_error)
+
+    def restore(self, state: tuple[Any, ...]) -> None:
+        """Back to a :meth:`state`: the next :meth:`step` is as if the steps since had not run."""
+        self.H, self._H_prev, self._ever_tracked, self._lost_frames, self.last_error = state
+
     # ------------------------------------------------------------------------------------------
     def visible_fraction(self, H: FloatArray) -> float:
         """Fraction of the template's pixels that ``H`` maps inside the image."""
