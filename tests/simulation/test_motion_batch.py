@@ -44,3 +44,20 @@ def test_unknown_motion_is_evaluated_time_by_time() -> None:
     np.testing.assert_array_equal(
         object_poses_at(_Spinning(), times), np.stack([_Spinning().pose(t) for t in times])
     )
+
+
+def test_the_loop_evaluates_the_object_for_blocks_of_periods_as_for_each_period() -> None:
+    """ClosedLoop evaluates the object's knot poses for 256 periods at once: the same times and
+    poses, to the bit, as one evaluation per period, across the blocks' seams."""
+    from vscli.config import load_config
+    from vscli.simulation import SimulationConfig, build_scenario
+    from vscli.simulation.loop import ClosedLoop
+
+    cfg = load_config(
+        SimulationConfig, None, ["duration_s=10", "object.motion=handheld", "object.start_s=0.5"]
+    )
+    loop = ClosedLoop(cfg, build_scenario(cfg))
+    assert cfg.n_periods > 256
+    for k in (0, 1, 255, 256, 257, cfg.n_periods - 1, 3):
+        expected = object_poses_at(loop.scenario.motion, k * loop.T + loop.sub_knots)
+        np.testing.assert_array_equal(loop._object_poses(k), expected)

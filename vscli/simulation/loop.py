@@ -419,6 +419,7 @@ class ClosedLoop:
         self.static_object = cfg.object.motion == "static"
         self.knots, self.seg, self.blend_w = _blend_plan(self.m + 1)
         self.sub_knots = self.sub_t[self.knots]
+        self._object_block: tuple[int, FloatArray] = (0, np.zeros((0, len(self.knots), 4, 4)))
         w0 = scenario.world_from_object0
         self.pts = scenario.points_object
         self.pts_world = self.pts @ w0[:3, :3].T + w0[:3, 3]  # static object only
@@ -438,7 +439,7 @@ class ClosedLoop:
             world_from_object = self.scenario.world_from_object0
         else:
             # the object at the period's start and at the knots of the check between samples
-            knot_poses = object_poses_at(self.scenario.motion, t + self.sub_knots)
+            knot_poses = self._object_poses(k)
             world_from_object = knot_poses[0]
         rel = _relative(world_from_camera, world_from_object)
         s_true = self.pts @ rel[:3, :3].T + rel[:3, 3]
@@ -456,6 +457,19 @@ class ClosedLoop:
             y, note = self.features.measure(k, t, world_from_camera, world_from_object, self.vc_prev)
         self.spent["features"] += time.perf_counter() - t0
         return Measurement(t, world_from_camera, world_from_object, knot_poses, rel, s_true, y, note)
+
+    def _object_poses(self, k: int) -> FloatArray:
+        """The object at period k's knots, ``t = kT + sub_knots`` (the same times, hence the same
+        poses, as one call per period): evaluated for a block of periods at once, since the
+        object's motion does not depend on the loop."""
+        first, block = self._object_block
+        if not first <= k < first + len(block):
+            periods = np.arange(k, min(k + _OBJECT_BLOCK, self.cfg.n_periods))
+            times = (periods[:, None] * self.T + self.sub_knots[None, :]).ravel()
+            block = object_poses_at(self.scenario.motion, times).reshape(len(periods), -1, 4, 4)
+            first = k
+            self._object_block = (first, block)
+        return block[k - first]
 
     def estimate(self, meas: Measurement) -> Estimate:
         """Stage 2: the EKF update with the twist commanded over the previous period; stops when the
@@ -601,6 +615,9 @@ class ClosedLoop:
         log.points(k, "sref", step.s_ref)
         log.points(k, "strue", meas.s_true)
         log.joints(k, motion.q, motion.qd)
+
+
+_OBJECT_BLOCK = 256  # vision periods of object poses evaluated at once (ClosedLoop._object_poses)
 
 
 def simulate_loop(
