@@ -15,8 +15,14 @@ REPO = Path(__file__).resolve().parents[1]
 def loaded_by(imports: list[str], watched: list[str]) -> list[str]:
     """The names of ``watched`` that are in ``sys.modules`` after importing ``imports`` in a fresh
     Python process with this checkout first on its path (sorted)."""
+    return loaded_after(f"import {', '.join(imports)}", watched)
+
+
+def loaded_after(code: str, watched: list[str]) -> list[str]:
+    """The names of ``watched`` that are in ``sys.modules`` after running ``code`` (statements) in
+    a fresh Python process with this checkout first on its path (sorted)."""
     probe = f"print(sorted(m for m in {watched!r} if m in sys.modules))"
-    code = f"import sys\nimport {', '.join(imports)}\n{probe}"
+    program = f"import sys\n{code}\n{probe}"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
-    return list(ast.literal_eval(out.stdout.strip()))
+    out = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True, env=env, check=True)
+    return list(ast.literal_eval(out.stdout.strip().splitlines()[-1]))

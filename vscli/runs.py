@@ -37,6 +37,7 @@ from typing import Any
 import yaml
 
 from vscli.errors import VscliError
+from vscli.table import ColumnTable
 
 __all__ = [
     "RunFolder",
@@ -156,8 +157,13 @@ def write_yaml(path: Path, obj: Any) -> None:
 
 
 def write_csv(path: Path, table: Any, *, float_format: str = "%.9g") -> None:
-    """Write a pandas DataFrame as CSV with a header, no index, atomically."""
-    atomic_write_text(path, table.to_csv(index=False, float_format=float_format, lineterminator="\n"))
+    """Write a pandas DataFrame or a :class:`~vscli.table.ColumnTable` as CSV with a header, no
+    index, atomically (the same text for the same float table)."""
+    if isinstance(table, ColumnTable):
+        text = table.to_csv_text(float_format)
+    else:
+        text = table.to_csv(index=False, float_format=float_format, lineterminator="\n")
+    atomic_write_text(path, text)
 
 
 def sha256_path(path: Path) -> str:

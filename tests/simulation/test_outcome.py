@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -292,17 +293,9 @@ def test_applied_gain_positive_fails_when_a_step_applies_no_gain() -> None:
     # one step's applied gain as that step would log it
     cfg, result, s = _run(None, [*FREE, "duration_s=0.5"])
     assert s["checks"]["applied_gain_positive"]
-    table = result.table.copy()
-    table.loc[5, "lambda_T_applied"] = 0.0
-    changed = SimulationResult(
-        table,
-        result.status,
-        result.reason,
-        result.wall_s,
-        result.simulated_s,
-        result.n_features,
-        result.extra,
-    )
+    timeseries = result.timeseries.copy()
+    timeseries["lambda_T_applied"][5] = 0.0
+    changed = dataclasses.replace(result, timeseries=timeseries)
     assert not summarise(cfg, changed)["checks"]["applied_gain_positive"]
 
 

@@ -16,10 +16,9 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
-import pandas as pd
 from numpy.typing import NDArray
 
 from vscli.control import (
@@ -45,6 +44,10 @@ from vscli.simulation.scenario import (
     check_reference_path,
     in_view,
 )
+from vscli.table import ColumnTable
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = [
     "Applied",
@@ -229,16 +232,22 @@ def _memo_reference(s0: FloatArray, s_goal: FloatArray, t_f: float) -> _MemoRefe
 
 @dataclass
 class SimulationResult:
-    """The table (one row per vision period, CONTRACTS.md ``timeseries.csv``) and the run's
+    """The time series (one row per vision period, CONTRACTS.md ``timeseries.csv``) and the run's
     bookkeeping: ``status`` ('completed' or 'stopped'), ``reason``, wall time (s)."""
 
-    table: pd.DataFrame
+    timeseries: ColumnTable
     status: str
     reason: str
     wall_s: float
     simulated_s: float
     n_features: int
     extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def table(self) -> pd.DataFrame:
+        """The time series as a pandas DataFrame (a new copy each time; imports pandas, which the
+        simulate command itself does not: docs/performance.md, Round 6)."""
+        return self.timeseries.to_pandas()
 
 
 def _make_plant(cfg: SimulationConfig, scenario: Scenario) -> Plant:
@@ -357,13 +366,14 @@ class TimeseriesLog:
             first = self.index["qd1"]
             self.data[k, first : first + self.n_joints] = qd
 
-    def table(self) -> pd.DataFrame:
-        """The rows written, with ``dV`` (‖e_{k+1}‖² − ‖e_k‖², from ``rmse``) filled in."""
+    def table(self) -> ColumnTable:
+        """The rows written, with ``dV`` (‖e_{k+1}‖² − ‖e_k‖², from ``rmse``) filled in, in the
+        order of ``timeseries.csv`` (:func:`_ordered`)."""
         data = self.data[: self.rows]
         if self.rows > 1:
             e2 = data[:, self.index["rmse"]] ** 2 * self.n
             data[:-1, self.index["dV"]] = e2[1:] - e2[:-1]
-        return pd.DataFrame(data, columns=self.columns)[_ordered(self.columns)]
+        return ColumnTable(self.columns, data).select(_ordered(self.columns))
 
 
 class ClosedLoop:

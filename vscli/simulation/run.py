@@ -26,6 +26,6 @@ def run_simulation(
     with run_folder(out, command="simulate", config=config, seed=config.seed) as run:
         result = simulate_loop(config, progress=progress)
         summary = summarise(config, result)
-        write_csv(run.file("timeseries.csv"), result.table)
+        write_csv(run.file("timeseries.csv"), result.timeseries)
         write_json(run.file("summary.json"), summary)
     return summary

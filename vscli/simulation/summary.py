@@ -31,21 +31,32 @@ def _max(values: np.ndarray) -> float:
     return float(np.max(values)) if values.size else math.nan
 
 
+def _sum(values: np.ndarray) -> float:
+    """Sum of the column's numbers, NaN (not recorded) left out."""
+    return float(np.nansum(values))
+
+
+def _max_present(values: np.ndarray) -> float:
+    """Largest of the column's numbers, NaN (not recorded) left out; NaN when there are none."""
+    present = values[~np.isnan(values)]
+    return float(np.max(present)) if present.size else math.nan
+
+
 def run_events(cfg: SimulationConfig, result: SimulationResult) -> list[dict[str, Any]]:
     """The first joint-limit contact and the first singularity of a run, as
     ``{"kind", "t_s", "text"}`` in time order (empty for a free camera or a clean run)."""
-    tab = result.table
+    tab = result.timeseries
     events: list[dict[str, Any]] = []
     if tab.empty:
         return events
-    t = tab["t"].to_numpy()
+    t = tab["t"]
     T = cfg.period_s
-    contact = np.flatnonzero(tab["joint_contact"].to_numpy() > 0)
+    contact = np.flatnonzero(tab["joint_contact"] > 0)
     limits = result.extra.get("joint_limits")
     if contact.size and limits is not None:
         k = int(contact[0])
         lower, upper = (np.asarray(a, dtype=float) for a in limits)
-        q = tab[[f"q{j + 1}" for j in range(len(lower))]].to_numpy()[k]
+        q = tab[[f"q{j + 1}" for j in range(len(lower))]][k]
         gap = np.minimum(q - lower, upper - q)
         j = int(np.argmin(gap))
         bound = lower[j] if q[j] - lower[j] <= upper[j] - q[j] else upper[j]
@@ -58,8 +69,8 @@ def run_events(cfg: SimulationConfig, result: SimulationResult) -> list[dict[str
             }
         )
     oc = cfg.outcome
-    sigma = tab["sigma_min"].to_numpy()
-    sv, sw = tab["shortfall_v"].to_numpy(), tab["shortfall_w"].to_numpy()
+    sigma = tab["sigma_min"]
+    sv, sw = tab["shortfall_v"], tab["shortfall_w"]
     with np.errstate(invalid="ignore"):
         short = (sigma < cfg.robot.dls_threshold) & (
             (sv > oc.singularity_shortfall_mps) | (sw > oc.singularity_shortfall_radps)
@@ -88,7 +99,7 @@ def classify_outcome(
 ) -> tuple[str, str | None, float]:
     """``(outcome, outcome_cause, bound_m)`` of a run (module docstring); ``bound_m`` is the max
     true RMSE after the approach (NaN when the run has no rows after it)."""
-    tab = result.table
+    tab = result.timeseries
     oc = cfg.outcome
     if result.status == "stopped":
         stop_t = float(result.extra.get("stop_t", result.simulated_s))
@@ -99,8 +110,8 @@ def classify_outcome(
         return "stopped", cause, math.nan
     if tab.empty:
         return "stopped", result.reason or "no period simulated", math.nan
-    t = tab["t"].to_numpy()
-    rt = tab["rmse_true"].to_numpy()
+    t = tab["t"]
+    rt = tab["rmse_true"]
     after = t > cfg.controller.t_f
     # the proposed controller tracks its reference from t = 0: its error is judged throughout
     post_t, post = (t[after], rt[after]) if after.any() else (t, rt)
@@ -161,10 +172,10 @@ def _long_enough(cfg: SimulationConfig, t: np.ndarray) -> bool:
 def outcome_note(cfg: SimulationConfig, result: SimulationResult, outcome: str) -> str | None:
     """Why a run with a static object is ``bounded`` rather than ``converged`` (None otherwise):
     too short after t_f to judge, or its true RMSE at the end above the tolerance."""
-    tab = result.table
+    tab = result.timeseries
     if outcome != "bounded" or not _static(cfg) or tab.empty:
         return None
-    t = tab["t"].to_numpy()
+    t = tab["t"]
     if not _long_enough(cfg, t):
         need = max(_goal_time(cfg, t) + cfg.outcome.settle_s, cfg.controller.t_f)
         what = "controller.t_f + outcome.settle_s" if cfg.controller.kind == "proposed" else "controller.t_f"
@@ -173,7 +184,7 @@ def outcome_note(cfg: SimulationConfig, result: SimulationResult, outcome: str) 
             f"before {what} = {need:g} s"
         )
     tol = converged_tolerance_m(cfg, result)
-    worst = float(np.max(tab["rmse_true"].to_numpy()[t >= t[-1] - cfg.outcome.settle_s]))
+    worst = float(np.max(tab["rmse_true"][t >= t[-1] - cfg.outcome.settle_s]))
     return (
         f"static object, not converged: true RMSE up to {1e3 * worst:.3g} mm over the last "
         f"{cfg.outcome.settle_s:g} s, tolerance {1e3 * tol:.3g} mm"
@@ -186,14 +197,14 @@ def converged_tolerance_m(cfg: SimulationConfig, result: SimulationResult) -> fl
     smaller (a small target). The reference features move rigidly, so any row's ``sref`` has the
     goal's spread; NaN-free rows only."""
     oc = cfg.outcome
-    tab = result.table
+    tab = result.timeseries
     n = result.n_features
     if oc.tolerance_fraction is None or tab.empty or n == 0:
         return oc.tolerance_m
     cols = [f"sref{i + 1}_{a}" for i in range(n) for a in "xyz"]
     if not set(cols) <= set(tab.columns):
         return oc.tolerance_m
-    s = tab[cols].to_numpy()[-1].reshape(n, 3)
+    s = tab[cols][-1].reshape(n, 3)
     spread = float(np.sqrt(np.mean(np.sum((s - s.mean(axis=0)) ** 2, axis=1))))
     if not math.isfinite(spread) or spread <= 0.0:
         return oc.tolerance_m
@@ -205,12 +216,12 @@ def eq10_residual_m(cfg: SimulationConfig, result: SimulationResult) -> float:
     driven by the twist that actually moved them: ``s_{k+1} = exp(T (v_c + v_d))·s_k`` with
     ``v_c + v_d`` the camera's twist relative to the object over the period (``vc_* + vd_true_*``).
     Round-off for a rigid target; NaN with fewer than two rows."""
-    tab = result.table
+    tab = result.timeseries
     n = result.n_features
     if len(tab) < 2:
         return math.nan
-    s = tab[[f"strue{i + 1}_{a}" for i in range(n) for a in "xyz"]].to_numpy().reshape(len(tab), n, 3)
-    twist = tab[[f"vc_{c}" for c in TW]].to_numpy() + tab[[f"vd_true_{c}" for c in TW]].to_numpy()
+    s = tab[[f"strue{i + 1}_{a}" for i in range(n) for a in "xyz"]].reshape(len(tab), n, 3)
+    twist = tab[[f"vc_{c}" for c in TW]] + tab[[f"vd_true_{c}" for c in TW]]
     T = cfg.period_s
     worst = 0.0
     for k in range(len(tab) - 1):
@@ -275,7 +286,7 @@ def summarise(cfg: SimulationConfig, result: SimulationResult) -> dict[str, Any]
     """Summary of a run: final RMSE, max RMSE after the approach (t > t_f), min stability margin
     ``x_max − x``, steps with ``ΔV > 0``, hidden oscillations, saturated steps, joint-limit
     contacts, real-time factor, and whether the gain law's bounds held at every step."""
-    tab = result.table
+    tab = result.timeseries
     n = result.n_features
     t_f = cfg.controller.t_f
     events = run_events(cfg, result)
@@ -295,37 +306,34 @@ def summarise(cfg: SimulationConfig, result: SimulationResult) -> dict[str, Any]
     if tab.empty:
         out.update(periods=0, simulated_s=0.0, real_time_factor=math.nan)
         return out
-    t = tab["t"].to_numpy()
-    rmse = tab["rmse"].to_numpy()
+    t = tab["t"]
+    rmse = tab["rmse"]
     after = t > t_f
-    x = tab["lambda_T"].to_numpy()
-    x_star = tab["lambda_T_star"].to_numpy()
-    x_max = tab["lambda_T_max"].to_numpy()
-    sat = tab["saturated"].to_numpy() > 0
-    dv = tab["dV"].to_numpy()
+    x = tab["lambda_T"]
+    x_star = tab["lambda_T_star"]
+    x_max = tab["lambda_T_max"]
+    sat = tab["saturated"] > 0
+    dv = tab["dV"]
     tol = cfg.hidden_oscillation_tol_m
     # ΔV > 0 beyond round-off and the tolerance scale: ‖e‖² changes below n·tol² are not counted
     dv_tol = n * tol * tol
-    x_applied = tab["lambda_T_applied"].to_numpy()
+    x_applied = tab["lambda_T_applied"]
     slack = 1.0 + cfg.outcome.twist_limit_tolerance
-    exec_ok = (tab["exec_v_norm"].to_numpy() <= slack * tab["v_max"].to_numpy()) & (
-        tab["exec_w_norm"].to_numpy() <= slack * tab["w_max"].to_numpy()
-    )
+    exec_ok = (tab["exec_v_norm"] <= slack * tab["v_max"]) & (tab["exec_w_norm"] <= slack * tab["w_max"])
     # ΔV_k against the bound (34) of that step, above a floor for the measurement noise ε per
     # feature: |‖e+ν'‖² - ‖e‖²| <= 2‖e‖‖ν'‖ + ‖ν'‖² with ‖ν‖ = √n ε, at both ends of the step
     eps = _dv_floor_m(cfg)
     e_norm = rmse * math.sqrt(n)
     floor = np.full_like(e_norm, math.nan)
     floor[:-1] = 2.0 * math.sqrt(n) * eps * (e_norm[:-1] + e_norm[1:]) + n * eps * eps
-    bound34 = tab["dV_bound"].to_numpy()
+    bound34 = tab["dV_bound"]
     finite = np.isfinite(dv)
     above = finite & (dv > bound34 + floor + 1e-15)
     moving = object_moving_steps(cfg, t)
     # ‖executed − commanded‖ per period, linear and angular: the log's shortfall columns
-    lag_v, lag_w = tab["shortfall_v"].to_numpy(), tab["shortfall_w"].to_numpy()
+    lag_v, lag_w = tab["shortfall_v"], tab["shortfall_w"]
     vd_err = (
-        tab[[f"vd_hat_{c}" for c in ("vx", "vy", "vz")]].to_numpy()
-        - tab[[f"vd_true_{c}" for c in ("vx", "vy", "vz")]].to_numpy()
+        tab[[f"vd_hat_{c}" for c in ("vx", "vy", "vz")]] - tab[[f"vd_true_{c}" for c in ("vx", "vy", "vz")]]
     )
     out.update(
         controller=cfg.controller.kind,
@@ -339,28 +347,28 @@ def summarise(cfg: SimulationConfig, result: SimulationResult) -> dict[str, Any]
         rmse=float(rmse[-1]),
         rmse_max=float(np.max(rmse)),
         rmse_max_after_approach=_max(rmse[after]),
-        rmse_true_final=float(tab["rmse_true"].to_numpy()[-1]),
-        rmse_true_max_after_approach=_max(tab["rmse_true"].to_numpy()[after]),
+        rmse_true_final=float(tab["rmse_true"][-1]),
+        rmse_true_max_after_approach=_max(tab["rmse_true"][after]),
         lambda_T_mean_after_approach=float(np.mean(x[after])) if after.any() else math.nan,
         lambda_T_max_after_approach=_max(x[after]),
         margin_min=float(np.min(x_max - x)),
         dV_positive_steps=int(np.sum(dv[np.isfinite(dv)] > dv_tol)),
-        hidden_oscillations=int(tab["hidden_osc"].sum()),
-        hidden_oscillations_approach=int(tab["hidden_osc"].to_numpy()[~after].sum()),
-        hidden_rise_max=float(tab["hidden_rise"].max()),
+        hidden_oscillations=int(_sum(tab["hidden_osc"])),
+        hidden_oscillations_approach=int(tab["hidden_osc"][~after].sum()),
+        hidden_rise_max=_max_present(tab["hidden_rise"]),
         saturated_steps=int(sat.sum()),
-        joint_limit_contacts=int(tab["joint_contact"].sum()),
-        joint_speed_clipped_steps=int(tab["speed_clipped"].sum()),
-        dls_damped_steps=int(tab["dls_damped"].sum()),
+        joint_limit_contacts=int(_sum(tab["joint_contact"])),
+        joint_speed_clipped_steps=int(_sum(tab["speed_clipped"])),
+        dls_damped_steps=int(_sum(tab["dls_damped"])),
         twist_tracking_error_max=float(
             np.max(
                 np.linalg.norm(
-                    tab[[f"vcam_{c}" for c in TW]].to_numpy() - tab[[f"vc_{c}" for c in TW]].to_numpy(),
+                    tab[[f"vcam_{c}" for c in TW]] - tab[[f"vc_{c}" for c in TW]],
                     axis=1,
                 )
             )
         ),
-        ekf_resets=int(tab["ekf_reset"].sum()),
+        ekf_resets=int(_sum(tab["ekf_reset"])),
         eq10_residual_m=eq10_residual_m(cfg, result),
         vd_hat_linear_error_rms=float(np.sqrt(np.mean(np.sum(vd_err**2, axis=1)))),
         lambda_T_applied_min=float(np.min(x_applied)),
@@ -368,11 +376,9 @@ def summarise(cfg: SimulationConfig, result: SimulationResult) -> dict[str, Any]
         dV_above_bound_steps_object_at_rest=int(np.sum(above & ~moving)),
         dV_noise_floor_m=eps,
         executed_twist_over_limits_steps=int(np.sum(~exec_ok)),
-        sigma_min_min=float(np.nanmin(tab["sigma_min"].to_numpy()))
-        if np.isfinite(tab["sigma_min"].to_numpy()).any()
-        else math.nan,
-        shortfall_v_max=float(tab["shortfall_v"].max()),
-        shortfall_w_max=float(tab["shortfall_w"].max()),
+        sigma_min_min=float(np.nanmin(tab["sigma_min"])) if np.isfinite(tab["sigma_min"]).any() else math.nan,
+        shortfall_v_max=_max_present(tab["shortfall_v"]),
+        shortfall_w_max=_max_present(tab["shortfall_w"]),
         checks={
             "executed_twist_within_limits": bool(np.all(exec_ok)),
             "dV_within_bound": bool(not above.any()),
