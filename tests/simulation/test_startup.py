@@ -24,10 +24,12 @@ def _simulate(out: Path, *overrides: str) -> str:
     )
 
 
-def test_the_simulate_command_does_not_import_pandas(tmp_path: Path) -> None:
+def test_the_simulate_command_does_not_import_pandas_or_scipy_linalg(tmp_path: Path) -> None:
     """The whole command, imports and a run that writes timeseries.csv and summary.json, loads no
-    pandas (0.3-0.4 s of its start-up); ``SimulationResult.table`` still gives a DataFrame to the
-    callers that want one."""
+    pandas (0.3-0.4 s of its start-up; ``SimulationResult.table`` still gives a DataFrame to the
+    callers that want one) and no scipy.linalg (0.2-0.3 s: the EKF's and the kinematics' LAPACK
+    routines come from ``vscli._lapack``)."""
     out = tmp_path / "run"
-    assert loaded_after(_simulate(out, "duration_s=0.1"), ["pandas"]) == []
+    watched = ["pandas", "scipy.linalg", "scipy._lib._array_api"]
+    assert loaded_after(_simulate(out, "duration_s=0.1"), watched) == []
     assert (out / "timeseries.csv").is_file() and (out / "summary.json").is_file()

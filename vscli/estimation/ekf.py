@@ -23,13 +23,12 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
-import scipy.linalg
 from numpy.lib.stride_tricks import as_strided
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg.lapack import dpotrf as _potrf
-from scipy.linalg.lapack import dpotrs as _potrs
-from scipy.linalg.lapack import dtrtrs as _trtrs
 
+from vscli._lapack import dpotrf as _potrf  # scipy.linalg.lapack's, without scipy.linalg's import
+from vscli._lapack import dpotrs as _potrs
+from vscli._lapack import dtrtrs as _trtrs
 from vscli.estimation.config import EstimateConfig
 from vscli.model import p3
 
@@ -490,6 +489,8 @@ class _KalmanBase:
         (S inverted), ``x += K (z - hx)`` and the Joseph form
         ``P = (I - KH) P (I - KH)ᵀ + K R Kᵀ``; filterpy's ``update``, operation for operation.
         Sets ``S``, ``SI``, ``K``, ``y``, ``z``, ``x``, ``P``, ``x_post``, ``P_post``."""
+        import scipy.linalg  # only here, off the filter's usual path (~0.2-0.3 s to import)
+
         PHT = np.dot(self.P, H.T)
         self.S = np.dot(H, PHT) + R
         self.SI = SI = scipy.linalg.inv(self.S)

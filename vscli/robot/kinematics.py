@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import lapack
 
+from vscli._lapack import dposv as _dposv  # scipy.linalg.lapack's, without scipy.linalg's import
 from vscli.errors import RobotError
 
 __all__ = [
@@ -31,7 +31,6 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 DEFAULT_URDF = Path(__file__).with_name("iiwa7.urdf")
-_dposv = lapack.dposv
 
 
 @dataclass(frozen=True)
