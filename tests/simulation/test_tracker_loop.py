@@ -86,14 +86,25 @@ def _tracked_loop(extra: list[str]) -> tuple[object, object]:
 
 def test_rendering_the_target_alone_while_locked_on_keeps_the_full_renderings_loop() -> None:
     """While the tracker is locked on the target it reads the target's interior only, so the
-    frames without the wall and the margin (the default) give the full rendering's loop."""
+    frames without the wall and the margin (the default) give the full rendering's loop, to the
+    bit here (the target's pixels are the full rendering's, its border's too but for the blur)."""
     alone, features_alone = _tracked_loop([])
     full, features_full = _tracked_loop(["features.render_target_only=false"])
     assert features_alone.alone == len(alone) - 1  # type: ignore[attr-defined, arg-type]
     assert features_full.alone == 0  # type: ignore[attr-defined]
     assert len(alone) == len(full) == 18  # type: ignore[arg-type]
-    np.testing.assert_allclose(features(alone, "s"), features(full, "s"), atol=2e-5)
-    np.testing.assert_allclose(alone["rmse_true"], full["rmse_true"], rtol=1e-3)  # type: ignore[index]
+    np.testing.assert_array_equal(alone.to_numpy(), full.to_numpy())  # type: ignore[attr-defined]
+
+
+def test_a_template_reaching_the_targets_border_is_always_rendered_in_full() -> None:
+    """A template that fills the target image: the aligner's samples read its border, where the
+    target alone differs from the full rendering, so no frame is rendered as the target alone."""
+    full_template = "target.template=[[0,0],[399,0],[399,319],[0,319]]"
+    table, made = _tracked_loop([full_template])
+    assert made.alone == 0 and made.frames == len(table) > 10  # type: ignore[attr-defined, arg-type]
+    inset = "target.template=[[60,50],[339,50],[339,269],[60,269]]"
+    table, made = _tracked_loop([inset])
+    assert made.alone == len(table) - 1  # type: ignore[attr-defined, arg-type]
 
 
 def test_a_frame_searched_for_keypoints_is_tracked_again_on_the_full_rendering() -> None:

@@ -227,10 +227,10 @@ class FeaturesConfig(ConfigModel):
     )
     render_target_only: bool = Field(
         True,
-        description="tracker: while it is locked on the target, render the target alone (no wall, no "
-        "margin: it reads the target's interior only); a frame on which it searches keypoints is "
-        "tracked again on the full rendering. Homographies within 0.003 px of the full rendering's "
-        "on paper_exp2 (docs/scene.md); false = the full rendering on every frame",
+        description="tracker: while it is locked on the target and its aligner cannot read the "
+        "target's border, render the target alone (no wall, no margin); a frame on which it "
+        "searches keypoints is tracked again on the full rendering. The same timeseries.csv on "
+        "paper_exp2 (docs/scene.md); false = the full rendering on every frame",
     )
 
 

@@ -30,6 +30,7 @@ from vscli.simulation.scenario import Scenario
 from vscli.tracking.config import LiftConfig
 from vscli.tracking.features import lift_features, map_pixels, plane_sample_box
 from vscli.tracking.tracker import FrameTrack, Tracker
+from vscli.tracking.zncc_ic import TemplateAligner
 
 __all__ = ["TrackedFeatures"]
 
@@ -49,6 +50,8 @@ class TrackedFeatures:
     render_ms: float = 0.0
     track_ms: float = 0.0
     target_only: bool = True  # features.render_target_only
+    reach_px: float | None = None  # how far beyond its samples the aligner reads (None: unknown)
+    exposure_periods: float = 0.0  # the motion blur's exposure, in vision periods
     alone: int = 0  # frames rendered as the target alone
     retracked: int = 0  # ... of which tracked again on the full rendering (keypoints searched)
 
@@ -67,7 +70,25 @@ class TrackedFeatures:
             roi_margin_px=cfg.features.render_roi_margin_px,
         )
         tracker = Tracker(scenario.target, scenario.intrinsics, cfg.features.tracking)
-        return cls(renderer, tracker, target_only=cfg.features.render_target_only)
+        features = cls(renderer, tracker, target_only=cfg.features.render_target_only)
+        aligner = tracker.aligner
+        if isinstance(aligner, TemplateAligner):
+            # a sample at pyramid level L reads the frame's pixels within 2^L (bilinear at that
+            # level) + 2 (2^L - 1) (the 5-tap pyrDown chain) of it, at the finest level within
+            # 1 px + its blur's 3 σ; the coarsest level counts (a retry runs the whole pyramid)
+            top = 2 ** (aligner.n_levels - 1)
+            features.reach_px = max(3 * top - 2, 1 + math.ceil(3 * aligner.blur_sigma_px))
+            features.exposure_periods = cfg.features.defects.motion_blur_exposure_s / cfg.period_s
+        return features
+
+    @property
+    def _template_corners(self) -> FloatArray:
+        return np.asarray(self.tracker.polygon, float)
+
+    @property
+    def _target_corners(self) -> FloatArray:
+        h, w = self.renderer.target.image.shape[:2]
+        return np.array([[0.0, 0.0], [w - 1.0, 0.0], [w - 1.0, h - 1.0], [0.0, h - 1.0]])
 
     def measure(
         self,
@@ -81,7 +102,12 @@ class TrackedFeatures:
         # locked on the target, the tracker reads its interior only: the target alone is rendered
         # (no wall, no margin); a frame on which it searches keypoints over the whole image (a
         # doubted fit's verification) is tracked again from the same state on the full rendering
-        target_only = self.target_only and tracker.tracking and not tracker.intrinsics.distorted
+        target_only = (
+            self.target_only
+            and tracker.tracking
+            and not tracker.intrinsics.distorted
+            and self._reads_inside(world_from_camera, world_from_object)
+        )
         before, searched = tracker.state(), tracker.matcher.frames_matched
         track, depth = self._track(t, world_from_camera, world_from_object, twist, target_only)
         self.alone += target_only
@@ -97,6 +123,32 @@ class TrackedFeatures:
             return np.full((len(track.valid), 3), np.nan), "lost"
         points = np.where(track.valid[:, None], track.points, np.nan)
         return np.asarray(points, dtype=float), ""
+
+    def _reads_inside(self, world_from_camera: FloatArray, world_from_object: FloatArray) -> bool:
+        """Whether the aligner, starting from the tracker's last fit, reads only pixels that the
+        target alone renders as the full rendering does: the template's inset from the target's
+        border (true poses), less how far the last fit lies from the true template now (``lag``),
+        at least ``reach_px`` beyond the border's blended pixel (1 px) and the motion blur's
+        reach (its kernel's radius, for an image motion of about ``lag`` per period)."""
+        last = self.tracker.template_in_frame()
+        if last is None or self.reach_px is None:
+            return False
+        h = self.renderer.homography(world_from_camera, world_from_object)
+        true_template = map_pixels(h, self._template_corners)
+        lag = float(np.max(np.hypot(*(last - true_template).T)))
+        target = map_pixels(h, self._target_corners).tolist()
+        inset = math.inf
+        for i in range(len(target)):
+            (ax, ay), (bx, by) = target[i], target[(i + 1) % len(target)]
+            length = math.hypot(bx - ax, by - ay)
+            if not length > 0.0:
+                return False
+            for px, py in true_template.tolist():
+                inset = min(inset, abs((bx - ax) * (py - ay) - (by - ay) * (px - ax)) / length)
+        if not math.isfinite(lag):
+            return False
+        blur_px = math.ceil(0.5 * lag * self.exposure_periods) + 1 if self.exposure_periods > 0 else 0
+        return inset - lag >= self.reach_px + 1 + blur_px
 
     def _track(
         self,

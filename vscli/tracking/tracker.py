@@ -253,6 +253,10 @@ class Tracker:
         """True while the template is tracked."""
         return self.H is not None
 
+    def template_in_frame(self) -> FloatArray | None:
+        """The template polygon (M, 2) where the last fit put it in the frame (None: not tracking)."""
+        return None if self.H is None else map_pixels(self.H, self._work_polygon)
+
     def state(self) -> tuple[Any, ...]:
         """What :meth:`step` changes in the tracker, for :meth:`restore` (the aligners keep only
         value caches, the same whatever the order of the frames)."""
