@@ -427,7 +427,9 @@ class Renderer:
 
     def homography(self, world_from_camera: ArrayLike, world_from_object: ArrayLike) -> FloatArray:
         """Ground-truth homography (3, 3), target pixels -> frame pixels, ``h22 = 1``."""
-        cam_from_obj = invert_pose(world_from_camera) @ np.asarray(world_from_object, float)
+        cam_from_obj = _rigid_inverse(np.asarray(world_from_camera, float)) @ np.asarray(
+            world_from_object, float
+        )
         return _normalised(plane_homography(self.K, cam_from_obj, self._obj_from_px))
 
     def target_points_camera(

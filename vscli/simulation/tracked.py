@@ -28,7 +28,7 @@ from vscli.scene.render import DeferredDepth, Renderer
 from vscli.simulation.config import SimulationConfig
 from vscli.simulation.scenario import Scenario
 from vscli.tracking.config import LiftConfig
-from vscli.tracking.features import lift_features, map_pixels, plane_sample_box
+from vscli.tracking.features import lift_features, map_pixels, map_points, plane_sample_box
 from vscli.tracking.tracker import FrameTrack, Tracker
 from vscli.tracking.zncc_ic import TemplateAligner
 
@@ -81,14 +81,10 @@ class TrackedFeatures:
             features.exposure_periods = cfg.features.defects.motion_blur_exposure_s / cfg.period_s
         return features
 
-    @property
-    def _template_corners(self) -> FloatArray:
-        return np.asarray(self.tracker.polygon, float)
-
-    @property
-    def _target_corners(self) -> FloatArray:
+    def __post_init__(self) -> None:
         h, w = self.renderer.target.image.shape[:2]
-        return np.array([[0.0, 0.0], [w - 1.0, 0.0], [w - 1.0, h - 1.0], [0.0, h - 1.0]])
+        self._template_corners: list[list[float]] = np.asarray(self.tracker.polygon, float).tolist()
+        self._target_corners = [[0.0, 0.0], [w - 1.0, 0.0], [w - 1.0, h - 1.0], [0.0, h - 1.0]]
 
     def measure(
         self,
@@ -134,18 +130,18 @@ class TrackedFeatures:
         if last is None or self.reach_px is None:
             return False
         h = self.renderer.homography(world_from_camera, world_from_object)
-        true_template = map_pixels(h, self._template_corners)
-        lag = float(np.max(np.hypot(*(last - true_template).T)))
-        target = map_pixels(h, self._target_corners).tolist()
+        true_template = map_points(h, self._template_corners)
+        target = map_points(h, self._target_corners)
+        lag = max(math.hypot(x - u, y - v) for (x, y), (u, v) in zip(last, true_template, strict=True))
         inset = math.inf
         for i in range(len(target)):
             (ax, ay), (bx, by) = target[i], target[(i + 1) % len(target)]
             length = math.hypot(bx - ax, by - ay)
             if not length > 0.0:
                 return False
-            for px, py in true_template.tolist():
+            for px, py in true_template:
                 inset = min(inset, abs((bx - ax) * (py - ay) - (by - ay) * (px - ax)) / length)
-        if not math.isfinite(lag):
+        if not math.isfinite(lag) or not math.isfinite(inset):
             return False
         blur_px = math.ceil(0.5 * lag * self.exposure_periods) + 1 if self.exposure_periods > 0 else 0
         return inset - lag >= self.reach_px + 1 + blur_px

@@ -36,6 +36,17 @@ def map_pixels(H: FloatArray, pixels: FloatArray) -> FloatArray:
         return pts[:, :2] / pts[:, 2:]
 
 
+def map_points(H: FloatArray, points: list[list[float]]) -> list[tuple[float, float]]:
+    """:func:`map_pixels` of a few points (a polygon's vertices) on Python floats: the same
+    projective map, faster than NumPy's calls for a handful (not the same last bits)."""
+    (a, b, c), (d, e, f), (g, h, i) = np.asarray(H, dtype=float).tolist()
+    out = []
+    for u, v in points:
+        w = g * u + h * v + i
+        out.append(((a * u + b * v + c) / w, (d * u + e * v + f) / w))
+    return out
+
+
 def _rays(pixels: FloatArray, K: CameraIntrinsics) -> FloatArray:
     """Viewing rays (n, 3) ``K⁻¹ [u, v, 1]ᵀ`` (z = 1), camera frame."""
     out = np.empty((len(pixels), 3))

@@ -16,7 +16,7 @@ from vscli.errors import TargetError, TrackingError
 from vscli.recordings.sequence import CameraIntrinsics, Frame, Target
 from vscli.tracking.config import TrackConfig
 from vscli.tracking.ecc import EccAligner
-from vscli.tracking.features import lift_features, map_pixels
+from vscli.tracking.features import lift_features, map_pixels, map_points
 from vscli.tracking.keypoints import KeypointMatcher, Outline, keypoint_support
 from vscli.tracking.zncc_ic import (
     AlignResult,
@@ -253,9 +253,10 @@ class Tracker:
         """True while the template is tracked."""
         return self.H is not None
 
-    def template_in_frame(self) -> FloatArray | None:
-        """The template polygon (M, 2) where the last fit put it in the frame (None: not tracking)."""
-        return None if self.H is None else map_pixels(self.H, self._work_polygon)
+    def template_in_frame(self) -> list[tuple[float, float]] | None:
+        """The template polygon's vertices where the last fit put them in the frame, on Python
+        floats (None: not tracking)."""
+        return None if self.H is None else map_points(self.H, self._work_polygon.tolist())
 
     def state(self) -> tuple[Any, ...]:
         """What :meth:`step` changes in the tracker, for :meth:`restore` (the aligners keep only
