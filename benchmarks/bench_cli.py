@@ -25,13 +25,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from _timing import children_cpu, load_average  # benchmarks/_timing.py, beside this script
 
 CASES = ("simulate", "startup", "track", "estimate")
 
@@ -46,7 +47,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as work:
         inputs = _inputs(trees[0], Path(work), args.only)
         print(
-            f"{os.cpu_count()} CPUs, load average {_load()} before; {time.strftime('%Y-%m-%d %H:%M:%S')} UTC"
+            f"{os.cpu_count()} CPUs, load average {load_average()} before; "
+            f"{time.strftime('%Y-%m-%d %H:%M:%S')} UTC"
         )
         results: dict[tuple[str, Path], list[tuple[float, float, float | None]]] = {}
         for case in args.only:
@@ -57,9 +59,9 @@ def main() -> None:
                     extra = f", real_time_factor {rtf:.2f}" if rtf is not None else ""
                     print(
                         f"{case} pair {k + 1} {tree}: {wall:.2f} s wall, {cpu:.2f} s CPU{extra}, "
-                        f"load {_load()}"
+                        f"load {load_average()}"
                     )
-        print(f"load average {_load()} after; {time.strftime('%Y-%m-%d %H:%M:%S')} UTC")
+        print(f"load average {load_average()} after; {time.strftime('%Y-%m-%d %H:%M:%S')} UTC")
         for (case, tree), values in results.items():
             walls, cpus = [v[0] for v in values], [v[1] for v in values]
             rtfs = [v[2] for v in values if v[2] is not None]
@@ -107,7 +109,7 @@ def _one(tree: Path, case: str, inputs: dict[str, Path]) -> tuple[float, float, 
 def _vscli(tree: Path, args: list[str], cwd: Path) -> tuple[float, float]:
     """Wall and CPU (user + system, children included) of one ``python -m vscli ARGS``."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    before = _children_cpu()
+    before = children_cpu()
     t0 = time.perf_counter()
     done = subprocess.run(
         [sys.executable, "-m", "vscli", *args], cwd=cwd, env=env, capture_output=True, text=True
@@ -115,16 +117,7 @@ def _vscli(tree: Path, args: list[str], cwd: Path) -> tuple[float, float]:
     wall = time.perf_counter() - t0
     if done.returncode not in (0, 2):  # 2: a verdict that the run did not meet its task
         raise SystemExit(f"vscli {' '.join(args)} failed ({done.returncode}): {done.stderr.strip()[-500:]}")
-    return wall, _children_cpu() - before
-
-
-def _children_cpu() -> float:
-    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return usage.ru_utime + usage.ru_stime
-
-
-def _load() -> str:
-    return " ".join(f"{v:.2f}" for v in os.getloadavg())
+    return wall, children_cpu() - before
 
 
 if __name__ == "__main__":

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import shutil
 import statistics
 import subprocess
@@ -26,6 +25,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from _timing import children_cpu, load_average  # benchmarks/_timing.py, beside this script
 
 RUNS = ["track", "estimate", "closed_loop_ekf", "closed_loop_no_ekf"]
 
@@ -56,9 +57,9 @@ def in_process(runs: list[Path], *, repeat: int, svg: bool) -> None:
     kwargs = {"svg": True} if svg and "svg" in inspect.signature(make_report).parameters else {}
     for _ in range(repeat):
         out = Path(tempfile.mkdtemp()) / "report"
-        t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu()
+        t0, c0, k0 = time.perf_counter(), time.process_time(), children_cpu()
         make_report(runs, out, **kwargs)
-        wall, cpu, workers = time.perf_counter() - t0, time.process_time() - c0, _children_cpu() - k0
+        wall, cpu, workers = time.perf_counter() - t0, time.process_time() - c0, children_cpu() - k0
         figures = len(list((out / "figures").glob("*.png")))
         print(
             f"report: {wall:.2f} s wall, {cpu:.2f} s CPU here + {workers:.2f} s in the workers, "
@@ -69,13 +70,16 @@ def in_process(runs: list[Path], *, repeat: int, svg: bool) -> None:
 
 def compare_trees(trees: list[Path], runs: list[Path], *, rounds: int, svg: bool) -> None:
     results: dict[Path, list[tuple[float, float]]] = {tree: [] for tree in trees}
-    print(f"{os.cpu_count()} CPUs, load average {_load()} before")
+    print(f"{os.cpu_count()} CPUs, load average {load_average()} before")
     for k in range(rounds):
         for tree in trees:
             wall, cpu, figures = _one_process(tree.resolve(), runs, svg=svg)
             results[tree].append((wall, cpu))
-            print(f"round {k + 1} {tree}: {wall:.2f} s wall, {cpu:.2f} s CPU, {figures} PNG, load {_load()}")
-    print(f"load average {_load()} after")
+            print(
+                f"round {k + 1} {tree}: {wall:.2f} s wall, {cpu:.2f} s CPU, {figures} PNG, "
+                f"load {load_average()}"
+            )
+    print(f"load average {load_average()} after")
     for tree, values in results.items():
         walls, cpus = [v[0] for v in values], [v[1] for v in values]
         print(
@@ -92,23 +96,13 @@ def _one_process(tree: Path, runs: list[Path], *, svg: bool) -> tuple[float, flo
         command = [sys.executable, "-m", "vscli", "report", *map(str, runs), "--out", str(out)]
         command += ["--svg"] if svg else []
         env = {**os.environ, "PYTHONPATH": str(tree)}
-        before = _children_cpu()
+        before = children_cpu()
         t0 = time.perf_counter()
         subprocess.run(command, cwd=work, env=env, check=True, capture_output=True)
         wall = time.perf_counter() - t0
-        cpu = _children_cpu() - before
+        cpu = children_cpu() - before
         figures = len(list((out / "figures").glob("*.png")))
     return wall, cpu, figures
-
-
-def _children_cpu() -> float:
-    """User + system CPU of the finished child processes (reaped when the pool shuts down)."""
-    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return usage.ru_utime + usage.ru_stime
-
-
-def _load() -> str:
-    return " ".join(f"{v:.2f}" for v in os.getloadavg())
 
 
 if __name__ == "__main__":
