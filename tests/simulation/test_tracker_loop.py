@@ -105,6 +105,8 @@ def test_a_template_reaching_the_targets_border_is_always_rendered_in_full() -> 
     inset = "target.template=[[60,50],[339,50],[339,269],[60,269]]"
     table, made = _tracked_loop([inset])
     assert made.alone == len(table) - 1  # type: ignore[attr-defined, arg-type]
+    table, made = _tracked_loop([inset, "features.render_roi_margin_px=null"])  # whole frames
+    assert made.alone == 0  # type: ignore[attr-defined]
 
 
 def test_a_frame_searched_for_keypoints_is_tracked_again_on_the_full_rendering() -> None:

@@ -127,8 +127,8 @@ class TrackedFeatures:
         at least ``reach_px`` beyond the border's blended pixel (1 px) and the motion blur's
         reach (its kernel's radius, for an image motion of about ``lag`` per period)."""
         last = self.tracker.template_in_frame()
-        if last is None or self.reach_px is None:
-            return False
+        if last is None or self.reach_px is None or self.renderer.roi_margin_px is None:
+            return False  # (without the ROI mode the renderer draws whole frames)
         h = self.renderer.homography(world_from_camera, world_from_object)
         true_template = map_points(h, self._template_corners)
         target = map_points(h, self._target_corners)
