@@ -90,7 +90,9 @@ def test_rendering_the_target_alone_while_locked_on_keeps_the_full_renderings_lo
     bit here (the target's pixels are the full rendering's, its border's too but for the blur)."""
     alone, features_alone = _tracked_loop([])
     full, features_full = _tracked_loop(["features.render_target_only=false"])
-    assert features_alone.alone == len(alone) - 1  # type: ignore[attr-defined, arg-type]
+    # (this approach is fast: on frames where the last fit lags the target by more than the
+    # template's inset allows, the target is rendered in full)
+    assert 0.3 * len(alone) < features_alone.alone < len(alone)  # type: ignore[attr-defined, arg-type]
     assert features_full.alone == 0  # type: ignore[attr-defined]
     assert len(alone) == len(full) == 18  # type: ignore[arg-type]
     np.testing.assert_array_equal(alone.to_numpy(), full.to_numpy())  # type: ignore[attr-defined]
@@ -116,7 +118,7 @@ def test_a_frame_searched_for_keypoints_is_tracked_again_on_the_full_rendering()
     doubt = ["features.tracking.zncc_confident=1.0"]
     alone, features_alone = _tracked_loop(doubt)
     full, _ = _tracked_loop([*doubt, "features.render_target_only=false"])
-    assert features_alone.retracked == len(alone) - 1  # type: ignore[attr-defined, arg-type]
+    assert features_alone.retracked == features_alone.alone > 0  # type: ignore[attr-defined]
     np.testing.assert_array_equal(alone.to_numpy(), full.to_numpy())  # type: ignore[attr-defined]
 
 

@@ -123,9 +123,11 @@ class TrackedFeatures:
     def _reads_inside(self, world_from_camera: FloatArray, world_from_object: FloatArray) -> bool:
         """Whether the aligner, starting from the tracker's last fit, reads only pixels that the
         target alone renders as the full rendering does: the template's inset from the target's
-        border (true poses), less how far the last fit lies from the true template now (``lag``),
-        at least ``reach_px`` beyond the border's blended pixel (1 px) and the motion blur's
-        reach (its kernel's radius, for an image motion of about ``lag`` per period)."""
+        border (true poses), less twice how far the last fit lies from the true template now
+        (``lag``: the aligner starts from the last fit or from its constant-velocity prediction,
+        one period's motion further), at least ``reach_px`` beyond the border's blended pixel
+        (1 px) and the motion blur's reach (its kernel's radius, for an image motion of about
+        ``lag`` per period)."""
         last = self.tracker.template_in_frame()
         if last is None or self.reach_px is None or self.renderer.roi_margin_px is None:
             return False  # (without the ROI mode the renderer draws whole frames)
@@ -144,7 +146,7 @@ class TrackedFeatures:
         if not math.isfinite(lag) or not math.isfinite(inset):
             return False
         blur_px = math.ceil(0.5 * lag * self.exposure_periods) + 1 if self.exposure_periods > 0 else 0
-        return inset - lag >= self.reach_px + 1 + blur_px
+        return inset - 2.0 * lag >= self.reach_px + 1 + blur_px
 
     def _track(
         self,
