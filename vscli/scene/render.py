@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vscli.geometry import invert_pose, se3_exp
+from vscli.geometry import se3_exp
 from vscli.recordings.sequence import CameraIntrinsics, Target
 from vscli.scene.config import DefectsConfig
 from vscli.scene.target import object_from_target_px, target_points_object
@@ -437,7 +437,9 @@ class Renderer:
     ) -> FloatArray:
         """Exact 3D points (n, 3), camera frame, metres, of target pixels (n, 2) ``[u, v]``: the ideal
         3D features ``s_i`` (MODEL.md section 3)."""
-        cam_from_obj = invert_pose(world_from_camera) @ np.asarray(world_from_object, float)
+        cam_from_obj = _rigid_inverse(np.asarray(world_from_camera, float)) @ np.asarray(
+            world_from_object, float
+        )
         pts = target_points_object(self.target, target_px)
         return np.asarray(pts @ cam_from_obj[:3, :3].T + cam_from_obj[:3, 3])
 
