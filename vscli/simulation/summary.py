@@ -38,8 +38,7 @@ def _sum(values: np.ndarray) -> float:
 
 def _max_present(values: np.ndarray) -> float:
     """Largest of the column's numbers, NaN (not recorded) left out; NaN when there are none."""
-    present = values[~np.isnan(values)]
-    return float(np.max(present)) if present.size else math.nan
+    return _max(values[~np.isnan(values)])
 
 
 def run_events(cfg: SimulationConfig, result: SimulationResult) -> list[dict[str, Any]]:
@@ -143,7 +142,7 @@ def classify_outcome(
                 f"{last / prev:.1f}x its maximum {1e3 * prev:.2f} mm before"
             )
             return "diverged", cause, bound
-    settle = t >= t[-1] - oc.settle_s
+    settle = _settle_window(cfg, t)
     if (
         _static(cfg)
         and _long_enough(cfg, t)
@@ -162,6 +161,11 @@ def _goal_time(cfg: SimulationConfig, t: np.ndarray) -> float:
     """From when the error is against the goal: the proposed controller's error before t_f is
     against the moving reference, so a settle window reaching back before t_f proves nothing."""
     return cfg.controller.t_f if cfg.controller.kind == "proposed" else float(t[0])
+
+
+def _settle_window(cfg: SimulationConfig, t: np.ndarray) -> np.ndarray:
+    """The rows of the run's last ``outcome.settle_s``, where a convergence is judged."""
+    return np.asarray(t >= t[-1] - cfg.outcome.settle_s)
 
 
 def _long_enough(cfg: SimulationConfig, t: np.ndarray) -> bool:
@@ -184,7 +188,7 @@ def outcome_note(cfg: SimulationConfig, result: SimulationResult, outcome: str) 
             f"before {what} = {need:g} s"
         )
     tol = converged_tolerance_m(cfg, result)
-    worst = float(np.max(tab["rmse_true"][t >= t[-1] - cfg.outcome.settle_s]))
+    worst = float(np.max(tab["rmse_true"][_settle_window(cfg, t)]))
     return (
         f"static object, not converged: true RMSE up to {1e3 * worst:.3g} mm over the last "
         f"{cfg.outcome.settle_s:g} s, tolerance {1e3 * tol:.3g} mm"
