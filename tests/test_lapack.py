@@ -31,3 +31,19 @@ def test_without_the_extension_file_the_public_module_serves() -> None:
         f"assert all(getattr(ours, n) is getattr(public, n) for n in {ROUTINES!r})\n"
     )
     assert loaded_after(code, ["scipy.linalg"]) == ["scipy.linalg"]
+
+
+def test_numba_loads_the_kernels_without_scipy_linalg() -> None:
+    """numba's BLAS check and LAPACK pointers (``scipy.linalg.cython_blas``, ``cython_lapack``) are
+    the modules registered on their own by ``cython_tables_for_numba``; the plane fit's kernel
+    calls LAPACK (``np.linalg.eigh``), the joint loop's none."""
+    code = (
+        "from vscli.tracking.features import load_plane_kernel\n"
+        "assert load_plane_kernel() is None, load_plane_kernel()\n"
+        "assert 'scipy.linalg' not in sys.modules, 'scipy.linalg imported'\n"
+        "import scipy.linalg\n"
+        "from scipy.linalg import cython_blas, cython_lapack\n"
+        "assert cython_blas is sys.modules['scipy.linalg.cython_blas']\n"
+        "assert 'dgemm' in cython_blas.__pyx_capi__ and 'dsyevd' in cython_lapack.__pyx_capi__\n"
+    )
+    assert loaded_after(code, ["numba", "scipy.linalg"]) == ["numba", "scipy.linalg"]

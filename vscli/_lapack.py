@@ -22,33 +22,52 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-__all__ = ["dposv", "dpotrf", "dpotrs", "dtrtrs", "flapack_loaded_alone"]
+__all__ = ["cython_tables_for_numba", "dposv", "dpotrf", "dpotrs", "dtrtrs", "flapack_loaded_alone"]
 
-_NAME = "scipy.linalg._flapack"
 _ROUTINES = ("dposv", "dpotrf", "dpotrs", "dtrtrs")
 
 
-def _load_alone() -> ModuleType | None:
-    """``scipy.linalg._flapack`` without ``scipy.linalg`` (None when it cannot be loaded so)."""
-    if _NAME in sys.modules:
-        return sys.modules[_NAME]
+def _load_alone(stem: str = "_flapack") -> ModuleType | None:
+    """The extension module ``scipy.linalg.<stem>`` without ``scipy.linalg`` (None when it cannot
+    be loaded so)."""
+    name = f"scipy.linalg.{stem}"
+    if name in sys.modules:
+        return sys.modules[name]
+    if "scipy.linalg" in sys.modules:  # the package is loaded: its usual import costs nothing more
+        return importlib.import_module(name)
     import scipy  # ~10 ms: SciPy's own start-up (on Windows, the folders of its DLLs)
 
     folder = Path(scipy.__path__[0]) / "linalg"
     for suffix in importlib.machinery.EXTENSION_SUFFIXES:
-        path = folder / f"_flapack{suffix}"
+        path = folder / f"{stem}{suffix}"
         if path.is_file():
             break
     else:
         return None
-    loader = importlib.machinery.ExtensionFileLoader(_NAME, str(path))
-    spec = importlib.util.spec_from_file_location(_NAME, path, loader=loader)
+    loader = importlib.machinery.ExtensionFileLoader(name, str(path))
+    spec = importlib.util.spec_from_file_location(name, path, loader=loader)
     if spec is None:
         return None
     module = importlib.util.module_from_spec(spec)
     loader.exec_module(module)
-    sys.modules[_NAME] = module
+    sys.modules[name] = module
     return module
+
+
+def cython_tables_for_numba() -> bool:
+    """Register ``scipy.linalg.cython_blas`` and ``scipy.linalg.cython_lapack`` loaded on their own,
+    before numba loads a kernel. numba checks for BLAS when it loads its first compiled function
+    (``numba.np.linalg.ensure_blas``, ``import scipy.linalg.cython_blas``) and takes LAPACK's
+    function pointers from ``cython_lapack``; importing them the usual way loads all of
+    ``scipy.linalg`` (0.1-0.3 s, as above). An import of a registered submodule finds it in
+    ``sys.modules`` and does not load the package. Returns whether both are registered (False:
+    numba imports them the usual way). One difference remains: after a later ``import scipy.linalg``
+    the attribute ``scipy.linalg.cython_blas`` is missing (``from scipy.linalg import
+    cython_blas`` and ``importlib.import_module`` find the module)."""
+    try:
+        return all(_load_alone(stem) is not None for stem in ("cython_blas", "cython_lapack"))
+    except Exception:  # any failure: numba's own import is the fallback
+        return False
 
 
 def _routines() -> tuple[dict[str, Any], bool]:

@@ -1,14 +1,21 @@
-"""``robot.compiled_joint_loop``: which joint loop a run takes, and that the summary says so."""
+"""``robot.compiled_joint_loop`` and ``features.compiled_plane_fit``: which kernels a run takes, and
+that the summary says so."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from vscli.config import load_config
 from vscli.errors import ConfigError
 from vscli.simulation import SimulationConfig, simulate_loop, summarise
-from vscli.simulation.config import COMPILED_LOOP_MIN_PERIODS
-from vscli.simulation.scenario import uses_compiled_loop
+from vscli.simulation.config import (
+    COMPILED_JOINT_LOOP_SAVES_S,
+    COMPILED_LOAD_S,
+    COMPILED_LOOP_MIN_PERIODS,
+    COMPILED_PLANE_FIT_SAVES_S,
+)
+from vscli.simulation.scenario import compiled_kernels, uses_compiled_loop
 
 
 def _cfg(*overrides: str) -> SimulationConfig:
@@ -18,7 +25,7 @@ def _cfg(*overrides: str) -> SimulationConfig:
 def test_auto_compiles_only_runs_long_enough_for_the_load_to_pay() -> None:
     short = _cfg("duration_s=16")  # the paper's experiment length: 480 periods at 30 fps
     assert short.robot.compiled_joint_loop == "auto" and short.n_periods < COMPILED_LOOP_MIN_PERIODS
-    assert not uses_compiled_loop(short)
+    assert short.features.source == "ideal" and not uses_compiled_loop(short)
     long = _cfg(f"duration_s={COMPILED_LOOP_MIN_PERIODS / 30.0}")
     assert long.n_periods >= COMPILED_LOOP_MIN_PERIODS and uses_compiled_loop(long)
     assert not uses_compiled_loop(_cfg("duration_s=60", "robot.kind=free_camera"))
@@ -26,9 +33,53 @@ def test_auto_compiles_only_runs_long_enough_for_the_load_to_pay() -> None:
     assert not uses_compiled_loop(_cfg("duration_s=60", "robot.compiled_joint_loop=false"))
 
 
-def test_a_bad_choice_is_refused() -> None:
-    with pytest.raises(ConfigError, match=r"robot\.compiled_joint_loop: "):
-        _cfg("robot.compiled_joint_loop=sometimes")
+def test_with_the_tracker_the_two_kernels_pay_together() -> None:
+    """The tracker's plane fit adds its saving to the joint loop's: paper_exp2 (480 periods, the
+    tracker on the arm) is past their joint break-even, not past either alone."""
+    both = COMPILED_JOINT_LOOP_SAVES_S + COMPILED_PLANE_FIT_SAVES_S
+    tracker = ("features.source=tracker",)
+    paper = _cfg(*tracker, "duration_s=16")
+    assert paper.n_periods * both >= COMPILED_LOAD_S > paper.n_periods * COMPILED_JOINT_LOOP_SAVES_S
+    assert compiled_kernels(paper) == (True, True)
+    # one kernel set to false: the other's saving alone is weighed
+    assert compiled_kernels(_cfg(*tracker, "duration_s=16", "features.compiled_plane_fit=false")) == (
+        False,
+        False,
+    )
+    assert compiled_kernels(_cfg(*tracker, "duration_s=16", "robot.compiled_joint_loop=false")) == (
+        False,
+        False,
+    )
+    # one set to true: numba is loaded anyway, so the auto one runs compiled whatever the length
+    assert compiled_kernels(_cfg(*tracker, "duration_s=1", "robot.compiled_joint_loop=true")) == (True, True)
+    assert compiled_kernels(_cfg(*tracker, "duration_s=1", "features.compiled_plane_fit=true")) == (
+        True,
+        True,
+    )
+    assert compiled_kernels(_cfg(*tracker, "duration_s=1")) == (False, False)
+    # the free camera has no joint loop: the plane fit alone, from its own break-even
+    free = ("robot.kind=free_camera", *tracker)
+    assert compiled_kernels(_cfg(*free, "duration_s=16")) == (False, False)
+    assert compiled_kernels(
+        _cfg(*free, f"duration_s={COMPILED_LOAD_S / COMPILED_PLANE_FIT_SAVES_S / 30 + 0.1}")
+    ) == (
+        False,
+        True,
+    )
+    # the pixel lift has no plane fit; ideal features neither
+    assert compiled_kernels(_cfg(*tracker, "duration_s=16", "features.tracking.lift.mode=pixel")) == (
+        False,
+        False,
+    )
+    assert compiled_kernels(_cfg("duration_s=16", "features.compiled_plane_fit=true")) == (False, False)
+
+
+@pytest.mark.parametrize("key", ["robot.compiled_joint_loop", "features.compiled_plane_fit"])
+def test_a_bad_choice_is_refused(key: str) -> None:
+    with pytest.raises(
+        ConfigError, match=rf"{key.replace('.', chr(92) + '.')}: .*expected true, false or auto"
+    ):
+        _cfg(f"{key}=sometimes")
 
 
 @pytest.mark.parametrize(
@@ -46,3 +97,25 @@ def test_the_summary_names_the_joint_loop_that_ran(choice: str, ran: str) -> Non
 def test_the_free_camera_has_no_joint_loop() -> None:
     cfg = _cfg("duration_s=0.2", "robot.kind=free_camera")
     assert summarise(cfg, simulate_loop(cfg))["joint_loop"] is None
+
+
+@pytest.mark.parametrize(("choice", "ran"), [("false", "numpy"), ("true", "compiled")])
+def test_the_summary_names_the_plane_fit_that_ran_and_both_fits_agree(choice: str, ran: str) -> None:
+    """With the tracker in the loop, ``plane_fit`` says which fit ran; ideal features have none.
+    The two fits give the same plane to round-off, so the same run to far within the tracker's
+    noise (here 1e-9 m in every feature)."""
+    if ran == "compiled":
+        pytest.importorskip("numba")
+    base = ("features.source=tracker", "duration_s=0.5", "robot.compiled_joint_loop=false")
+    cfg = _cfg(*base, f"features.compiled_plane_fit={choice}")
+    result = simulate_loop(cfg)
+    summary = summarise(cfg, result)
+    assert summary["plane_fit"] == ran and summary["plane_fit_note"] is None
+    assert summary["joint_loop"] == "pinocchio"
+    other = _cfg(*base, f"features.compiled_plane_fit={'true' if choice == 'false' else 'false'}")
+    twin = simulate_loop(other).timeseries
+    columns = [c for c in result.timeseries.columns if c[0] == "s" and c[1].isdigit()]  # s1_x ...
+    assert len(columns) == 3 * cfg.target.n_features and len(twin) == len(result.timeseries) == cfg.n_periods
+    a, b = result.timeseries[columns], twin[columns]
+    assert np.all(np.isfinite(a)) and float(np.max(np.abs(a - b))) < 1e-9
+    assert summarise(_cfg("duration_s=0.2"), simulate_loop(_cfg("duration_s=0.2")))["plane_fit"] is None

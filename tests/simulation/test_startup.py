@@ -33,3 +33,17 @@ def test_the_simulate_command_does_not_import_pandas_or_scipy_linalg(tmp_path: P
     watched = ["pandas", "scipy.linalg", "scipy._lib._array_api"]
     assert loaded_after(_simulate(out, "duration_s=0.1"), watched) == []
     assert (out / "timeseries.csv").is_file() and (out / "summary.json").is_file()
+
+
+def test_the_compiled_kernels_do_not_bring_scipy_linalg_back(tmp_path: Path) -> None:
+    """numba, loaded for the compiled joint loop and plane fit (paper_exp2's default), checks for
+    BLAS through ``scipy.linalg.cython_blas``: registered alone (``vscli._lapack``), so the 0.1-0.3 s
+    of scipy.linalg stay out of the start-up."""
+    out = tmp_path / "run"
+    overrides = ("duration_s=0.1", "robot.compiled_joint_loop=true", "features.compiled_plane_fit=true")
+    code = _simulate(out, *overrides) + (
+        "import json\n"
+        f"summary = json.loads(open({str(out / 'summary.json')!r}).read())\n"
+        "assert (summary['joint_loop'], summary['plane_fit']) == ('compiled', 'compiled'), summary\n"
+    )
+    assert loaded_after(code, ["numba", "scipy.linalg", "pandas"]) == ["numba"]

@@ -22,9 +22,14 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from vscli._lapack import cython_tables_for_numba
+
 __all__ = ["Chain", "bounds_of", "camera_limits", "chain_of", "fk_jacobian", "joint_loop"]
 
 FloatArray = NDArray[np.float64]
+
+# before numba loads this module's first kernel: its BLAS check without all of scipy.linalg
+cython_tables_for_numba()
 
 # joint kinds of the chain arrays
 REVOLUTE = 0

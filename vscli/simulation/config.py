@@ -59,10 +59,32 @@ DEFAULT_HAND_EYE: list[list[float]] = [
 DEFAULT_Q0: list[float] = [0.0, 0.55, 0.0, -1.45, 0.0, 1.15, 0.0]
 
 
-# ``robot.compiled_joint_loop: auto`` runs the compiled joint loop from this many vision periods
-# on: loading it costs ~0.7-1.2 s of CPU once per process and saves ~1.1 ms per period of the
-# iiwa 7 at 1 kHz (docs/performance.md, round 3), so it pays for itself from ~700-1100 periods.
-COMPILED_LOOP_MIN_PERIODS = 900
+# ``auto`` for the compiled kernels (``robot.compiled_joint_loop``, ``features.compiled_plane_fit``):
+# compiled when what they save over the run's vision periods pays for loading them, once per
+# process (numba's import and the kernels' cached machine code). Measured on the 2-core VM of
+# docs/performance.md (2026-12-18, "The compiled kernels' choice"), in loop wall time: the load
+# 0.41-0.42 s, the iiwa 7's 1 kHz joint loop 0.6 ms per period faster (0.7 with the tracker in
+# the loop), the tracker's plane fit 0.3 ms.
+COMPILED_LOAD_S = 0.42
+COMPILED_JOINT_LOOP_SAVES_S = 0.6e-3
+COMPILED_PLANE_FIT_SAVES_S = 0.3e-3
+# the arm with ideal features: compiled from this many vision periods on
+COMPILED_LOOP_MIN_PERIODS = math.ceil(COMPILED_LOAD_S / COMPILED_JOINT_LOOP_SAVES_S)
+# ... and with the tracker's compiled plane fit (both kernels' savings)
+_COMPILED_BOTH_MIN_PERIODS = math.ceil(
+    COMPILED_LOAD_S / (COMPILED_JOINT_LOOP_SAVES_S + COMPILED_PLANE_FIT_SAVES_S)
+)
+
+
+def auto_choice(value: Any) -> bool | str:
+    """A ``bool | "auto"`` config value: one message for the union (pydantic would report each
+    member)."""
+    if isinstance(value, bool):
+        return value
+    text = value.strip().lower() if isinstance(value, str) else None
+    if text in ("true", "false", "auto"):
+        return {"true": True, "false": False}.get(text, "auto")
+    raise ValueError("expected true, false or auto")
 
 
 class RobotConfig(ConfigModel):
@@ -113,9 +135,11 @@ class RobotConfig(ConfigModel):
     compiled_joint_loop: bool | Literal["auto"] = Field(
         "auto",
         description="run the low-level joint loop through the compiled kernel (numba; same arithmetic to "
-        "round-off, ~10x faster per period; loading it costs ~1 s of CPU once per process); false = "
-        "pinocchio per substep; auto = compiled when the run has at least "
-        "COMPILED_LOOP_MIN_PERIODS (900) vision periods, where the load pays for itself",
+        "round-off, ~8x faster per period; loading numba costs ~0.4 s of CPU once per process); false = "
+        "pinocchio per substep; auto = compiled when the run's compiled kernels save more than their "
+        f"load: with ideal features from {COMPILED_LOOP_MIN_PERIODS} vision periods, with the tracker's "
+        f"compiled plane fit from {_COMPILED_BOTH_MIN_PERIODS} "
+        "(docs/simulation.md)",
     )
     check_path: bool = Field(
         True,
@@ -126,13 +150,7 @@ class RobotConfig(ConfigModel):
     @field_validator("compiled_joint_loop", mode="before")
     @classmethod
     def _check_choice(cls, value: Any) -> bool | str:
-        # one message for the union bool | "auto" (pydantic would report each member)
-        if isinstance(value, bool):
-            return value
-        text = value.strip().lower() if isinstance(value, str) else None
-        if text in ("true", "false", "auto"):
-            return {"true": True, "false": False}.get(text, "auto")
-        raise ValueError("expected true, false or auto")
+        return auto_choice(value)
 
     @field_validator("hand_eye")
     @classmethod
@@ -232,6 +250,18 @@ class FeaturesConfig(ConfigModel):
         "searches keypoints is tracked again on the full rendering. The same timeseries.csv on "
         "paper_exp2 (docs/scene.md); false = the full rendering on every frame",
     )
+    compiled_plane_fit: bool | Literal["auto"] = Field(
+        "auto",
+        description="tracker: fit the 3D features' plane with the compiled kernel (numba; the same fit "
+        "to round-off, ~3x faster per frame); false = NumPy; auto = compiled when the run's compiled "
+        "kernels save more than their load (robot.compiled_joint_loop): on the free camera from "
+        f"{math.ceil(COMPILED_LOAD_S / COMPILED_PLANE_FIT_SAVES_S)} vision periods (docs/simulation.md)",
+    )
+
+    @field_validator("compiled_plane_fit", mode="before")
+    @classmethod
+    def _check_choice(cls, value: Any) -> bool | str:
+        return auto_choice(value)
 
 
 class GainConfig(ConfigModel):

@@ -680,6 +680,11 @@ def _simulate(
             # which joint loop ran (robot.compiled_joint_loop), and why not the compiled one if asked
             extra["joint_loop"] = "compiled" if scenario.robot.prepare() else "pinocchio"
             extra["joint_loop_note"] = scenario.robot.kernel_error or None
+    compiled_fit = getattr(loop.features, "compiled_fit", None)  # the tracker in the loop
+    if compiled_fit is not None and cfg.features.tracking.lift.mode == "plane":
+        # which plane fit ran (features.compiled_plane_fit), and why not the compiled one if asked
+        extra["plane_fit"] = "compiled" if compiled_fit else "numpy"
+        extra["plane_fit_note"] = getattr(loop.features, "compiled_fit_note", None)
     return SimulationResult(table, status, reason, wall, rows * T, loop.n, extra)
 
 

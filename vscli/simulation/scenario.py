@@ -22,7 +22,12 @@ from vscli.robot.feasibility import PathCheck, follow_camera_path
 from vscli.robot.kinematics import DEFAULT_URDF, CameraLimits, RobotModel
 from vscli.scene.motion import ObjectMotion, make_object_motion
 from vscli.scene.target import build_target, target_points_object
-from vscli.simulation.config import COMPILED_LOOP_MIN_PERIODS, SimulationConfig
+from vscli.simulation.config import (
+    COMPILED_JOINT_LOOP_SAVES_S,
+    COMPILED_LOAD_S,
+    COMPILED_PLANE_FIT_SAVES_S,
+    SimulationConfig,
+)
 
 __all__ = [
     "Scenario",
@@ -114,16 +119,36 @@ def _check_view(points: FloatArray, intrinsics: CameraIntrinsics, what: str, key
         )
 
 
+def compiled_kernels(cfg: SimulationConfig) -> tuple[bool, bool]:
+    """Whether the run asks for the compiled joint loop (``robot.compiled_joint_loop``) and for the
+    tracker's compiled plane fit (``features.compiled_plane_fit``). ``true`` and ``false`` are
+    taken as they are; a kernel that does not apply (the free camera has no joint loop, ideal
+    features and the pixel lift no plane fit) is off. The ``auto`` ones are on when numba is
+    loaded anyway (another kernel set to true), or when what all the kernels not set to false save
+    over the run's vision periods pays for their load (:data:`~vscli.simulation.config.COMPILED_LOAD_S`).
+    Deterministic in the config, so a rerun of a resolved config takes the same path. A kernel
+    that cannot run (numba missing) falls back to the NumPy or pinocchio code."""
+    features = cfg.features
+    applies = {
+        "joint": cfg.robot.kind != "free_camera",
+        "plane": features.source == "tracker" and features.tracking.lift.mode == "plane",
+    }
+    choices = {"joint": cfg.robot.compiled_joint_loop, "plane": features.compiled_plane_fit}
+    saves = {"joint": COMPILED_JOINT_LOOP_SAVES_S, "plane": COMPILED_PLANE_FIT_SAVES_S}
+    on = {name: applies[name] and choices[name] is True for name in applies}
+    auto = [name for name in applies if applies[name] and choices[name] == "auto"]
+    if auto:
+        pays = cfg.n_periods * sum(
+            saves[name] for name in applies if applies[name] and choices[name] is not False
+        )
+        if any(on.values()) or pays >= COMPILED_LOAD_S:
+            on.update(dict.fromkeys(auto, True))
+    return on["joint"], on["plane"]
+
+
 def uses_compiled_loop(cfg: SimulationConfig) -> bool:
-    """Whether the run asks for the compiled joint loop: ``robot.compiled_joint_loop`` itself, or
-    for ``auto`` whether the run is long enough for the kernel's load to pay
-    (:data:`~vscli.simulation.config.COMPILED_LOOP_MIN_PERIODS` vision periods; a free camera has
-    no joint loop). Deterministic in the config, so a rerun of a resolved config takes the same
-    path. The robot falls back to pinocchio's loop when the kernel cannot run (numba missing)."""
-    choice = cfg.robot.compiled_joint_loop
-    if choice == "auto":
-        return cfg.robot.kind != "free_camera" and cfg.n_periods >= COMPILED_LOOP_MIN_PERIODS
-    return bool(choice)
+    """Whether the run asks for the compiled joint loop (:func:`compiled_kernels`)."""
+    return compiled_kernels(cfg)[0]
 
 
 def build_scenario(cfg: SimulationConfig) -> Scenario:

@@ -400,6 +400,8 @@ def summarise(cfg: SimulationConfig, result: SimulationResult) -> dict[str, Any]
         time_ms_per_period=result.extra.get("time_ms_per_period", {}),
         joint_loop=result.extra.get("joint_loop"),
         joint_loop_note=result.extra.get("joint_loop_note"),
+        plane_fit=result.extra.get("plane_fit"),
+        plane_fit_note=result.extra.get("plane_fit_note"),
         real_time_factor=result.simulated_s / result.wall_s if result.wall_s > 0 else math.inf,
     )
     return out

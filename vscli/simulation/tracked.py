@@ -26,9 +26,9 @@ from numpy.typing import NDArray
 from vscli.recordings.sequence import Frame
 from vscli.scene.render import DeferredDepth, Renderer
 from vscli.simulation.config import SimulationConfig
-from vscli.simulation.scenario import Scenario
+from vscli.simulation.scenario import Scenario, compiled_kernels
 from vscli.tracking.config import LiftConfig
-from vscli.tracking.features import lift_features, map_pixels, map_points, plane_sample_box
+from vscli.tracking.features import lift_features, load_plane_kernel, map_pixels, map_points, plane_sample_box
 from vscli.tracking.tracker import FrameTrack, Tracker
 from vscli.tracking.zncc_ic import TemplateAligner
 
@@ -52,6 +52,8 @@ class TrackedFeatures:
     target_only: bool = True  # features.render_target_only
     reach_px: float | None = None  # how far beyond its samples the aligner reads (None: unknown)
     exposure_periods: float = 0.0  # the motion blur's exposure, in vision periods
+    compiled_fit: bool = False  # features.compiled_plane_fit, as the run resolves it
+    compiled_fit_note: str | None = None  # why the compiled fit asked for does not run
     alone: int = 0  # frames rendered as the target alone
     retracked: int = 0  # ... of which tracked again on the full rendering (keypoints searched)
 
@@ -70,7 +72,14 @@ class TrackedFeatures:
             roi_margin_px=cfg.features.render_roi_margin_px,
         )
         tracker = Tracker(scenario.target, scenario.intrinsics, cfg.features.tracking)
-        features = cls(renderer, tracker, target_only=cfg.features.render_target_only)
+        features = cls(
+            renderer,
+            tracker,
+            target_only=cfg.features.render_target_only,
+        )
+        if compiled_kernels(cfg)[1]:  # loaded here, at the set-up, not in the first period
+            features.compiled_fit_note = load_plane_kernel()
+            features.compiled_fit = features.compiled_fit_note is None
         aligner = tracker.aligner
         if isinstance(aligner, TemplateAligner):
             # a sample at pyramid level L reads the frame's pixels within 2^L (bilinear at that
@@ -189,7 +198,9 @@ class TrackedFeatures:
             frame_depth = depth.frame(reads if reads is not None else (0, 0, 0, 0))
         self.render_ms += (time.perf_counter() - start) * 1e3
         start = time.perf_counter()
-        points, valid = lift_features(track.pixels, frame_depth, tracker.intrinsics, region, lift)
+        points, valid = lift_features(
+            track.pixels, frame_depth, tracker.intrinsics, region, lift, compiled=self.compiled_fit
+        )
         self.track_ms += (time.perf_counter() - start) * 1e3
         return replace(track, points=points, valid=valid)
 

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from vscli.recordings.sequence import CameraIntrinsics
 from vscli.tracking.config import LiftConfig
 
-__all__ = ["fit_plane", "lift_features", "map_pixels"]
+__all__ = ["fit_plane", "lift_features", "load_plane_kernel", "map_pixels"]
 
 FloatArray = NDArray[np.float64]
 
@@ -164,6 +164,31 @@ def _fit_plane_columns(P: FloatArray, inlier_m: float, seed: int) -> tuple[Float
     return n_vec, d0, int(np.count_nonzero(inliers))
 
 
+def load_plane_kernel() -> str | None:
+    """Load the compiled plane fit (:mod:`vscli.tracking._plane_kernel`: numba's import and the
+    kernels' cached machine code, compiled the first time after an install) and run it once on
+    a small plane, so that a caller's first frame does not pay for it. None when it runs, else
+    why not (numba missing, a compile that fails): ``lift_features(..., compiled=True)`` would
+    fail the same way, so the caller keeps the NumPy fit."""
+    try:
+        from vscli.tracking import _plane_kernel as kernel
+
+        u, v = np.meshgrid(np.arange(4.0), np.arange(4.0))
+        points = np.stack([u.ravel(), v.ravel(), np.full(16, 1.0)])
+        kernel.grid_points(
+            np.ones((2, 2), np.float32),
+            np.ones((2, 2), np.uint8),
+            1,
+            (0, 0),
+            (1.0, 1.0, 0.0, 0.0),
+            (0.0, 2.0),
+        )
+        kernel.fit_plane(points, _hypothesis_indices(16, 0), 0.01)
+    except Exception as err:  # ImportError, numba's errors: keep the NumPy fit
+        return f"{type(err).__name__}: {err}".splitlines()[0]
+    return None
+
+
 def _shrink(polygon: FloatArray, factor: float) -> FloatArray:
     centre = polygon.mean(axis=0)
     return centre + factor * (polygon - centre)
@@ -175,6 +200,8 @@ def lift_features(
     intrinsics: CameraIntrinsics,
     region_polygon_px: FloatArray | None = None,
     config: LiftConfig | None = None,
+    *,
+    compiled: bool = False,
 ) -> tuple[FloatArray, NDArray[np.bool_]]:
     """3D features (n, 3) in the camera frame, m, and their validity (n,).
 
@@ -184,6 +211,8 @@ def lift_features(
     fitted to the valid depth inside it (shrunk by 10% to keep clear of the target's border);
     otherwise each feature takes the median valid depth in a small window around it.
     Invalid features (pixel outside the image or not finite, no depth, no plane) are NaN.
+    ``compiled``: fit the plane with the compiled kernel (:mod:`vscli.tracking._plane_kernel`,
+    numba; the same fit to round-off, ~5x faster; importing numba costs ~0.4 s once per process).
     """
     cfg = config or LiftConfig()
     px = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
@@ -200,7 +229,7 @@ def lift_features(
         return points, valid
     rays = _rays(px, intrinsics)
     if cfg.mode == "plane" and region_polygon_px is not None and np.all(np.isfinite(region_polygon_px)):
-        plane = _plane_in_region(depth, intrinsics, np.asarray(region_polygon_px, float), cfg)
+        plane = _plane_in_region(depth, intrinsics, np.asarray(region_polygon_px, float), cfg, compiled)
         if plane is None:
             return points, valid
         n_vec, d0 = plane
@@ -257,6 +286,7 @@ def _plane_in_region(
     K: CameraIntrinsics,
     polygon: FloatArray,
     cfg: LiftConfig,
+    compiled: bool = False,
 ) -> tuple[FloatArray, float] | None:
     h, w = depth.shape
     box = plane_sample_box(polygon, (w, h), cfg)
@@ -267,17 +297,26 @@ def _plane_in_region(
     pts = np.round((poly - np.array(lo, float)) * 16.0).astype(np.int32).reshape(-1, 1, 2)
     cv2.fillPoly(mask, [pts], 1, shift=4)
     sub = depth[lo[1] : hi[1] + 1 : step, lo[0] : hi[0] + 1 : step]
-    sel = mask[::step, ::step].astype(bool) & _good(sub, cfg)
-    vs, us = np.nonzero(sel)
-    if len(us) * step**2 < cfg.min_depth_points or len(us) < 10:
-        return None
-    us, vs = us * step + lo[0], vs * step + lo[1]
-    z = sub[sel].astype(np.float64)  # = depth[vs, us], in the same (row-major) order
-    xyz = np.empty((3, len(z)))  # the rays K⁻¹ [u, v, 1]ᵀ scaled by z, as columns
-    xyz[0] = (us - K.cx) / K.fx * z
-    xyz[1] = (vs - K.cy) / K.fy * z
-    xyz[2] = z
-    fit = _fit_plane_columns(xyz, cfg.plane_inlier_m, 0)
+    if compiled:
+        from vscli.tracking import _plane_kernel as kernel
+
+        z_range = (cfg.min_depth_m, cfg.max_depth_m)
+        xyz = kernel.grid_points(sub, mask, step, lo, (K.fx, K.fy, K.cx, K.cy), z_range)
+        if xyz.shape[1] * step**2 < cfg.min_depth_points or xyz.shape[1] < 10:
+            return None
+        fit = kernel.fit_plane(xyz, _hypothesis_indices(xyz.shape[1], 0), cfg.plane_inlier_m)
+    else:
+        sel = mask[::step, ::step].astype(bool) & _good(sub, cfg)
+        vs, us = np.nonzero(sel)
+        if len(us) * step**2 < cfg.min_depth_points or len(us) < 10:
+            return None
+        us, vs = us * step + lo[0], vs * step + lo[1]
+        z = sub[sel].astype(np.float64)  # = depth[vs, us], in the same (row-major) order
+        xyz = np.empty((3, len(z)))  # the rays K⁻¹ [u, v, 1]ᵀ scaled by z, as columns
+        xyz[0] = (us - K.cx) / K.fx * z
+        xyz[1] = (vs - K.cy) / K.fy * z
+        xyz[2] = z
+        fit = _fit_plane_columns(xyz, cfg.plane_inlier_m, 0)
     if fit is None or fit[2] * step**2 < cfg.min_depth_points:
         return None
     return fit[0], fit[1]
