@@ -110,3 +110,26 @@ def test_the_lifted_features_are_the_numpy_fits_to_round_off() -> None:
 
 def test_the_kernel_loads_and_says_nothing_is_wrong() -> None:
     assert load_plane_kernel() is None
+
+
+def test_the_sample_box_is_the_numpy_shrink_to_the_bit() -> None:
+    """``plane_sample_box`` shrinks the polygon on Python floats: the values of NumPy's
+    ``c + 0.9 (p - c)`` with ``c = polygon.mean(axis=0)``, to the bit."""
+    from vscli.tracking.features import plane_sample_box
+
+    rng = np.random.default_rng(21)
+    cfg = LiftConfig()
+    for _ in range(300):
+        poly = _polygon(rng)[: int(rng.integers(3, 5))] * rng.uniform(0.5, 1.5)
+        box = plane_sample_box(poly, (640, 480), cfg)
+        centre = poly.mean(axis=0)
+        want = centre + 0.9 * (poly - centre)
+        if box is None:
+            assert want[:, 0].max() < 1.0 or want[:, 1].max() < 1.0 or want.min() > 478
+            continue
+        shrunk, lo, hi, step = box
+        np.testing.assert_array_equal(shrunk, want)
+        assert lo == (max(int(np.floor(want[:, 0].min())), 0), max(int(np.floor(want[:, 1].min())), 0))
+        assert hi == (min(int(np.ceil(want[:, 0].max())), 639), min(int(np.ceil(want[:, 1].max())), 479))
+        n = (hi[1] - lo[1] + 1) * (hi[0] - lo[0] + 1)
+        assert step == max(1, int(np.sqrt(n / (1.5 * cfg.max_depth_points))))

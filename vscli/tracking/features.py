@@ -189,11 +189,6 @@ def load_plane_kernel() -> str | None:
     return None
 
 
-def _shrink(polygon: FloatArray, factor: float) -> FloatArray:
-    centre = polygon.mean(axis=0)
-    return centre + factor * (polygon - centre)
-
-
 def lift_features(
     pixels: FloatArray,
     depth_m: NDArray[np.floating] | None,
@@ -268,8 +263,15 @@ def plane_sample_box(
     sub-grid of about 1.5 ``max_depth_points`` pixels; None when the box is empty. The closed loop
     renders depth only there (``vscli.simulation.tracked``)."""
     w, h = size
-    poly = _shrink(polygon, 0.9)
-    (x0, y0), (x1, y1) = poly.min(axis=0).tolist(), poly.max(axis=0).tolist()
+    # the polygon shrunk by 10 % towards its centre, c + 0.9 (p - c) with c the mean vertex, on
+    # Python floats (the NumPy expressions' values to the bit: NumPy's mean over the rows adds
+    # them in order)
+    rows = np.asarray(polygon, dtype=float).tolist()
+    cx, cy = sum(x for x, _ in rows) / len(rows), sum(y for _, y in rows) / len(rows)
+    shrunk = [[cx + 0.9 * (x - cx), cy + 0.9 * (y - cy)] for x, y in rows]
+    poly = np.array(shrunk)
+    xs, ys = [x for x, _ in shrunk], [y for _, y in shrunk]
+    x0, y0, x1, y1 = min(xs), min(ys), max(xs), max(ys)
     # the pixel box (integer corners, clipped to the image), on Python ints
     lo = (min(max(math.floor(x0), 0), w - 1), min(max(math.floor(y0), 0), h - 1))
     hi = (min(max(math.ceil(x1), 0), w - 1), min(max(math.ceil(y1), 0), h - 1))
@@ -277,7 +279,7 @@ def plane_sample_box(
         return None
     # a regular sub-grid of about max_depth_points pixels: plenty for 3 plane parameters
     n = (hi[1] - lo[1] + 1) * (hi[0] - lo[0] + 1)
-    step = max(1, int(np.sqrt(n / (1.5 * cfg.max_depth_points))))
+    step = max(1, int(math.sqrt(n / (1.5 * cfg.max_depth_points))))
     return poly, lo, hi, step
 
 
