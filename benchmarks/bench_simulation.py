@@ -136,10 +136,10 @@ def main() -> None:
     cpu = next((ln.split(":", 1)[1].strip() for ln in info if ln.startswith("model name")), "?")
     print(f"machine: {platform.node()} nproc={os.cpu_count()} cpu={cpu} ({pinned})")
     print(f"date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; other jobs may share the cores")
-    # the loop's throughput with the compiled joint loop, as batch workers and runs of 900+ periods
-    # use it (the default `auto` keeps pinocchio's loop for shorter single runs, where loading the
-    # kernel would cost more than it saves)
-    d = [f"duration_s={args.duration}", "robot.compiled_joint_loop=true"]
+    # the loop's throughput with the compiled kernels (the joint loop, the tracker's plane fit), as
+    # runs long enough for their load to pay use them (`auto`: paper_exp2 with the tracker from 467
+    # periods, so its 16 s too; ideal features on the arm from 700; docs/simulation.md)
+    d = [f"duration_s={args.duration}", "robot.compiled_joint_loop=true", "features.compiled_plane_fit=true"]
     cases = [
         ("ideal, free camera", None, ["robot.kind=free_camera", *d]),
         ("ideal, iiwa7 1 kHz", None, d),

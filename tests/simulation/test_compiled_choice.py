@@ -119,3 +119,19 @@ def test_the_summary_names_the_plane_fit_that_ran_and_both_fits_agree(choice: st
     a, b = result.timeseries[columns], twin[columns]
     assert np.all(np.isfinite(a)) and float(np.max(np.abs(a - b))) < 1e-9
     assert summarise(_cfg("duration_s=0.2"), simulate_loop(_cfg("duration_s=0.2")))["plane_fit"] is None
+
+
+def test_a_plane_kernel_that_fails_to_load_leaves_the_numpy_fit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A broken compile (here: the kernel raising) is caught at the set-up: the run takes the NumPy
+    fit and the summary says why."""
+    kernel = pytest.importorskip("vscli.tracking._plane_kernel")
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("no locator available for file")
+
+    monkeypatch.setattr(kernel, "fit_plane", broken)
+    cfg = _cfg("features.source=tracker", "duration_s=0.2", "features.compiled_plane_fit=true")
+    summary = summarise(cfg, simulate_loop(cfg))
+    assert summary["status"] == "completed"
+    assert summary["plane_fit"] == "numpy"
+    assert summary["plane_fit_note"] == "RuntimeError: no locator available for file"
