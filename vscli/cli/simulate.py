@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import threading
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -27,7 +29,18 @@ def simulate(
     with user_errors(inputs=[config]):
         cfg = load_config(SimulationConfig, config, set_ or [])
         with progress_bar("simulating") as progress:
-            summary = run_simulation(cfg, out, progress=progress)
+            notice = _slow_kernels_notice(cfg)
+
+            def shown(done: int, total: int) -> None:
+                if notice is not None:
+                    notice.cancel()  # the first period ran: the kernels are loaded
+                progress(done, total)
+
+            try:
+                summary = run_simulation(cfg, out, progress=shown)
+            finally:
+                if notice is not None:
+                    notice.cancel()
     after = summary.get("rmse_max_after_approach")
     after_text = (
         f"max RMSE after the approach {after * 1e3:.3f} mm"
@@ -61,3 +74,28 @@ def simulate(
     typer.echo(line)
     if outcome in BAD_OUTCOMES:
         raise typer.Exit(2)
+
+
+_NOTICE_AFTER_S = 2.5  # loading cached kernels and the rest of the set-up take ~1 s
+
+
+def _slow_kernels_notice(cfg: Any) -> threading.Timer | None:
+    """When the run uses compiled kernels (docs/simulation.md "The compiled kernels"): a timer that
+    says, if the set-up is still running after ``_NOTICE_AFTER_S``, that numba is compiling them
+    (the first run after an install, unless ``vscli demo`` did it); None otherwise."""
+    from vscli.simulation.scenario import compiled_kernels
+
+    if not any(compiled_kernels(cfg)):
+        return None
+    timer = threading.Timer(
+        _NOTICE_AFTER_S,
+        typer.echo,
+        args=(
+            "compiling the closed loop's kernels with numba: once after an install (~10 s; `vscli demo` "
+            "does it too); later runs load them in under a second",
+        ),
+        kwargs={"err": True},
+    )
+    timer.daemon = True
+    timer.start()
+    return timer

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import math
+import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -141,13 +142,43 @@ def run_demo(
     sequence_s: float = 5.0,
     closed_loop_s: float = 12.0,
     progress: Progress | None = None,
+    prepare_kernels: bool = False,
 ) -> dict[str, Any]:
     """Run the demo into ``out`` (one run folder per step plus ``report/``); returns its summary.
+
+    ``prepare_kernels``: meanwhile, compile the closed loop's kernels in another process
+    (:func:`vscli.simulation.kernels.prepare_in_background`; ``vscli demo``, the README's set-up
+    command, asks for it), so that the first ``vscli simulate`` after an install finds them in
+    numba's cache; the demo waits for it before returning (at most ``_PREPARE_WAIT_S``).
 
     The summary (also written to ``out/demo.json``) holds the run folders, the path of
     ``report.html``, the wall time of each step (s) and ``verdict`` (:func:`demo_verdict`: what the
     runs say about themselves; ``status`` ``ok`` only says that every step ran).
     """
+    out = Path(out)
+    _check_out(out)
+    preparing = None
+    if prepare_kernels:
+        from vscli.simulation.kernels import prepare_in_background
+
+        preparing = prepare_in_background()
+    try:
+        return _run_demo(out, sequence_s, closed_loop_s, progress)
+    finally:
+        if preparing is not None:
+            try:
+                preparing.wait(timeout=_PREPARE_WAIT_S)
+            except subprocess.TimeoutExpired:  # a stuck compile: the first run compiles instead
+                preparing.kill()
+                preparing.wait()
+
+
+_PREPARE_WAIT_S = 120.0  # numba's first compile of the kernels takes ~8 s on the 2-core VM
+
+
+def _run_demo(
+    out: Path, sequence_s: float, closed_loop_s: float, progress: Progress | None
+) -> dict[str, Any]:
     from vscli.estimation.config import EstimateConfig
     from vscli.estimation.run import run_estimation
     from vscli.report.build import make_report
@@ -157,8 +188,6 @@ def run_demo(
     from vscli.tracking.config import TrackConfig
     from vscli.tracking.run import run_tracking
 
-    out = Path(out)
-    _check_out(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = {step: out / step for step in DEMO_STEPS}
     summary: dict[str, Any] = {"status": "running", "runs": {k: str(v) for k, v in paths.items()}}
