@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -56,16 +57,24 @@ def _noisy_plane(rng: np.random.Generator) -> np.ndarray:
     return np.asarray(pts)
 
 
-def test_fit_plane_equals_the_svd_fit() -> None:
+def assert_equals_the_svd_fit(
+    fit: Callable[[np.ndarray, float], tuple[np.ndarray, float, int] | None],
+) -> None:
+    """``fit(points (N, 3), inlier_m)`` gives the oracle's plane to 1e-12 and its inlier count on
+    200 noisy planes with outliers."""
     rng = np.random.default_rng(11)
     for _ in range(200):
         pts = _noisy_plane(rng)
-        got, want = fit_plane(pts, 0.01), _fit_plane_svd(pts, 0.01)
+        got, want = fit(pts, 0.01), _fit_plane_svd(pts, 0.01)
         assert (got is None) == (want is None)
         if got is not None and want is not None:
             assert got[2] == want[2]  # the same inliers
             np.testing.assert_allclose(got[0], want[0], rtol=0, atol=1e-12)
             assert abs(got[1] - want[1]) < 1e-12
+
+
+def test_fit_plane_equals_the_svd_fit() -> None:
+    assert_equals_the_svd_fit(fit_plane)
 
 
 def test_fit_plane_is_the_same_from_any_thread_and_call_order() -> None:

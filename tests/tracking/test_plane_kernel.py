@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.tracking.test_plane_fit_fast import _fit_plane_svd, _noisy_plane
+from tests.tracking.test_plane_fit_fast import assert_equals_the_svd_fit
 from vscli.recordings.sequence import CameraIntrinsics
 from vscli.tracking.config import LiftConfig
 from vscli.tracking.features import _hypothesis_indices, _plane_in_region, lift_features, load_plane_kernel
@@ -19,16 +19,11 @@ K = CameraIntrinsics(width=640, height=480, fx=615.0, fy=615.0, cx=320.0, cy=240
 
 
 def test_the_compiled_fit_equals_the_svd_fit() -> None:
-    rng = np.random.default_rng(11)
-    for _ in range(200):
-        pts = _noisy_plane(rng)
-        got = kernel.fit_plane(np.ascontiguousarray(pts.T), _hypothesis_indices(len(pts), 0), 0.01)
-        want = _fit_plane_svd(pts, 0.01)
-        assert (got is None) == (want is None)
-        if got is not None and want is not None:
-            assert got[2] == want[2]  # the same inliers
-            np.testing.assert_allclose(got[0], want[0], rtol=0, atol=1e-12)
-            assert abs(got[1] - want[1]) < 1e-12
+    assert_equals_the_svd_fit(
+        lambda pts, inlier_m: kernel.fit_plane(
+            np.ascontiguousarray(pts.T), _hypothesis_indices(len(pts), 0), inlier_m
+        )
+    )
 
 
 def test_no_plane_without_three_points_or_with_collinear_ones() -> None:
