@@ -135,3 +135,18 @@ def test_a_plane_kernel_that_fails_to_load_leaves_the_numpy_fit(monkeypatch: pyt
     assert summary["status"] == "completed"
     assert summary["plane_fit"] == "numpy"
     assert summary["plane_fit_note"] == "RuntimeError: no locator available for file"
+
+
+def test_with_a_distorted_lens_the_summary_says_the_numpy_fit_ran() -> None:
+    """A distorted lens: the tracker undistorts whole frames and lifts them itself, with the NumPy
+    fit, so the compiled fit does not apply and the summary must not claim it ran."""
+    lens = "camera.distortion=[-0.05, 0.0, 0.0, 0.0, 0.0]"
+    cfg = _cfg("features.source=tracker", "duration_s=0.2", lens, "features.compiled_plane_fit=true")
+    assert compiled_kernels(cfg) == (False, False)
+    summary = summarise(cfg, simulate_loop(cfg))
+    assert summary["status"] == "completed"
+    assert summary["plane_fit"] == "numpy"
+    assert "distorted lens" in summary["plane_fit_note"]
+    # auto weighs no plane-fit saving for such a run
+    long = _cfg("features.source=tracker", "duration_s=16", lens)
+    assert compiled_kernels(long) == (False, False)

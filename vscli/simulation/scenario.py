@@ -122,8 +122,9 @@ def _check_view(points: FloatArray, intrinsics: CameraIntrinsics, what: str, key
 def compiled_kernels(cfg: SimulationConfig) -> tuple[bool, bool]:
     """Whether the run asks for the compiled joint loop (``robot.compiled_joint_loop``) and for the
     tracker's compiled plane fit (``features.compiled_plane_fit``). ``true`` and ``false`` are
-    taken as they are; a kernel that does not apply (the free camera has no joint loop, ideal
-    features and the pixel lift no plane fit) is off. The ``auto`` ones are on when numba is
+    taken as they are; a kernel that does not apply (the free camera has no joint loop; ideal
+    features, the pixel lift and a distorted lens, whose whole frames the tracker lifts itself,
+    no compiled plane fit) is off. The ``auto`` ones are on when numba is
     loaded anyway (another kernel set to true), or when what all the kernels not set to false save
     over the run's vision periods pays for their load (:data:`~vscli.simulation.config.COMPILED_LOAD_S`).
     Deterministic in the config, so a rerun of a resolved config takes the same path. A kernel
@@ -131,7 +132,10 @@ def compiled_kernels(cfg: SimulationConfig) -> tuple[bool, bool]:
     features = cfg.features
     applies = {
         "joint": cfg.robot.kind != "free_camera",
-        "plane": features.source == "tracker" and features.tracking.lift.mode == "plane",
+        # with a distorted lens the tracker undistorts whole frames and lifts them itself (NumPy)
+        "plane": features.source == "tracker"
+        and features.tracking.lift.mode == "plane"
+        and not cfg.camera.intrinsics().distorted,
     }
     choices = {"joint": cfg.robot.compiled_joint_loop, "plane": features.compiled_plane_fit}
     saves = {"joint": COMPILED_JOINT_LOOP_SAVES_S, "plane": COMPILED_PLANE_FIT_SAVES_S}

@@ -72,14 +72,14 @@ class TrackedFeatures:
             roi_margin_px=cfg.features.render_roi_margin_px,
         )
         tracker = Tracker(scenario.target, scenario.intrinsics, cfg.features.tracking)
-        features = cls(
-            renderer,
-            tracker,
-            target_only=cfg.features.render_target_only,
-        )
+        features = cls(renderer, tracker, target_only=cfg.features.render_target_only)
         if compiled_kernels(cfg)[1]:  # loaded here, at the set-up, not in the first period
             features.compiled_fit_note = load_plane_kernel()
             features.compiled_fit = features.compiled_fit_note is None
+        elif cfg.features.compiled_plane_fit is True and tracker.intrinsics.distorted:
+            features.compiled_fit_note = (
+                "a distorted lens: the tracker undistorts whole frames and lifts them with the NumPy fit"
+            )
         aligner = tracker.aligner
         if isinstance(aligner, TemplateAligner):
             # a sample at pyramid level L reads the frame's pixels within 2^L (bilinear at that
