@@ -163,14 +163,19 @@ def run_demo(
 
         preparing = prepare_in_background()
     try:
-        return _run_demo(out, sequence_s, closed_loop_s, progress)
-    finally:
+        summary = _run_demo(out, sequence_s, closed_loop_s, progress)
+    except BaseException:  # a failed or interrupted demo (Ctrl-C) does not wait for the compile
         if preparing is not None:
-            try:
-                preparing.wait(timeout=_PREPARE_WAIT_S)
-            except subprocess.TimeoutExpired:  # a stuck compile: the first run compiles instead
-                preparing.kill()
-                preparing.wait()
+            preparing.kill()
+            preparing.wait()
+        raise
+    if preparing is not None:
+        try:
+            preparing.wait(timeout=_PREPARE_WAIT_S)
+        except subprocess.TimeoutExpired:  # a stuck compile: the first run compiles instead
+            preparing.kill()
+            preparing.wait()
+    return summary
 
 
 _PREPARE_WAIT_S = 120.0  # numba's first compile of the kernels takes ~8 s on the 2-core VM

@@ -207,7 +207,8 @@ def lift_features(
     otherwise each feature takes the median valid depth in a small window around it.
     Invalid features (pixel outside the image or not finite, no depth, no plane) are NaN.
     ``compiled``: fit the plane with the compiled kernel (:mod:`vscli.tracking._plane_kernel`,
-    numba; the same fit to round-off, ~5x faster; importing numba costs ~0.4 s once per process).
+    numba; the same fit to round-off, ~3x faster per frame; importing numba costs ~0.4 s once per
+    process).
     """
     cfg = config or LiftConfig()
     px = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
