@@ -129,7 +129,7 @@ def test_a_plane_kernel_that_fails_to_load_leaves_the_numpy_fit(monkeypatch: pyt
     def broken(*args: object, **kwargs: object) -> None:
         raise RuntimeError("no locator available for file")
 
-    monkeypatch.setattr(kernel, "fit_plane", broken)
+    monkeypatch.setattr(kernel, "fit_plane_columns", broken)
     cfg = _cfg("features.source=tracker", "duration_s=0.2", "features.compiled_plane_fit=true")
     summary = summarise(cfg, simulate_loop(cfg))
     assert summary["status"] == "completed"

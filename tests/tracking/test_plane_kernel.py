@@ -10,7 +10,7 @@ import pytest
 from tests.tracking.test_plane_fit_fast import assert_equals_the_svd_fit
 from vscli.recordings.sequence import CameraIntrinsics
 from vscli.tracking.config import LiftConfig
-from vscli.tracking.features import _hypothesis_indices, _plane_in_region, lift_features, load_plane_kernel
+from vscli.tracking.features import _plane_in_region, lift_features, load_plane_kernel
 
 pytest.importorskip("numba")
 kernel = pytest.importorskip("vscli.tracking._plane_kernel")
@@ -20,17 +20,15 @@ K = CameraIntrinsics(width=640, height=480, fx=615.0, fy=615.0, cx=320.0, cy=240
 
 def test_the_compiled_fit_equals_the_svd_fit() -> None:
     assert_equals_the_svd_fit(
-        lambda pts, inlier_m: kernel.fit_plane(
-            np.ascontiguousarray(pts.T), _hypothesis_indices(len(pts), 0), inlier_m
-        )
+        lambda pts, inlier_m: kernel.fit_plane_columns(np.ascontiguousarray(pts.T), inlier_m, 0)
     )
 
 
 def test_no_plane_without_three_points_or_with_collinear_ones() -> None:
     two = np.array([[0.0, 1.0], [0.0, 0.0], [1.0, 1.0]])
-    assert kernel.fit_plane(two, _hypothesis_indices(2, 0), 0.01) is None
+    assert kernel.fit_plane_columns(two, 0.01, 0) is None
     line = np.stack([np.linspace(0, 1, 30), np.zeros(30), np.full(30, 1.0)])
-    assert kernel.fit_plane(line, _hypothesis_indices(30, 0), 0.01) is None
+    assert kernel.fit_plane_columns(line, 0.01, 0) is None
 
 
 def _tilted_depth(rng: np.random.Generator) -> np.ndarray:

@@ -1,13 +1,14 @@
 """Compiled (numba) kernel of the plane fit of :func:`vscli.tracking.features.lift_features`.
 
-The same algorithm as :func:`vscli.tracking.features._fit_plane_columns` and the sampling of
-``_plane_in_region``, as loops over the sampled depth pixels instead of some forty NumPy calls
-per frame:
+The same algorithm as :func:`vscli.tracking.features._grid_points` (the sampling) and
+:func:`vscli.tracking.features._fit_plane_columns` (the fit), with the same signatures, as loops
+over the sampled depth pixels instead of some forty NumPy calls per frame:
 
 1. the depth sub-grid inside the shrunk template becomes points ``z · K⁻¹ [u, v, 1]ᵀ``, in the
    same row-major order and with the same arithmetic (so the same points, to the bit);
-2. RANSAC over the same 3-point hypotheses (drawn by NumPy from the same seed, passed in): the
-   plane of each sample, its inliers within ``inlier_m``, the first hypothesis with the most;
+2. RANSAC over the same 3-point hypotheses (drawn by NumPy from the same seed,
+   ``_hypothesis_indices``): the plane of each sample, its inliers within ``inlier_m``, the
+   first hypothesis with the most;
 3. twice, least squares on the inliers (the eigenvector of the smallest eigenvalue of the 3x3
    scatter matrix of the centred inliers) and new inliers within ``min(inlier_m, 3 MAD)``;
 4. the normal oriented towards the camera.
@@ -18,7 +19,7 @@ same plane to ~1e-15, tested in ``tests/tracking/test_plane_kernel.py``. An inli
 point within round-off of the threshold may therefore differ, which changes the plane by far
 less than the depth noise.
 
-Compiled with ``cache=True`` (the first call after an install compiles, ~2 s once). Importing
+Compiled with ``cache=True`` (the first call after an install compiles, ~5 s once). Importing
 this module imports numba: only the closed loop does, when its compiled kernels pay
 (``vscli.simulation.scenario.compiled_kernels``).
 """
@@ -30,8 +31,9 @@ from numba import njit
 from numpy.typing import NDArray
 
 from vscli._lapack import cython_tables_for_numba
+from vscli.tracking.features import _hypothesis_indices
 
-__all__ = ["fit_plane", "grid_points"]
+__all__ = ["fit_plane_columns", "grid_points"]
 
 FloatArray = NDArray[np.float64]
 
@@ -80,7 +82,7 @@ def _grid_points(  # pragma: no cover - compiled; tested through grid_points
 
 
 @njit(cache=True)
-def _fit(  # pragma: no cover - compiled; tested through fit_plane
+def _fit(  # pragma: no cover - compiled; tested through fit_plane_columns
     P: FloatArray, idx: NDArray[np.int64], inlier_m: float
 ) -> tuple[FloatArray, float, int]:
     """:func:`vscli.tracking.features._fit_plane_columns` of the points P (3, N) with the RANSAC
@@ -171,9 +173,9 @@ def grid_points(
     K: tuple[float, float, float, float],
     z_range: tuple[float, float],
 ) -> FloatArray:
-    """The points (3, n) the plane fit samples: see :func:`_grid_points`; ``K`` (fx, fy, cx, cy);
-    the depth is usable strictly inside ``z_range``, compared in float32 (as NumPy compares the
-    float32 depth with Python floats)."""
+    """:func:`vscli.tracking.features._grid_points`, compiled (the kernel :func:`_grid_points`):
+    the same points to the bit; the depth is usable strictly inside ``z_range``, compared in
+    float32 as NumPy compares the float32 depth with Python floats."""
     fx, fy, cx, cy = K
     return _grid_points(
         np.ascontiguousarray(sub, dtype=np.float32),
@@ -190,10 +192,12 @@ def grid_points(
     )
 
 
-def fit_plane(P: FloatArray, idx: NDArray[np.int64], inlier_m: float) -> tuple[FloatArray, float, int] | None:
-    """The plane (unit n (3,), d, inlier count) of the points P (3, N) m with the RANSAC samples
-    ``idx`` (hypotheses, 3), or None when no plane is supported by three points."""
+def fit_plane_columns(P: FloatArray, inlier_m: float, seed: int) -> tuple[FloatArray, float, int] | None:
+    """:func:`vscli.tracking.features._fit_plane_columns`, compiled: the plane (unit n (3,), d,
+    inlier count) of the points P (3, N) m, with the same RANSAC samples of ``seed``; None when no
+    plane is supported by three points."""
     if P.shape[1] < 3:
         return None
+    idx = _hypothesis_indices(P.shape[1], seed)
     n_vec, d0, count = _fit(np.ascontiguousarray(P, dtype=np.float64), idx, float(inlier_m))
     return None if count < 0 else (n_vec, float(d0), int(count))

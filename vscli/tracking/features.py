@@ -183,7 +183,7 @@ def load_plane_kernel() -> str | None:
             (1.0, 1.0, 0.0, 0.0),
             (0.0, 2.0),
         )
-        kernel.fit_plane(points, _hypothesis_indices(16, 0), 0.01)
+        kernel.fit_plane_columns(points, 0.01, 0)
     except Exception as err:  # ImportError, numba's errors: keep the NumPy fit
         return f"{type(err).__name__}: {err}".splitlines()[0]
     return None
@@ -240,7 +240,7 @@ def lift_features(
     for i in np.flatnonzero(inside):  # one small window per feature (n is a handful), not per pixel
         u, v = round(px[i, 0]), round(px[i, 1])
         win = depth[max(0, v - half) : v + half + 1, max(0, u - half) : u + half + 1]
-        ok_win = _good(win, cfg)
+        ok_win = _good(win, (cfg.min_depth_m, cfg.max_depth_m))
         if ok_win.any():
             z = float(np.median(win[ok_win]))
             points[i] = rays[i] * z
@@ -248,11 +248,13 @@ def lift_features(
     return points, valid
 
 
-def _good(depth: NDArray[np.float32], cfg: LiftConfig) -> NDArray[np.bool_]:
-    """Usable depth: finite and inside [min_depth_m, max_depth_m] (0 and NaN are holes). NaN and
-    ±inf fail one of the two comparisons (min_depth_m >= 0 is finite), so no isfinite pass."""
+def _good(depth: NDArray[np.float32], z_range: tuple[float, float]) -> NDArray[np.bool_]:
+    """Usable depth: finite and strictly inside ``z_range`` (``min_depth_m``, ``max_depth_m``; 0
+    and NaN are holes), compared in float32 (NumPy casts the Python floats to the depth's dtype).
+    NaN and ±inf fail one of the two comparisons (min_depth_m >= 0 is finite), so no isfinite
+    pass."""
     with np.errstate(invalid="ignore"):
-        return (depth > cfg.min_depth_m) & (depth < cfg.max_depth_m)
+        return (depth > z_range[0]) & (depth < z_range[1])
 
 
 def plane_sample_box(
@@ -300,26 +302,39 @@ def _plane_in_region(
     pts = np.round((poly - np.array(lo, float)) * 16.0).astype(np.int32).reshape(-1, 1, 2)
     cv2.fillPoly(mask, [pts], 1, shift=4)
     sub = depth[lo[1] : hi[1] + 1 : step, lo[0] : hi[0] + 1 : step]
-    if compiled:
+    sample, fit_columns = _grid_points, _fit_plane_columns
+    if compiled:  # the same two steps, compiled
         from vscli.tracking import _plane_kernel as kernel
 
-        z_range = (cfg.min_depth_m, cfg.max_depth_m)
-        xyz = kernel.grid_points(sub, mask, step, lo, (K.fx, K.fy, K.cx, K.cy), z_range)
-        if xyz.shape[1] * step**2 < cfg.min_depth_points or xyz.shape[1] < 10:
-            return None
-        fit = kernel.fit_plane(xyz, _hypothesis_indices(xyz.shape[1], 0), cfg.plane_inlier_m)
-    else:
-        sel = mask[::step, ::step].astype(bool) & _good(sub, cfg)
-        vs, us = np.nonzero(sel)
-        if len(us) * step**2 < cfg.min_depth_points or len(us) < 10:
-            return None
-        us, vs = us * step + lo[0], vs * step + lo[1]
-        z = sub[sel].astype(np.float64)  # = depth[vs, us], in the same (row-major) order
-        xyz = np.empty((3, len(z)))  # the rays K⁻¹ [u, v, 1]ᵀ scaled by z, as columns
-        xyz[0] = (us - K.cx) / K.fx * z
-        xyz[1] = (vs - K.cy) / K.fy * z
-        xyz[2] = z
-        fit = _fit_plane_columns(xyz, cfg.plane_inlier_m, 0)
+        sample, fit_columns = kernel.grid_points, kernel.fit_plane_columns
+    xyz = sample(sub, mask, step, lo, (K.fx, K.fy, K.cx, K.cy), (cfg.min_depth_m, cfg.max_depth_m))
+    if xyz.shape[1] * step**2 < cfg.min_depth_points or xyz.shape[1] < 10:
+        return None
+    fit = fit_columns(xyz, cfg.plane_inlier_m, 0)
     if fit is None or fit[2] * step**2 < cfg.min_depth_points:
         return None
     return fit[0], fit[1]
+
+
+def _grid_points(
+    sub: NDArray[np.float32],
+    mask: NDArray[np.uint8],
+    step: int,
+    lo: tuple[int, int],
+    K: tuple[float, float, float, float],
+    z_range: tuple[float, float],
+) -> FloatArray:
+    """The points (3, n) m the plane fit samples, as columns: the rays ``K⁻¹ [u, v, 1]ᵀ`` scaled by
+    the depth of the sub-grid ``sub`` (every ``step``-th pixel from ``lo``) where ``mask`` (the
+    shrunk template over the full-resolution box) is set and the depth is usable (:func:`_good`),
+    in row-major order; ``K`` (fx, fy, cx, cy)."""
+    fx, fy, cx, cy = K
+    sel = mask[::step, ::step].astype(bool) & _good(sub, z_range)
+    vs, us = np.nonzero(sel)
+    us, vs = us * step + lo[0], vs * step + lo[1]
+    z = sub[sel].astype(np.float64)  # = depth[vs, us], in the same (row-major) order
+    xyz = np.empty((3, len(z)))
+    xyz[0] = (us - cx) / fx * z
+    xyz[1] = (vs - cy) / fy * z
+    xyz[2] = z
+    return xyz
