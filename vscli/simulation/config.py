@@ -68,12 +68,17 @@ DEFAULT_Q0: list[float] = [0.0, 0.55, 0.0, -1.45, 0.0, 1.15, 0.0]
 COMPILED_LOAD_S = 0.42
 COMPILED_JOINT_LOOP_SAVES_S = 0.6e-3
 COMPILED_PLANE_FIT_SAVES_S = 0.3e-3
+
+
+def break_even_periods(saves_s: float) -> int:
+    """The fewest vision periods over which kernels saving ``saves_s`` per period pay for their
+    load (:data:`COMPILED_LOAD_S`): where ``auto`` compiles them."""
+    return math.ceil(COMPILED_LOAD_S / saves_s)
+
+
 # the arm with ideal features: compiled from this many vision periods on
-COMPILED_LOOP_MIN_PERIODS = math.ceil(COMPILED_LOAD_S / COMPILED_JOINT_LOOP_SAVES_S)
-# ... and with the tracker's compiled plane fit (both kernels' savings)
-_COMPILED_BOTH_MIN_PERIODS = math.ceil(
-    COMPILED_LOAD_S / (COMPILED_JOINT_LOOP_SAVES_S + COMPILED_PLANE_FIT_SAVES_S)
-)
+COMPILED_LOOP_MIN_PERIODS = break_even_periods(COMPILED_JOINT_LOOP_SAVES_S)
+_BOTH_MIN_PERIODS = break_even_periods(COMPILED_JOINT_LOOP_SAVES_S + COMPILED_PLANE_FIT_SAVES_S)
 
 
 def auto_choice(value: Any) -> bool | str:
@@ -138,7 +143,7 @@ class RobotConfig(ConfigModel):
         "round-off, ~8x faster per period; loading numba costs ~0.4 s of CPU once per process); false = "
         "pinocchio per substep; auto = compiled when the run's compiled kernels save more than their "
         f"load: with ideal features from {COMPILED_LOOP_MIN_PERIODS} vision periods, with the tracker's "
-        f"compiled plane fit from {_COMPILED_BOTH_MIN_PERIODS} "
+        f"compiled plane fit from {_BOTH_MIN_PERIODS} "
         "(docs/simulation.md)",
     )
     check_path: bool = Field(
@@ -255,7 +260,7 @@ class FeaturesConfig(ConfigModel):
         description="tracker: fit the 3D features' plane with the compiled kernel (numba; the same fit "
         "to round-off, ~3x faster per frame); false = NumPy; auto = compiled when the run's compiled "
         "kernels save more than their load (robot.compiled_joint_loop): on the free camera from "
-        f"{math.ceil(COMPILED_LOAD_S / COMPILED_PLANE_FIT_SAVES_S)} vision periods (docs/simulation.md)",
+        f"{break_even_periods(COMPILED_PLANE_FIT_SAVES_S)} vision periods (docs/simulation.md)",
     )
 
     @field_validator("compiled_plane_fit", mode="before")

@@ -24,9 +24,9 @@ from vscli.scene.motion import ObjectMotion, make_object_motion
 from vscli.scene.target import build_target, target_points_object
 from vscli.simulation.config import (
     COMPILED_JOINT_LOOP_SAVES_S,
-    COMPILED_LOAD_S,
     COMPILED_PLANE_FIT_SAVES_S,
     SimulationConfig,
+    break_even_periods,
 )
 
 __all__ = [
@@ -126,7 +126,8 @@ def compiled_kernels(cfg: SimulationConfig) -> tuple[bool, bool]:
     features, the pixel lift and a distorted lens, whose whole frames the tracker lifts itself,
     no compiled plane fit) is off. The ``auto`` ones are on when numba is
     loaded anyway (another kernel set to true), or when what all the kernels not set to false save
-    over the run's vision periods pays for their load (:data:`~vscli.simulation.config.COMPILED_LOAD_S`).
+    over the run's vision periods pays for their load
+    (:func:`~vscli.simulation.config.break_even_periods`).
     Deterministic in the config, so a rerun of a resolved config takes the same path. A kernel
     that cannot run (numba missing) falls back to the NumPy or pinocchio code."""
     features = cfg.features
@@ -142,10 +143,8 @@ def compiled_kernels(cfg: SimulationConfig) -> tuple[bool, bool]:
     on = {name: applies[name] and choices[name] is True for name in applies}
     auto = [name for name in applies if applies[name] and choices[name] == "auto"]
     if auto:
-        pays = cfg.n_periods * sum(
-            saves[name] for name in applies if applies[name] and choices[name] is not False
-        )
-        if any(on.values()) or pays >= COMPILED_LOAD_S:
+        saving = sum(saves[name] for name in applies if applies[name] and choices[name] is not False)
+        if any(on.values()) or cfg.n_periods >= break_even_periods(saving):
             on.update(dict.fromkeys(auto, True))
     return on["joint"], on["plane"]
 
