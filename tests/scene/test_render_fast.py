@@ -22,18 +22,29 @@ from vscli.scene.target import build_target
 from .conftest import camera_looking_at_target
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_drawing_over_matches_a_transparent_border_warp(seed: int) -> None:
+def _draw_over_case(seed: int, grey: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A texture (colour or grey), its coverage source for _draw_over, a background and a
+    perspective view of the texture with every edge inside the background (blended edge pixels)."""
     rng = np.random.default_rng(seed)
     tex = noise_texture(200, 160, rng)
-    tex_rgba = np.asarray(cv2.cvtColor(tex, cv2.COLOR_RGB2RGBA), np.uint8)
+    opaque = np.asarray(cv2.cvtColor(tex, cv2.COLOR_RGB2RGBA), np.uint8)
     background = rng.integers(0, 256, (180, 230, 3), dtype=np.uint8)
-    # a perspective view of the texture with every edge inside the window (blended edge pixels)
+    if grey:
+        tex = np.asarray(cv2.cvtColor(tex, cv2.COLOR_RGB2GRAY), np.uint8)
+        opaque = np.full(tex.shape, 255, np.uint8)
+        background = np.ascontiguousarray(background[..., 0])
     h = np.array([[0.9, 0.1, 12.0], [-0.05, 0.85, 9.0], [2e-4, -1e-4, 1.0]]) + rng.normal(0, 0.01, (3, 3)) * [
         [1, 1, 100],
         [1, 1, 100],
         [0.01, 0.01, 0],
     ]
+    return tex, opaque, background, h
+
+
+@pytest.mark.parametrize("grey", [False, True])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_drawing_over_matches_a_transparent_border_warp(seed: int, grey: bool) -> None:
+    tex, opaque, background, h = _draw_over_case(seed, grey)
     expected = background.copy()
     cv2.warpPerspective(
         tex,
@@ -43,9 +54,9 @@ def test_drawing_over_matches_a_transparent_border_warp(seed: int) -> None:
         flags=cv2.INTER_LINEAR,
         borderMode=cv2.BORDER_TRANSPARENT,
     )
-    frame = np.zeros((200, 260, 3), np.uint8)
+    frame = np.zeros((200, 260, *background.shape[2:]), np.uint8)
     frame[10:190, 20:250] = background
-    _draw_over(tex, tex_rgba, h, frame[10:190, 20:250])
+    _draw_over(tex, opaque, h, frame[10:190, 20:250])
     got = frame[10:190, 20:250]
     diff = np.abs(got.astype(int) - expected)
     assert diff.max() <= 1  # fixed-point round-off of the two OpenCV kernels
@@ -60,6 +71,27 @@ def test_drawing_over_matches_a_transparent_border_warp(seed: int) -> None:
     assert 0.05 < untouched.mean() < 0.95
     assert np.array_equal(got[untouched], background[untouched])
     assert not frame[:10].any() and not frame[:, :20].any()
+    # the texture's pixels (whole support inside it) are the constant-border warp's, in colour and
+    # in grey levels alike: a frame drawn over black (the target alone) has them too
+    inner = coverage == 255
+    plain = cv2.warpPerspective(tex, h, (230, 180), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    assert inner.mean() > 0.3
+    np.testing.assert_array_equal(got[inner], plain[inner])
+
+
+@pytest.mark.parametrize("grey", [False, True])
+def test_drawing_over_black_is_the_composite_over_a_black_background(grey: bool) -> None:
+    """_draw_over without a coverage source (``dst`` black: the target alone) gives, on every
+    pixel, what the composite with the coverage gives over a black background."""
+    tex, opaque, background, h = _draw_over_case(4, grey)
+    black = np.zeros_like(background)
+    composite = black.copy()
+    _draw_over(tex, opaque, h, composite)
+    alone = np.zeros((200, 260, *background.shape[2:]), np.uint8)
+    _draw_over(tex, None, h, alone[10:190, 20:250])
+    np.testing.assert_array_equal(alone[10:190, 20:250], composite)
+    assert 0.3 < (composite > 0).mean() < 0.95
+    assert not alone[:10].any() and not alone[:, :20].any()
 
 
 def test_the_wall_border_is_constant_only_when_it_is_never_read() -> None:
@@ -246,7 +278,7 @@ def test_pyramid_levels_are_built_when_first_used_and_are_the_same_in_any_order(
     eager = Renderer(CameraIntrinsics.d435i(), target, DefectsConfig.off())
     for i in order:
         eager._tex_levels.level(i)
-        eager._tex_levels.rgba(i)
+        eager._tex_levels.opaque(i, False)
     lazy_frame = renderer.render(far, np.eye(4))
     np.testing.assert_array_equal(lazy_frame.rgb, eager.render(far, np.eye(4)).rgb)
     assert len(renderer._tex_levels._levels) == 2

@@ -179,9 +179,9 @@ class _GreyTexture:
 
 class _Pyramid:
     """Half-octave Gaussian-filtered levels of a texture, each with the 3x3 map from its pixels to
-    level-0 pixels, and (for RGB) an opaque RGBA copy. Each level is filtered from level 0 when it
-    is first asked for: a near target never needs the coarse levels, whose wide Gaussians (σ up to
-    16 px) made the renderer's set-up the slowest part of a short run."""
+    level-0 pixels, and the opaque copies its coverage is warped from. Each level is filtered from
+    level 0 when it is first asked for: a near target never needs the coarse levels, whose wide
+    Gaussians (σ up to 16 px) made the renderer's set-up the slowest part of a short run."""
 
     def __init__(self, image: NDArray[np.uint8]) -> None:
         self._image = image
@@ -194,7 +194,7 @@ class _Pyramid:
                 break
             self._sizes.append((wl, hl))
         self._levels: dict[int, tuple[NDArray[np.uint8], FloatArray]] = {0: (image, np.eye(3))}
-        self._rgba: dict[int, NDArray[np.uint8] | None] = {}
+        self._opaque: dict[tuple[int, bool], NDArray[np.uint8]] = {}
         self._grey: dict[int, _GreyTexture] = {}
 
     def __len__(self) -> int:
@@ -230,18 +230,20 @@ class _Pyramid:
             kept = self._grey[index] = make(self.level(index)[0])
         return kept
 
-    def rgba(self, index: int) -> NDArray[np.uint8] | None:
-        """Level ``index`` with an opaque alpha channel (None for a grey texture): warped with a
-        constant (zero) border it gives the premultiplied colour and coverage that
-        BORDER_TRANSPARENT blends, on OpenCV's fast path."""
-        if index not in self._rgba:
+    def opaque(self, index: int, grey: bool) -> NDArray[np.uint8]:
+        """The coverage source of level ``index`` for :func:`_draw_over`: the level with an opaque
+        alpha channel (RGBA) when a colour level is drawn in colour, else a 255 image of its size
+        (a grey level, or a colour level drawn in grey levels). Warped with a constant (zero)
+        border, it gives the coverage that BORDER_TRANSPARENT blends with, on OpenCV's fast path."""
+        key = (index, grey)
+        if key not in self._opaque:
             img = self.level(index)[0]
-            self._rgba[index] = (
+            self._opaque[key] = (
                 np.asarray(cv2.cvtColor(img, cv2.COLOR_RGB2RGBA), np.uint8)
-                if img.ndim == 3 and img.shape[2] == 3
-                else None
+                if not grey and img.ndim == 3
+                else np.full(img.shape[:2], 255, np.uint8)
             )
-        return self._rgba[index]
+        return self._opaque[key]
 
 
 @dataclass
@@ -616,15 +618,14 @@ class Renderer:
                 tex, to0 = self._tex_levels.level(level)
                 shift = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
                 inside = (slice(y0 - vy0, y1 - vy0), slice(x0 - vx0, x1 - vx0))
-                if grey:  # one channel: BORDER_TRANSPARENT itself is as fast as the RGBA trick
-                    _draw_over(
-                        self._tex_levels.grey(level, self._grey_texture).lit(gain, offset),
-                        None,
-                        shift @ h_raw @ to0,
-                        rgb[inside],
-                    )
-                else:
-                    _draw_over(tex, self._tex_levels.rgba(level), shift @ h_raw @ to0, rgb[inside])
+                # over the black of a frame without the wall, the warp itself is the composite
+                black = self._background is None or target_only
+                _draw_over(
+                    self._tex_levels.grey(level, self._grey_texture).lit(gain, offset) if grey else tex,
+                    None if black else self._tex_levels.opaque(level, grey),
+                    shift @ h_raw @ to0,
+                    rgb[inside],
+                )
                 mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
                 local = np.round((corners - [x0, y0]) * (1 << _SHIFT)).astype(np.int32)
                 cv2.fillConvexPoly(mask, local, 255, cv2.LINE_8, _SHIFT)
@@ -1111,33 +1112,43 @@ def _wall_border(src_to_dst: FloatArray, dst_size: tuple[int, int], src_shape: t
 
 
 def _draw_over(
-    tex: NDArray[np.uint8], tex_rgba: NDArray[np.uint8] | None, src_to_dst: FloatArray, dst: NDArray[np.uint8]
+    tex: NDArray[np.uint8], opaque: NDArray[np.uint8] | None, src_to_dst: FloatArray, dst: NDArray[np.uint8]
 ) -> None:
     """Warp ``tex`` (bilinear) over ``dst`` (a view into the frame) in place, as BORDER_TRANSPARENT
     does: pixels whose bilinear support misses the texture keep ``dst``; pixels whose support straddles
     the texture's edge blend, the taps outside it taking ``dst``'s value (anti-aliased edges).
 
-    Done with one constant-border warp of the RGBA texture (OpenCV's fast path, ~2.5x faster than
-    BORDER_TRANSPARENT): its colour is the premultiplied texture and its alpha the coverage ``a``, so
-    ``dst = colour + (1 - a) dst``; the same up to the kernels' fixed-point round-off (±1 level)."""
-    h, w = dst.shape[:2]
-    if tex_rgba is None:
+    Done with constant-border warps (OpenCV's fast path, 1.6x (grey) to 2.5x (RGBA) faster than
+    BORDER_TRANSPARENT, whose kernel also rounds differently): the warp of the texture is its
+    premultiplied colour and the warp of ``opaque`` (the texture with an opaque alpha channel
+    (RGBA), or, for a grey texture, a 255 image of its size) the coverage ``a``, so ``dst = colour
+    + (1 - a) dst``. ``opaque`` None: ``dst`` is black, where that is the colour warp itself."""
+    size = (dst.shape[1], dst.shape[0])
+    if opaque is None:
         cv2.warpPerspective(
-            tex, src_to_dst, (w, h), dst=dst, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT
+            tex, src_to_dst, size, dst=dst, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT
         )
         return
-    warped = cv2.warpPerspective(
-        tex_rgba, src_to_dst, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT
-    )
-    alpha = np.asarray(cv2.extractChannel(warped, 3), np.uint8)
-    colour = np.asarray(cv2.cvtColor(warped, cv2.COLOR_RGBA2RGB), np.uint8)
+
+    def warp(src: NDArray[np.uint8]) -> NDArray[np.uint8]:
+        out = cv2.warpPerspective(
+            src, src_to_dst, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT
+        )
+        return np.asarray(out, np.uint8)
+
+    if tex.ndim == 2:
+        colour, alpha = warp(tex), warp(opaque)
+    else:
+        warped = warp(opaque)
+        alpha = np.asarray(cv2.extractChannel(warped, 3), np.uint8)
+        colour = np.asarray(cv2.cvtColor(warped, cv2.COLOR_RGBA2RGB), np.uint8)
     cv2.copyTo(colour, (alpha == 255).view(np.uint8), dst)
     edge = cv2.findNonZero(cv2.inRange(alpha, 1, 254))
     if edge is not None:
         edge = edge.reshape(-1, 2)
         xs, ys = edge[:, 0], edge[:, 1]
-        keep = (255.0 - alpha[ys, xs].astype(np.float32))[:, None] * np.float32(1.0 / 255.0)
-        blend = colour[ys, xs] + keep * dst[ys, xs]
+        keep = (255.0 - alpha[ys, xs].astype(np.float32)) * np.float32(1.0 / 255.0)
+        blend = colour[ys, xs] + (keep if colour.ndim == 2 else keep[:, None]) * dst[ys, xs]
         dst[ys, xs] = np.minimum(np.round(blend), 255.0).astype(np.uint8)
 
 
