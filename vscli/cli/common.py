@@ -159,6 +159,7 @@ def progress_bar(description: str, *, enabled: bool | None = None) -> Iterator[P
     if not show:
         yield lambda done, total: None
         return
+    from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
 
     with Progress(
@@ -166,6 +167,7 @@ def progress_bar(description: str, *, enabled: bool | None = None) -> Iterator[P
         BarColumn(),
         MofNCompleteColumn(),
         TimeRemainingColumn(),
+        console=Console(stderr=True),  # (rich's default console is stdout's)
         transient=True,
     ) as bar:
         task = bar.add_task(description, total=None)
