@@ -11,6 +11,8 @@ from vscli.simulation import SimulationConfig, simulate_loop, summarise
 
 from .simhelpers import features
 
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+
 
 def test_tracker_in_the_loop_follows_the_reference_on_rendered_frames() -> None:
     cfg = load_config(
@@ -206,3 +208,36 @@ def test_a_tracker_that_never_finds_the_target_stops_at_once_and_says_so(tmp_pat
         "(the tracker did not initialise on the target))"
     )
     assert "final RMSE n/a" in lines[1] and "real time factor n/a" in lines[1] and "nan" not in lines[1]
+
+
+def test_the_loops_set_up_makes_what_its_first_frame_would_make() -> None:
+    """The per-run work of the tracker in the loop is done at its set-up, not in its first period
+    (where it cost ~50 ms of paper_exp2's loop time): the grey textures of the wall and of the
+    target's level seen from the initial poses, the grey noise field and the BLAS libraries'
+    scan. The first frame then makes none of them, and is the frame a lazy renderer draws."""
+    from vscli.scene.render import Renderer
+    from vscli.simulation import build_scenario
+    from vscli.simulation.tracked import TrackedFeatures
+    from vscli.tracking import zncc_ic
+
+    cfg = load_config(SimulationConfig, CONFIGS / "paper_exp2.yaml", [])
+    scenario = build_scenario(cfg)
+    zncc_ic._BLAS = None  # (as in a new process)
+    made = TrackedFeatures.create(cfg, scenario, np.random.default_rng(0))
+    renderer = made.renderer
+    assert zncc_ic._BLAS is not None
+    made_then = (dict(renderer._tex_levels._grey), renderer._background_grey, renderer._noise_grey)
+    assert all(made_then) and len(made_then[0]) == 1
+    poses = (scenario.world_from_camera0, scenario.world_from_object0)
+    grey, _ = renderer.render_grey(*poses, 0.0, np.zeros(6))
+    assert renderer._tex_levels._grey == made_then[0]
+    assert (renderer._background_grey, renderer._noise_grey) == made_then[1:]
+    lazy = Renderer(
+        renderer.intrinsics,
+        renderer.target,
+        renderer.defects,
+        seed=renderer.seed,
+        world_from_background=renderer.world_from_background,
+        roi_margin_px=renderer.roi_margin_px,
+    )
+    np.testing.assert_array_equal(lazy.render_grey(*poses, 0.0, np.zeros(6))[0], grey)

@@ -521,6 +521,20 @@ class Renderer:
             rgb=image, depth_m=depth, homography=job.homography, template_visible_fraction=visible
         )
 
+    def prepare_grey(self, world_from_camera: ArrayLike, world_from_object: ArrayLike) -> None:
+        """Make now what :meth:`render_grey` makes on its first frame and keeps for the others: the
+        wall's grey texture, the grey noise field and the target's grey texture at the pyramid
+        level seen from these poses (the closed loop's set-up calls this with its initial poses)."""
+        if self._background is not None and self._background_grey is None:
+            self._background_grey = self._grey_texture(self._background)
+        if self.defects.noise_sigma > 0:
+            self._noise_banks(grey=True)
+        cam_from_obj = _rigid_inverse(np.asarray(world_from_camera, float)) @ np.asarray(
+            world_from_object, float
+        )
+        level = self._level(_normalised(plane_homography(self.K, cam_from_obj, self._obj_from_px)))
+        self._tex_levels.grey(level, self._grey_texture)
+
     def render_grey(
         self,
         world_from_camera: ArrayLike,

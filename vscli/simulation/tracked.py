@@ -71,6 +71,7 @@ class TrackedFeatures:
             world_from_background=wall,
             roi_margin_px=cfg.features.render_roi_margin_px,
         )
+        renderer.prepare_grey(scenario.world_from_camera0, scenario.world_from_object0)  # (set-up work)
         tracker = Tracker(scenario.target, scenario.intrinsics, cfg.features.tracking)
         features = cls(renderer, tracker, target_only=cfg.features.render_target_only)
         if compiled_kernels(cfg)[1]:  # loaded here, at the set-up, not in the first period

@@ -21,6 +21,7 @@ from vscli.tracking.keypoints import KeypointMatcher, Outline, keypoint_support
 from vscli.tracking.zncc_ic import (
     AlignResult,
     TemplateAligner,
+    blas_libraries,
     polygon_mask,
     single_thread_blas,
     start_level,
@@ -229,6 +230,7 @@ class Tracker:
                 (intrinsics.width, intrinsics.height),
                 cv2.CV_32FC1,
             )
+        blas_libraries()  # (found here, once per process, rather than on the first frame)
         self.reset()
 
     def reset(self) -> None:

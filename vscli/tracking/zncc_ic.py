@@ -75,17 +75,12 @@ class _SingleThreadBlas:
     full library scan per ``limit``."""
 
     def __enter__(self) -> _SingleThreadBlas:
-        global _BLAS
         depth = getattr(_BLAS_STATE, "depth", 0)
         _BLAS_STATE.depth = depth + 1
         self._restore: list[tuple[Any, int]] = []
         if depth:
             return self
-        if _BLAS is None:
-            from threadpoolctl import ThreadpoolController
-
-            _BLAS = ThreadpoolController().select(user_api="blas").lib_controllers
-        for lib in _BLAS:
+        for lib in blas_libraries():
             threads = int(lib.get_num_threads())
             if threads != 1:
                 lib.set_num_threads(1)
@@ -96,6 +91,17 @@ class _SingleThreadBlas:
         _BLAS_STATE.depth -= 1
         for lib, threads in self._restore:
             lib.set_num_threads(threads)
+
+
+def blas_libraries() -> Any:
+    """The thread controls of the BLAS libraries loaded (threadpoolctl's scan, ~15 ms, made once
+    per process: a tracker makes it at its construction rather than on its first frame)."""
+    global _BLAS
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS = ThreadpoolController().select(user_api="blas").lib_controllers
+    return _BLAS
 
 
 def single_thread_blas() -> Any:
