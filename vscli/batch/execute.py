@@ -31,6 +31,7 @@ from vscli.batch.config import SweepConfig
 from vscli.batch.plan import SweepRun, import_object, plan_sweep, run_kind
 from vscli.errors import BatchError
 from vscli.evaluation.verdicts import BAD_OUTCOMES
+from vscli.recordings.sequence import one_thread_loads
 from vscli.runs import atomic_write_text, check_out, remove_stale_stages, write_csv, write_json, write_yaml
 
 __all__ = ["BAD_OUTCOMES", "RunTask", "execute_run", "flatten", "run_sweep", "sweep_verdicts"]
@@ -50,6 +51,7 @@ class RunTask:
     runner_spec: str
     config: dict[str, Any]
     run_dir: str
+    shares_cores: bool = False  # run beside other jobs: frames loaded on the run's own thread
 
 
 def _one_line(err: BaseException) -> str:
@@ -69,7 +71,8 @@ def execute_run(task: RunTask) -> dict[str, Any]:
         model = import_object(task.config_spec)
         runner = import_object(task.runner_spec)
         config = model.model_validate(task.config)
-        summary = runner(config, run_dir)
+        with one_thread_loads() if task.shares_cores else contextlib.nullcontext():
+            summary = runner(config, run_dir)
     except Exception as err:
         run_dir.mkdir(parents=True, exist_ok=True)
         atomic_write_text(run_dir / "error.txt", traceback.format_exc())
@@ -312,6 +315,7 @@ def run_sweep(
 
     results: dict[str, dict[str, Any]] = {}
     tasks: list[RunTask] = []
+    shares = jobs > 1 or executor == "dask"  # each job beside others: one thread per job
     for run in runs:
         config = run.config.model_dump(mode="json")
         run_dir = out / run.run_id
@@ -319,7 +323,7 @@ def run_sweep(
         if earlier is not None:
             results[run.run_id] = {"run_id": run.run_id, "status": "ok", "error": "", "summary": earlier}
             continue
-        tasks.append(RunTask(run.run_id, kind.config, kind.runner, config, str(run_dir)))
+        tasks.append(RunTask(run.run_id, kind.config, kind.runner, config, str(run_dir), shares))
     skipped = list(results)
     total = len(runs)
     if progress is not None:

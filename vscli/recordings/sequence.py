@@ -3,11 +3,15 @@
 A sequence is a list of RGB-D frames (time stamps in integer nanoseconds), the camera intrinsics,
 ground-truth camera poses, optionally object poses, a commanded camera twist, the target
 description and, for synthesised sequences, the ground-truth homographies and relative twist.
-Frames are loaded lazily: ``Sequence.frames()`` yields them one at a time.
+Frames are loaded lazily: ``Sequence.frames()`` yields them one at a time (a TUM folder's next
+ones decoded on worker threads meanwhile with ``ahead``).
 """
 
 from __future__ import annotations
 
+import collections
+import contextlib
+import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -196,6 +200,9 @@ class Sequence:
     unmatched_frames: int = 0
     has_depth: bool = True
     metadata: dict[str, Any] = field(default_factory=dict, repr=False)
+    # load_frame may run for several frames at once on threads (each frame its own files: TUM);
+    # False for readers that share one open file (bags, MCAP, video)
+    parallel_loads: bool = False
 
     def __len__(self) -> int:
         return len(self.stamps_ns)
@@ -204,7 +211,57 @@ class Sequence:
         """Frame ``index`` (0-based), loaded now."""
         return self.load_frame(index)
 
-    def frames(self) -> Iterator[Frame]:
-        """All frames in time order, loaded one at a time."""
-        for i in range(len(self)):
-            yield self.load_frame(i)
+    def frames(self, ahead: int = 0) -> Iterator[Frame]:
+        """All frames in time order.
+
+        ``ahead`` > 0, for a sequence whose frames can be loaded concurrently (``parallel_loads``):
+        up to ``ahead`` frames beyond the current one are decoded on worker threads (one per core,
+        at most ``ahead``) while the caller works on the current one; OpenCV's decoders release
+        the GIL, so the decoding of compressed PNGs, the largest cost of reading, overlaps. The
+        same frames in the same order, and an unreadable file raises the same error at the same
+        frame. Otherwise (readers of one shared file, and within :func:`one_thread_loads`) the
+        frames are loaded one at a time on the caller's thread."""
+        n = len(self)
+        if ahead <= 0 or not self.parallel_loads or n < 2 or _ONE_THREAD_LOADS:
+            for i in range(n):
+                yield self.load_frame(i)
+            return
+        from concurrent.futures import Future, ThreadPoolExecutor
+
+        workers = max(1, min(ahead, _usable_cores()))
+        pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="vscli-read")
+        pending: collections.deque[Future[Frame]] = collections.deque()
+        try:
+            queued = 0
+            for i in range(n):
+                while queued < n and queued <= i + ahead:
+                    pending.append(pool.submit(self.load_frame, queued))
+                    queued += 1
+                yield pending.popleft().result()
+        finally:  # also when the caller stops early: no decoding left running
+            for future in pending:
+                future.cancel()
+            pool.shutdown(wait=True)
+
+
+_ONE_THREAD_LOADS = 0  # > 0 within one_thread_loads()
+
+
+@contextlib.contextmanager
+def one_thread_loads() -> Iterator[None]:
+    """Within this context :meth:`Sequence.frames` loads every frame on the caller's thread, even
+    with ``ahead``: a batch job shares the cores with the other jobs (one thread per job, as for
+    BLAS and OpenCV; decoding threads beside them made a 2-job sweep of ``track`` runs ~2 % slower)."""
+    global _ONE_THREAD_LOADS
+    _ONE_THREAD_LOADS += 1
+    try:
+        yield
+    finally:
+        _ONE_THREAD_LOADS -= 1
+
+
+def _usable_cores() -> int:
+    """The cores this process may run on (its affinity mask, else the machine's count)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1

@@ -412,6 +412,7 @@ def read_tum(folder: Path, config: RecordingConfig | None = None) -> Sequence:
         unmatched_frames=unmatched,
         has_depth=has_depth,
         metadata=metadata,
+        parallel_loads=True,  # each frame is its own files
     )
 
 

@@ -25,6 +25,7 @@ __all__ = ["draw_track", "run_tracking", "track_sequence", "tracking_table"]
 ProgressCallback = Callable[[int, int], None]
 
 _H_NAMES = [f"h{i}{j}" for i in range(3) for j in range(3)]
+_READ_AHEAD = 4  # frames decoded ahead of the tracker (Sequence.frames)
 
 
 def tracking_table(
@@ -122,7 +123,9 @@ def track_sequence(
     tracks: list[FrameTrack] = []
     drawn: dict[int, NDArray[np.uint8]] = {}
     n = len(sequence)
-    for k, frame in enumerate(sequence.frames()):
+    # the next frames are decoded on the other cores while this one is tracked (reading the
+    # compressed PNGs costs more than tracking them)
+    for k, frame in enumerate(sequence.frames(ahead=_READ_AHEAD)):
         tr = tracker.step(frame)
         tracks.append(tr)
         if keep is not None and k in keep:

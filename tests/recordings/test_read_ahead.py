@@ -1,0 +1,124 @@
+"""``Sequence.frames(ahead=N)``: a TUM folder's next frames decoded on worker threads while the
+caller works on the current one (``vscli track``); the same frames, errors and no thread left."""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vscli.batch.execute import RunTask, execute_run
+from vscli.errors import RecordingError
+from vscli.recordings import CameraIntrinsics, Frame, Sequence, open_sequence, write_sequence
+from vscli.recordings.sequence import one_thread_loads
+from vscli.tracking.config import TrackConfig
+
+N_FRAMES = 12
+
+
+def _written(tmp_path: Path, fmt: str) -> Path:
+    """A sequence of noisy 64x48 RGB-D frames written by the project's writer as ``fmt``."""
+    rng = np.random.default_rng(5)
+    stamps = 1_700_000_000_000_000_000 + np.arange(N_FRAMES, dtype=np.int64) * 33_333_333
+    frames = [
+        Frame(
+            int(t),
+            rng.integers(0, 256, (48, 64, 3), dtype=np.uint8),
+            (np.round(rng.uniform(0.3, 3.0, (48, 64)) * 5000) / 5000).astype(np.float32),
+        )
+        for t in stamps
+    ]
+    intrinsics = CameraIntrinsics(fx=60.0, fy=60.0, cx=31.5, cy=23.5, width=64, height=48)
+    seq = Sequence(name="s", intrinsics=intrinsics, stamps_ns=stamps, load_frame=lambda i: frames[i])
+    out = tmp_path / fmt
+    write_sequence(seq, out, fmt, png_compression=1)  # type: ignore[arg-type]
+    return out
+
+
+def _readers() -> set[str]:
+    return {t.name for t in threading.enumerate() if t.name.startswith("vscli-read")}
+
+
+def test_frames_read_ahead_are_the_frames_read_one_at_a_time(tmp_path: Path) -> None:
+    folder = _written(tmp_path, "tum")
+    plain = list(open_sequence(folder).frames())
+    seen_readers = []
+    ahead = []
+    for frame in open_sequence(folder).frames(ahead=4):
+        seen_readers.append(_readers())
+        ahead.append(frame)
+    assert len(ahead) == len(plain) == N_FRAMES
+    for a, b in zip(ahead, plain, strict=True):
+        assert a.stamp_ns == b.stamp_ns
+        np.testing.assert_array_equal(a.rgb, b.rgb)
+        np.testing.assert_array_equal(a.depth_m, b.depth_m)
+    assert any(seen_readers), "the frames were not decoded on worker threads"
+    assert not _readers(), "a decoding thread outlived the iteration"
+
+
+def test_a_corrupt_frame_read_ahead_raises_where_it_is_reached(tmp_path: Path) -> None:
+    """An unreadable file raises the reader's error when the caller reaches its frame, after the
+    frames before it, as one-at-a-time loading does (a worker's error is not lost or early)."""
+    folder = _written(tmp_path, "tum")
+    seq = open_sequence(folder)
+    broken = sorted((folder / "rgb").glob("*.png"))[7]
+    broken.write_bytes(b"not a png")
+    got = []
+    with pytest.raises(RecordingError, match=broken.name):
+        for frame in seq.frames(ahead=4):
+            got.append(frame.stamp_ns)
+    assert got == seq.stamps_ns[:7].tolist()
+    assert not _readers()
+
+
+def test_stopping_early_leaves_no_decoding_thread(tmp_path: Path) -> None:
+    frames = open_sequence(_written(tmp_path, "tum")).frames(ahead=4)
+    first = next(frames)
+    assert first.rgb.shape == (48, 64, 3) and _readers()
+    frames.close()  # (what a for loop that breaks or raises does to the generator)
+    assert not _readers()
+
+
+def test_a_reader_of_one_shared_file_loads_on_the_callers_thread(tmp_path: Path) -> None:
+    """An MCAP file (one open file for every frame) is read one frame at a time, ``ahead`` or not."""
+    seq = open_sequence(_written(tmp_path, "mcap") / "sequence.mcap")
+    assert not seq.parallel_loads
+    seen = [bool(_readers()) for _ in seq.frames(ahead=4)]
+    assert len(seen) == N_FRAMES and not any(seen)
+
+
+def test_within_one_thread_loads_frames_are_read_on_the_callers_thread(tmp_path: Path) -> None:
+    folder = _written(tmp_path, "tum")
+    with one_thread_loads():
+        with one_thread_loads():
+            pass
+        seen = [bool(_readers()) for _ in open_sequence(folder).frames(ahead=4)]
+    assert len(seen) == N_FRAMES and not any(seen)
+    assert any(bool(_readers()) for _ in open_sequence(folder).frames(ahead=4))  # (and after it, again)
+
+
+def read_ahead_seen(config: TrackConfig, out: Path) -> dict[str, bool]:
+    """A batch runner (``execute_run``'s contract): read the config's sequence as ``vscli track``
+    does and say whether a decoding thread ran."""
+    assert config.sequence is not None
+    return {"threads": any(bool(_readers()) for _ in open_sequence(config.sequence).frames(ahead=4))}
+
+
+def test_a_batch_job_beside_others_reads_on_its_own_thread(tmp_path: Path) -> None:
+    """``batch --jobs N`` (N > 1) and Dask keep one thread per job: the runs' frames are not decoded
+    ahead on other threads; a run alone (``--jobs 1``) still decodes ahead."""
+    folder = _written(tmp_path, "tum")
+    for shares, expected in ((True, False), (False, True)):
+        task = RunTask(
+            "r",
+            "vscli.tracking.config:TrackConfig",
+            f"{__name__}:read_ahead_seen",
+            {"sequence": str(folder)},
+            str(tmp_path / f"run-{shares}"),
+            shares_cores=shares,
+        )
+        result = execute_run(task)
+        assert result["status"] == "ok", result["error"]
+        assert result["summary"] == {"threads": expected}
