@@ -251,7 +251,7 @@ _ONE_THREAD_LOADS = 0  # > 0 within one_thread_loads()
 def one_thread_loads() -> Iterator[None]:
     """Within this context :meth:`Sequence.frames` loads every frame on the caller's thread, even
     with ``ahead``: a batch job shares the cores with the other jobs (one thread per job, as for
-    BLAS and OpenCV; decoding threads beside them made a 2-job sweep of ``track`` runs ~2 % slower)."""
+    BLAS and OpenCV)."""
     global _ONE_THREAD_LOADS
     _ONE_THREAD_LOADS += 1
     try:

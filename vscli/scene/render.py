@@ -529,10 +529,7 @@ class Renderer:
             self._background_grey = self._grey_texture(self._background)
         if self.defects.noise_sigma > 0:
             self._noise_banks(grey=True)
-        cam_from_obj = _rigid_inverse(np.asarray(world_from_camera, float)) @ np.asarray(
-            world_from_object, float
-        )
-        level = self._level(_normalised(plane_homography(self.K, cam_from_obj, self._obj_from_px)))
+        level = self._level(self.homography(world_from_camera, world_from_object))
         self._tex_levels.grey(level, self._grey_texture)
 
     def render_grey(
