@@ -228,7 +228,7 @@ class Sequence:
             return
         from concurrent.futures import Future, ThreadPoolExecutor
 
-        workers = max(1, min(ahead, _usable_cores()))
+        workers = max(1, min(ahead, usable_cores()))
         pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="vscli-read")
         pending: collections.deque[Future[Frame]] = collections.deque()
         try:
@@ -260,7 +260,7 @@ def one_thread_loads() -> Iterator[None]:
         _ONE_THREAD_LOADS -= 1
 
 
-def _usable_cores() -> int:
+def usable_cores() -> int:
     """The cores this process may run on (its affinity mask, else the machine's count)."""
     if hasattr(os, "sched_getaffinity"):
         return len(os.sched_getaffinity(0))

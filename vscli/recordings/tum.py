@@ -8,10 +8,11 @@ Layout (docs/recordings.md): ``rgb.txt``/``depth.txt`` (``t path``), ``groundtru
 
 from __future__ import annotations
 
+import collections
 import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -21,9 +22,12 @@ from numpy.typing import NDArray
 from vscli.errors import RecordingError
 from vscli.recordings.camera import check_distortion, check_intrinsics
 from vscli.recordings.config import RecordingConfig
-from vscli.recordings.sequence import CameraIntrinsics, Frame, PoseTrack, Sequence, TwistTrack
+from vscli.recordings.sequence import CameraIntrinsics, Frame, PoseTrack, Sequence, TwistTrack, usable_cores
 from vscli.recordings.target import load_target, write_target
 from vscli.recordings.timing import associate, check_increasing, format_stamp, no_depth_paired, parse_stamp
+
+if TYPE_CHECKING:
+    from concurrent.futures import Future
 
 __all__ = [
     "PRESETS",
@@ -457,6 +461,33 @@ def png_params(level: int) -> list[int]:
     return params
 
 
+def _frame_pngs(seq: Sequence, i: int, folder: Path) -> tuple[str, list[tuple[Path, NDArray[Any]]]]:
+    """Frame ``i``'s stamp and the images to write for it into ``folder``: ``rgb/STAMP.png`` (BGR)
+    and, with depth, ``depth/STAMP.png`` (16-bit units of ``depth_scale``, 0 = no depth); new
+    arrays, whatever buffers the sequence reuses."""
+    frame = seq.frame(i)
+    stamp = format_stamp(frame.stamp_ns)
+    images = [(folder / f"rgb/{stamp}.png", np.asarray(cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR)))]
+    if seq.has_depth:
+        if frame.depth_m is None:
+            raise RecordingError(f"{seq.name}: frame {i}: expected a depth image (the sequence has depth)")
+        if frame.depth_m.shape != frame.rgb.shape[:2]:
+            raise RecordingError(
+                f"{seq.name}: frame {i}: depth image is {frame.depth_m.shape[1]}x{frame.depth_m.shape[0]}, "
+                f"expected the colour image size {frame.rgb.shape[1]}x{frame.rgb.shape[0]}"
+            )
+        units = np.nan_to_num(frame.depth_m.astype(np.float64) * seq.intrinsics.depth_scale, nan=0.0)
+        images.append((folder / f"depth/{stamp}.png", np.clip(np.rint(units), 0, 65535).astype(np.uint16)))
+    return stamp, images
+
+
+def _write_pngs(images: list[tuple[Path, NDArray[Any]]], params: list[int]) -> None:
+    """Encode and write each ``(path, image)`` (BGR or 16-bit) as PNG with OpenCV's ``params``."""
+    for path, image in images:
+        if not cv2.imwrite(str(path), image, params):
+            raise RecordingError(f"{path}: cannot write the PNG")
+
+
 def write_tum(
     seq: Sequence,
     folder: Path,
@@ -475,32 +506,27 @@ def write_tum(
         (folder / "depth").mkdir()
     n = len(seq)
     png = png_params(png_compression)
-    for i in range(n):
-        frame = seq.frame(i)
-        stamp = format_stamp(frame.stamp_ns)
-        name = f"rgb/{stamp}.png"
-        if not cv2.imwrite(str(folder / name), cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR), png):
-            raise RecordingError(f"{folder / name}: cannot write the PNG")
-        rgb_lines.append(f"{stamp} {name}")
-        if seq.has_depth:
-            if frame.depth_m is None:
-                raise RecordingError(
-                    f"{seq.name}: frame {i}: expected a depth image (the sequence has depth)"
-                )
-            if frame.depth_m.shape != frame.rgb.shape[:2]:
-                raise RecordingError(
-                    f"{seq.name}: frame {i}: depth image is "
-                    f"{frame.depth_m.shape[1]}x{frame.depth_m.shape[0]}, "
-                    f"expected the colour image size {frame.rgb.shape[1]}x{frame.rgb.shape[0]}"
-                )
-            units = np.nan_to_num(frame.depth_m.astype(np.float64) * intr.depth_scale, nan=0.0)
-            raw = np.clip(np.rint(units), 0, 65535).astype(np.uint16)
-            dname = f"depth/{stamp}.png"
-            if not cv2.imwrite(str(folder / dname), raw, png):
-                raise RecordingError(f"{folder / dname}: cannot write the PNG")
-            depth_lines.append(f"{stamp} {dname}")
-        if progress is not None:
-            progress(i + 1, n)
+    # the PNGs are encoded and written on worker threads (one per core; OpenCV's encoder releases
+    # the interpreter's lock) while this thread makes the next frame; at most two per worker wait
+    from concurrent.futures import ThreadPoolExecutor
+
+    workers = usable_cores()
+    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="vscli-write") as pool:
+        pending: collections.deque[Future[None]] = collections.deque()
+        try:
+            for i in range(n):
+                stamp, images = _frame_pngs(seq, i, folder)
+                rgb_lines.append(f"{stamp} rgb/{stamp}.png")
+                if seq.has_depth:
+                    depth_lines.append(f"{stamp} depth/{stamp}.png")
+                pending.append(pool.submit(_write_pngs, images, png))
+                while len(pending) > 2 * workers or (i == n - 1 and pending):
+                    pending.popleft().result()
+                    if progress is not None:
+                        progress(i + 1 - len(pending), n)
+        finally:  # a failure: nothing more is started (the caller removes the folder)
+            for future in pending:
+                future.cancel()
     (folder / "rgb.txt").write_text("\n".join(rgb_lines) + "\n", encoding="utf-8")
     if seq.has_depth:
         (folder / "depth.txt").write_text("\n".join(depth_lines) + "\n", encoding="utf-8")

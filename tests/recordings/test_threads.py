@@ -1,11 +1,14 @@
-"""``Sequence.frames(ahead=N)``: a TUM folder's next frames decoded on worker threads while the
-caller works on the current one (``vscli track``); the same frames, errors and no thread left."""
+"""Reading and writing TUM folders on worker threads: ``Sequence.frames(ahead=N)`` decodes the next
+frames while the caller works on the current one (``vscli track``), ``write_tum`` encodes the PNGs
+while the next frame is made (``vscli dataset synth``); the same frames, files and errors, and no
+thread left behind."""
 
 from __future__ import annotations
 
 import threading
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -13,6 +16,8 @@ from vscli.batch.execute import RunTask, execute_run
 from vscli.errors import RecordingError
 from vscli.recordings import CameraIntrinsics, Frame, Sequence, open_sequence, write_sequence
 from vscli.recordings.sequence import one_thread_loads
+from vscli.recordings.timing import format_stamp
+from vscli.recordings.tum import png_params
 from vscli.tracking.config import TrackConfig
 
 N_FRAMES = 12
@@ -37,8 +42,12 @@ def _written(tmp_path: Path, fmt: str) -> Path:
     return out
 
 
+def _threads(prefix: str) -> set[str]:
+    return {t.name for t in threading.enumerate() if t.name.startswith(prefix)}
+
+
 def _readers() -> set[str]:
-    return {t.name for t in threading.enumerate() if t.name.startswith("vscli-read")}
+    return _threads("vscli-read")
 
 
 def test_frames_read_ahead_are_the_frames_read_one_at_a_time(tmp_path: Path) -> None:
@@ -122,3 +131,48 @@ def test_a_batch_job_beside_others_reads_on_its_own_thread(tmp_path: Path) -> No
         result = execute_run(task)
         assert result["status"] == "ok", result["error"]
         assert result["summary"] == {"threads": expected}
+
+
+def _sequence(n: int, broken: int | None = None) -> Sequence:
+    """``n`` noisy 64x48 RGB-D frames made on demand into the same two buffers (each frame
+    overwrites the last); frame ``broken`` has no depth (an error)."""
+    rng = np.random.default_rng(9)
+    rgbs = rng.integers(0, 256, (n, 48, 64, 3), dtype=np.uint8)
+    depths = (np.round(rng.uniform(0.3, 3.0, (n, 48, 64)) * 5000) / 5000).astype(np.float32)
+    stamps = 1_700_000_000_000_000_000 + np.arange(n, dtype=np.int64) * 33_333_333
+    intrinsics = CameraIntrinsics(fx=60.0, fy=60.0, cx=31.5, cy=23.5, width=64, height=48)
+
+    rgb, depth = np.empty_like(rgbs[0]), np.empty_like(depths[0])  # reused, as a renderer's buffers
+
+    def load(i: int) -> Frame:
+        rgb[...], depth[...] = rgbs[i], depths[i]
+        return Frame(int(stamps[i]), rgb, None if i == broken else depth)
+
+    return Sequence(name="s", intrinsics=intrinsics, stamps_ns=stamps, load_frame=load)
+
+
+def test_the_pngs_written_on_workers_are_opencvs_encoding_of_each_frame(tmp_path: Path) -> None:
+    """Every file is ``cv2.imencode`` of its own frame (no frame written under another's name or
+    from a reused buffer), and the progress counts the frames written, in order, to the last."""
+    seq = _sequence(N_FRAMES)
+    done: list[int] = []
+    write_sequence(seq, tmp_path / "seq", "tum", png_compression=1, progress=lambda d, t: done.append(d))
+    assert done == sorted(done) and done[-1] == N_FRAMES and len(set(done)) == len(done)
+    params = png_params(1)
+    for i, name in enumerate(sorted((tmp_path / "seq" / "rgb").iterdir())):
+        frame = seq.frame(i)
+        assert name.stem == format_stamp(frame.stamp_ns)
+        bgr = cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR)
+        assert name.read_bytes() == cv2.imencode(".png", bgr, params)[1].tobytes()
+        assert frame.depth_m is not None
+        units = np.rint(frame.depth_m.astype(np.float64) * 5000).astype(np.uint16)
+        depth_png = tmp_path / "seq" / "depth" / name.name
+        assert depth_png.read_bytes() == cv2.imencode(".png", units, params)[1].tobytes()
+    assert not _threads("vscli-write")
+
+
+def test_a_frame_that_fails_mid_write_leaves_nothing(tmp_path: Path) -> None:
+    with pytest.raises(RecordingError, match="frame 7: expected a depth image"):
+        write_sequence(_sequence(N_FRAMES, broken=7), tmp_path / "seq", "tum", png_compression=1)
+    assert list(tmp_path.iterdir()) == []
+    assert not _threads("vscli-write")
