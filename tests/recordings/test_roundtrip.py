@@ -81,3 +81,48 @@ def test_write_into_existing_run_folder(tmp_path: Path, small_sequence: Sequence
     write_sequence(small_sequence, out, "tum")
     assert (out / "config.resolved.yaml").read_text() == "a: 1\n"
     assert_same(small_sequence, open_sequence(out))
+
+
+def test_tum_colour_as_jpeg_adds_little_to_the_sensor_noise_in_a_third_of_the_space(tmp_path: Path) -> None:
+    """``jpeg_quality=95`` (TUM only) on a rendered scene: the colour read back lies within 1.15x
+    the sensor noise of the noise-free rendering (σ = 2 grey levels; JPEG adds ~0.8 in quadrature),
+    the depth and the ground truth are those of the PNG folder, in under a third of its colour
+    files' space."""
+    from vscli.scene.config import SceneConfig
+    from vscli.scene.synth import synthesise
+
+    cfg = SceneConfig(duration_s=0.2)
+    seq = synthesise(cfg)
+    clean = synthesise(
+        cfg.model_copy(update={"defects": cfg.defects.model_copy(update={"noise_sigma": 0.0})})
+    )
+    write_sequence(seq, tmp_path / "png", "tum", png_compression=1)
+    write_sequence(seq, tmp_path / "jpeg", "tum", png_compression=1, jpeg_quality=95)
+    png, jpeg = open_sequence(tmp_path / "png"), open_sequence(tmp_path / "jpeg")
+    assert sorted(p.suffix for p in (tmp_path / "jpeg" / "rgb").iterdir()) == [".jpg"] * len(seq)
+
+    def rms(a: np.ndarray, b: np.ndarray) -> float:
+        return float(np.sqrt(np.mean((a.astype(float) - b) ** 2)))
+
+    for i in range(len(seq)):
+        truth, noise = clean.frame(i).rgb, rms(seq.frame(i).rgb, clean.frame(i).rgb)
+        assert 1.9 < noise < 2.1
+        back = jpeg.frame(i).rgb
+        assert noise < rms(back, truth) < 1.15 * noise and not np.array_equal(back, png.frame(i).rgb)
+        np.testing.assert_array_equal(jpeg.frame(i).depth_m, png.frame(i).depth_m)
+    np.testing.assert_array_equal(jpeg.homographies, png.homographies)
+
+    def size(folder: str) -> int:
+        return sum(p.stat().st_size for p in (tmp_path / folder / "rgb").iterdir())
+
+    assert size("jpeg") < size("png") / 3
+
+
+def test_jpeg_colour_is_for_tum_folders_only(tmp_path: Path, small_sequence: Sequence) -> None:
+    from vscli.errors import RecordingError
+
+    with pytest.raises(
+        RecordingError, match="jpeg_quality: JPEG colour frames are written to TUM folders only"
+    ):
+        write_sequence(small_sequence, tmp_path / "seq", "mcap", jpeg_quality=95)
+    assert list(tmp_path.iterdir()) == []

@@ -182,6 +182,7 @@ def write_sequence(
     progress: Callable[[int, int], None] | None = None,
     rosbag2_storage: Literal["sqlite3", "mcap"] = "sqlite3",
     png_compression: int = 0,
+    jpeg_quality: int | None = None,
 ) -> None:
     """Write ``seq`` into the folder ``out`` as ``fmt``, atomically (nothing is left on failure).
 
@@ -190,16 +191,24 @@ def write_sequence(
     for these the target goes beside the recording as ``target.yaml`` + ``target.png``.
     ``progress(done, total)`` is called after each frame. ``png_compression`` (TUM only): 0
     stores PNGs unfiltered and uncompressed (fastest to read), 1-9 trade read speed for size.
+    ``jpeg_quality`` (TUM only): the colour frames as JPEG at this quality (lossy) instead of PNG.
     """
     if fmt not in FORMATS:
         raise RecordingError(f"format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    if jpeg_quality is not None and fmt != "tum":
+        raise RecordingError(
+            f"jpeg_quality: JPEG colour frames are written to TUM folders only, not {fmt} "
+            "(bags and MCAP files store the raw images)"
+        )
     if len(seq) == 0:
         raise RecordingError(f"{seq.name}: expected at least one frame to write")
     from vscli.recordings.target import write_target
 
     with _staged(Path(out)) as stage:
         if fmt == "tum":
-            write_tum(seq, stage, progress=progress, png_compression=png_compression)
+            write_tum(
+                seq, stage, progress=progress, png_compression=png_compression, jpeg_quality=jpeg_quality
+            )
         else:
             from vscli.recordings.bags import write_bag
 

@@ -461,13 +461,25 @@ def png_params(level: int) -> list[int]:
     return params
 
 
-def _frame_pngs(seq: Sequence, i: int, folder: Path) -> tuple[str, list[tuple[Path, NDArray[Any]]]]:
-    """Frame ``i``'s stamp and the images to write for it into ``folder``: ``rgb/STAMP.png`` (BGR)
-    and, with depth, ``depth/STAMP.png`` (16-bit units of ``depth_scale``, 0 = no depth); new
-    arrays, whatever buffers the sequence reuses."""
+def jpeg_params(quality: int) -> list[int]:
+    """OpenCV JPEG options for colour frames at ``quality`` (50-100; OpenCV's 4:2:0 chroma)."""
+    if not 50 <= quality <= 100:
+        raise RecordingError(f"jpeg_quality: expected 50..100, got {quality}")
+    return [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
+
+
+def _frame_images(
+    seq: Sequence, i: int, folder: Path, colour: tuple[str, list[int]], depth_params: list[int]
+) -> tuple[str, list[tuple[Path, NDArray[Any], list[int]]]]:
+    """Frame ``i``'s stamp and what to write for it into ``folder``, each image with its OpenCV
+    options: ``rgb/STAMP.EXT`` (BGR; ``colour`` = (EXT, options)) and, with depth,
+    ``depth/STAMP.png`` (16-bit units of ``depth_scale``, 0 = no depth); new arrays, whatever
+    buffers the sequence reuses."""
     frame = seq.frame(i)
     stamp = format_stamp(frame.stamp_ns)
-    images = [(folder / f"rgb/{stamp}.png", np.asarray(cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR)))]
+    ext, colour_params = colour
+    bgr = np.asarray(cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
+    images = [(folder / f"rgb/{stamp}.{ext}", bgr, colour_params)]
     if seq.has_depth:
         if frame.depth_m is None:
             raise RecordingError(f"{seq.name}: frame {i}: expected a depth image (the sequence has depth)")
@@ -477,15 +489,17 @@ def _frame_pngs(seq: Sequence, i: int, folder: Path) -> tuple[str, list[tuple[Pa
                 f"expected the colour image size {frame.rgb.shape[1]}x{frame.rgb.shape[0]}"
             )
         units = np.nan_to_num(frame.depth_m.astype(np.float64) * seq.intrinsics.depth_scale, nan=0.0)
-        images.append((folder / f"depth/{stamp}.png", np.clip(np.rint(units), 0, 65535).astype(np.uint16)))
+        raw = np.clip(np.rint(units), 0, 65535).astype(np.uint16)
+        images.append((folder / f"depth/{stamp}.png", raw, depth_params))
     return stamp, images
 
 
-def _write_pngs(images: list[tuple[Path, NDArray[Any]]], params: list[int]) -> None:
-    """Encode and write each ``(path, image)`` (BGR or 16-bit) as PNG with OpenCV's ``params``."""
-    for path, image in images:
+def _write_images(images: list[tuple[Path, NDArray[Any], list[int]]]) -> None:
+    """Encode and write each ``(path, image, OpenCV params)`` (the path's extension chooses PNG or
+    JPEG)."""
+    for path, image, params in images:
         if not cv2.imwrite(str(path), image, params):
-            raise RecordingError(f"{path}: cannot write the PNG")
+            raise RecordingError(f"{path}: cannot write the image")
 
 
 def write_tum(
@@ -494,10 +508,12 @@ def write_tum(
     *,
     progress: Callable[[int, int], None] | None = None,
     png_compression: int = 0,
+    jpeg_quality: int | None = None,
 ) -> None:
     """Write ``seq`` as a TUM folder into the (existing, empty) ``folder``: PNG colour (lossless),
-    16-bit PNG depth scaled by ``intrinsics.depth_scale`` (0 = no depth), every ground-truth file.
-    ``png_compression``: see :func:`png_params`."""
+    or JPEG colour at ``jpeg_quality`` (lossy, :func:`jpeg_params`), 16-bit PNG depth scaled by
+    ``intrinsics.depth_scale`` (0 = no depth), every ground-truth file. ``png_compression``: see
+    :func:`png_params`."""
     intr = seq.intrinsics
     (folder / "rgb").mkdir()
     rgb_lines = ["# color images", f"# file: '{seq.name}'", "# timestamp filename"]
@@ -506,7 +522,8 @@ def write_tum(
         (folder / "depth").mkdir()
     n = len(seq)
     png = png_params(png_compression)
-    # the PNGs are encoded and written on worker threads (one per core; OpenCV's encoder releases
+    colour = ("png", png) if jpeg_quality is None else ("jpg", jpeg_params(jpeg_quality))
+    # the images are encoded and written on worker threads (one per core; OpenCV's encoders release
     # the interpreter's lock) while this thread makes the next frame; at most two per worker wait
     from concurrent.futures import ThreadPoolExecutor
 
@@ -515,11 +532,11 @@ def write_tum(
         pending: collections.deque[Future[None]] = collections.deque()
         try:
             for i in range(n):
-                stamp, images = _frame_pngs(seq, i, folder)
-                rgb_lines.append(f"{stamp} rgb/{stamp}.png")
+                stamp, images = _frame_images(seq, i, folder, colour, png)
+                rgb_lines.append(f"{stamp} rgb/{stamp}.{colour[0]}")
                 if seq.has_depth:
                     depth_lines.append(f"{stamp} depth/{stamp}.png")
-                pending.append(pool.submit(_write_pngs, images, png))
+                pending.append(pool.submit(_write_images, images))
                 while len(pending) > 2 * workers or (i == n - 1 and pending):
                     pending.popleft().result()
                     if progress is not None:

@@ -319,6 +319,14 @@ class SceneConfig(ConfigModel):
         "larger), 1 = zlib run-length (the default: smallest measured and fastest compressed), "
         "2-9 = zlib levels (slower, barely smaller); lossless at every level",
     )
+    jpeg_quality: int | None = Field(
+        default=None,
+        ge=50,
+        le=100,
+        description="store a TUM folder's colour frames as JPEG at this quality instead of PNG (lossy; "
+        "95: the default sequence 139 MB instead of 254 MB, read ~1.6x faster, its tracking figures "
+        "unchanged to 0.2 %, docs/scene.md); null = PNG (lossless); depth stays 16-bit PNG",
+    )
 
     @property
     def n_frames(self) -> int:

@@ -192,6 +192,13 @@ def synthesise_to(
     with run_folder(
         Path(out), command="dataset synth", config=config, inputs=inputs, seed=config.seed
     ) as run:
-        write_sequence(seq, run.path, fmt, progress=progress, png_compression=config.png_compression)
+        write_sequence(
+            seq,
+            run.path,
+            fmt,
+            progress=progress,
+            png_compression=config.png_compression,
+            jpeg_quality=config.jpeg_quality,
+        )
         write_json(run.file("summary.json"), summary)
     return summary
