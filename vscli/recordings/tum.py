@@ -533,9 +533,8 @@ def write_tum(
         try:
             for i in range(n):
                 stamp, images = _frame_images(seq, i, folder, colour, png)
-                rgb_lines.append(f"{stamp} rgb/{stamp}.{colour[0]}")
-                if seq.has_depth:
-                    depth_lines.append(f"{stamp} depth/{stamp}.png")
+                for lines, (path, _, _) in zip((rgb_lines, depth_lines), images, strict=False):
+                    lines.append(f"{stamp} {path.relative_to(folder).as_posix()}")
                 pending.append(pool.submit(_write_images, images))
                 while len(pending) > 2 * workers or (i == n - 1 and pending):
                     pending.popleft().result()
