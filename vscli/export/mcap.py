@@ -16,7 +16,7 @@ import math
 import os
 import uuid
 from collections.abc import Callable, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,6 +28,7 @@ from foxglove import messages as m
 from foxglove.mcap import MCAPWriteOptions
 from numpy.typing import NDArray
 
+from vscli._threads import Prefetch
 from vscli.export.runs import ExportError, RunStreams, expand_batches, load_run, safe_name
 from vscli.geometry import tq_from_pose
 from vscli.runs import atomic_write_text
@@ -109,25 +110,6 @@ def _json_schema(table: str, columns: Sequence[str]) -> dict[str, Any]:
     }
 
 
-class _Prefetch:
-    """Frames of an image source requested in increasing k, fetched ahead by a thread pool
-    (file reads, cv2 rendering and JPEG encoding release the GIL)."""
-
-    def __init__(
-        self, source: Callable[[int], Any], n: int, pool: ThreadPoolExecutor, ahead: int = 8
-    ) -> None:
-        self.source, self.n, self.pool, self.ahead = source, n, pool, ahead
-        self.futures: dict[int, Future[Any]] = {}
-        self.next = 0
-
-    def __call__(self, k: int) -> Any:
-        while self.next < min(self.n, k + self.ahead + 1):
-            self.futures[self.next] = self.pool.submit(self.source, self.next)
-            self.next += 1
-        future = self.futures.pop(k, None)
-        return future.result() if future is not None else self.source(k)
-
-
 class _RunWriter:
     """The channels of one run and how to write its frame k."""
 
@@ -138,7 +120,7 @@ class _RunWriter:
         self.counts = counts
         self.images = run.images
         if run.images is not None and run.images_threadsafe and pool is not None:
-            self.images = _Prefetch(run.images, len(run), pool)
+            self.images = Prefetch(run.images, len(run), pool)
         p = f"/{run.name}"
 
         def channel(suffix: str, make: Callable[[str], Any], schema: str) -> Any:

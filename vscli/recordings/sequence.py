@@ -9,9 +9,7 @@ ones decoded on worker threads meanwhile with ``ahead``).
 
 from __future__ import annotations
 
-import collections
 import contextlib
-import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vscli._threads import Prefetch, usable_cores
 from vscli.errors import RecordingError
 from vscli.geometry import quat_slerp, quat_to_matrix
 
@@ -226,22 +225,17 @@ class Sequence:
             for i in range(n):
                 yield self.load_frame(i)
             return
-        from concurrent.futures import Future, ThreadPoolExecutor
+        from concurrent.futures import ThreadPoolExecutor
 
-        workers = max(1, min(ahead, usable_cores()))
-        pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="vscli-read")
-        pending: collections.deque[Future[Frame]] = collections.deque()
-        try:
-            queued = 0
-            for i in range(n):
-                while queued < n and queued <= i + ahead:
-                    pending.append(pool.submit(self.load_frame, queued))
-                    queued += 1
-                yield pending.popleft().result()
-        finally:  # also when the caller stops early: no decoding left running
-            for future in pending:
-                future.cancel()
-            pool.shutdown(wait=True)
+        with ThreadPoolExecutor(
+            max_workers=min(ahead, usable_cores()), thread_name_prefix="vscli-read"
+        ) as pool:
+            fetch = Prefetch(self.load_frame, n, pool, ahead)
+            try:
+                for i in range(n):
+                    yield fetch(i)
+            finally:  # also when the caller stops early: no decoding left running
+                fetch.cancel()
 
 
 _ONE_THREAD_LOADS = 0  # > 0 within one_thread_loads()
@@ -258,10 +252,3 @@ def one_thread_loads() -> Iterator[None]:
         yield
     finally:
         _ONE_THREAD_LOADS -= 1
-
-
-def usable_cores() -> int:
-    """The cores this process may run on (its affinity mask, else the machine's count)."""
-    if hasattr(os, "sched_getaffinity"):
-        return len(os.sched_getaffinity(0))
-    return os.cpu_count() or 1

@@ -19,10 +19,11 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
+from vscli._threads import usable_cores
 from vscli.errors import RecordingError
 from vscli.recordings.camera import check_distortion, check_intrinsics
 from vscli.recordings.config import RecordingConfig
-from vscli.recordings.sequence import CameraIntrinsics, Frame, PoseTrack, Sequence, TwistTrack, usable_cores
+from vscli.recordings.sequence import CameraIntrinsics, Frame, PoseTrack, Sequence, TwistTrack
 from vscli.recordings.target import load_target, write_target
 from vscli.recordings.timing import associate, check_increasing, format_stamp, no_depth_paired, parse_stamp
 
