@@ -96,29 +96,66 @@ def test_dataset_synth_writes_a_tum_folder_with_every_ground_truth_file(tmp_path
     assert len(open_sequence(out)) == 6
 
 
-def test_dataset_synth_compresses_pngs_losslessly_by_default(tmp_path: Path) -> None:
-    small, stored = tmp_path / "default", tmp_path / "stored"
-    for out, extra in ((small, []), (stored, ["--set", "png_compression=0"])):
+def test_dataset_synth_writes_jpeg_colour_and_lossless_depth_by_default(tmp_path: Path) -> None:
+    """The default TUM folder: colour as JPEG at quality 95, depth as zlib-compressed 16-bit PNG;
+    ``jpeg_quality=null`` gives lossless PNG colour, ``png_compression=0`` stored PNGs."""
+    runs = {
+        "default": [],
+        "lossless": ["--set", "jpeg_quality=null"],
+        "stored": ["--set", "jpeg_quality=null", "--set", "png_compression=0"],
+    }
+    for name, extra in runs.items():
         result = runner.invoke(
-            app, ["dataset", "synth", "--out", str(out), "--set", "duration_s=0.1", *extra]
+            app, ["dataset", "synth", "--out", str(tmp_path / name), "--set", "duration_s=0.1", *extra]
         )
         assert result.exit_code == 0, result.output
 
-    def size(folder: Path) -> int:
-        return sum(p.stat().st_size for sub in ("rgb", "depth") for p in (folder / sub).iterdir())
+    def files(folder: str, sub: str) -> list[Path]:
+        return sorted((tmp_path / folder / sub).iterdir())
 
-    # the default frames are at least a third smaller than stored PNGs and decode to the same pixels
-    assert size(small) < 0.67 * size(stored)
-    a, b = open_sequence(small), open_sequence(stored)
-    assert len(a) == len(b) == 3
-    for i in range(len(a)):
-        fa, fb = a.frame(i), b.frame(i)
-        np.testing.assert_array_equal(fa.rgb, fb.rgb)
-        np.testing.assert_array_equal(fa.depth_m, fb.depth_m)
+    def size(folder: str, sub: str) -> int:
+        return sum(p.stat().st_size for p in files(folder, sub))
+
+    assert {p.suffix for p in files("default", "rgb")} == {".jpg"}
+    assert {p.suffix for p in files("lossless", "rgb")} == {".png"}
+    assert {p.suffix for p in files("default", "depth")} == {".png"}
+    assert size("default", "rgb") < size("lossless", "rgb") / 3
+    # zlib keeps at least a third off the stored PNGs, losslessly
+    assert size("lossless", "rgb") + size("lossless", "depth") < 0.67 * (
+        size("stored", "rgb") + size("stored", "depth")
+    )
+    jpeg, png, stored = (open_sequence(tmp_path / name) for name in runs)
+    assert len(jpeg) == len(png) == len(stored) == 3
+    for i in range(len(png)):
+        np.testing.assert_array_equal(png.frame(i).rgb, stored.frame(i).rgb)
+        np.testing.assert_array_equal(png.frame(i).depth_m, stored.frame(i).depth_m)
+        np.testing.assert_array_equal(jpeg.frame(i).depth_m, png.frame(i).depth_m)
+        lossy = jpeg.frame(i).rgb.astype(float) - png.frame(i).rgb
+        assert 0.5 < float(np.sqrt(np.mean(lossy**2))) < 3.0  # JPEG's loss, within the sensor noise's size
     result = runner.invoke(
         app, ["dataset", "synth", "--out", str(tmp_path / "bad"), "--set", "png_compression=10"]
     )
     assert result.exit_code == 1 and "png_compression" in result.stderr
+
+
+def test_jpeg_colour_asked_for_a_bag_is_one_line_and_leaves_nothing(tmp_path: Path) -> None:
+    """The default quality applies to TUM folders (MCAP: tested below); asked for explicitly with
+    another format it is refused before any frame is rendered."""
+    out = tmp_path / "o"
+    result = runner.invoke(
+        app,
+        ["dataset", "synth", "--out", str(out), "--format", "mcap", "--set", "jpeg_quality=95"],
+    )
+    assert result.exit_code == 1
+    assert "jpeg_quality: JPEG colour frames are written to TUM folders only" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and not out.exists()
+    result = runner.invoke(
+        app,
+        ["dataset", "synth", "--out", str(out), "--format", "mcap", "--set", "duration_s=0.1",
+         "--set", "jpeg_quality=null"],
+    )
+    assert result.exit_code == 0, result.output
+    assert len(open_sequence(out)) == 3
 
 
 def test_dataset_synth_from_a_config_file(tmp_path: Path) -> None:
@@ -129,6 +166,9 @@ def test_dataset_synth_from_a_config_file(tmp_path: Path) -> None:
     )
     assert result.exit_code == 0, result.output
     assert len(open_sequence(tmp_path / "o")) == 3
+    # the default JPEG quality is a TUM folder's: this run's resolved config says null
+    resolved = yaml.safe_load((tmp_path / "o" / "config.resolved.yaml").read_text())
+    assert resolved["jpeg_quality"] is None
 
 
 def test_bad_config_is_one_line_and_leaves_nothing(tmp_path: Path) -> None:

@@ -23,7 +23,7 @@ from vscli.recordings.sequence import PoseTrack, Sequence
 from vscli.recordings.target import load_target
 from vscli.recordings.tum import read_tum, write_tum
 
-__all__ = ["FORMATS", "detect_format", "open_sequence", "sequence_info", "write_sequence"]
+__all__ = ["FORMATS", "check_write_format", "detect_format", "open_sequence", "sequence_info", "write_sequence"]
 
 Format = Literal["tum", "mcap", "rosbag2", "rosbag1"]
 FORMATS: tuple[str, ...] = ("tum", "mcap", "rosbag2", "rosbag1")
@@ -174,6 +174,18 @@ def _staged(out: Path) -> Iterator[Path]:
         raise
 
 
+def check_write_format(fmt: str, jpeg_quality: int | None = None) -> None:
+    """Raise :class:`RecordingError` (one line) unless :func:`write_sequence` can write ``fmt`` with
+    these options (a caller may check before it makes the frames)."""
+    if fmt not in FORMATS:
+        raise RecordingError(f"format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    if jpeg_quality is not None and fmt != "tum":
+        raise RecordingError(
+            f"jpeg_quality: JPEG colour frames are written to TUM folders only, not {fmt} "
+            "(bags and MCAP files store the raw images; set jpeg_quality=null)"
+        )
+
+
 def write_sequence(
     seq: Sequence,
     out: Path,
@@ -193,13 +205,7 @@ def write_sequence(
     stores PNGs unfiltered and uncompressed (fastest to read), 1-9 trade read speed for size.
     ``jpeg_quality`` (TUM only): the colour frames as JPEG at this quality (lossy) instead of PNG.
     """
-    if fmt not in FORMATS:
-        raise RecordingError(f"format {fmt!r}: expected one of {', '.join(FORMATS)}")
-    if jpeg_quality is not None and fmt != "tum":
-        raise RecordingError(
-            f"jpeg_quality: JPEG colour frames are written to TUM folders only, not {fmt} "
-            "(bags and MCAP files store the raw images)"
-        )
+    check_write_format(fmt, jpeg_quality)
     if len(seq) == 0:
         raise RecordingError(f"{seq.name}: expected at least one frame to write")
     from vscli.recordings.target import write_target

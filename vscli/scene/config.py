@@ -320,12 +320,13 @@ class SceneConfig(ConfigModel):
         "2-9 = zlib levels (slower, barely smaller); lossless at every level",
     )
     jpeg_quality: int | None = Field(
-        default=None,
+        default=95,
         ge=50,
         le=100,
-        description="store a TUM folder's colour frames as JPEG at this quality instead of PNG (lossy; "
-        "95: the default sequence 139 MB instead of 254 MB, read ~1.6x faster, its tracking figures "
-        "unchanged to 0.2 %, docs/scene.md); null = PNG (lossless); depth stays 16-bit PNG",
+        description="a TUM folder's colour frames as JPEG at this quality (lossy; the default 95 is the "
+        "highest quality that keeps the default sequence within 150 MB: 139 MB, read ~1.6x faster than "
+        "PNG, tracking figures within 0.2 % of PNG's, docs/scene.md); null = lossless PNG (254 MB); "
+        "depth stays 16-bit PNG; bags and MCAP files store raw images (setting it for them is refused)",
     )
 
     @property

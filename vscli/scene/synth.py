@@ -169,8 +169,15 @@ def synthesise_to(
     """Render the scene into the run folder ``out`` as ``fmt`` (with config.resolved.yaml, meta.json,
     summary.json), atomically: a failure leaves ``out`` as it was. Returns the summary."""
     from vscli.recordings import write_sequence
+    from vscli.recordings.io import check_write_format
     from vscli.runs import run_folder, write_json
 
+    # JPEG colour is a TUM folder's (the default); bags and MCAP files store raw images, so their
+    # resolved config says null, and a quality asked for them is refused before any frame is made
+    if fmt != "tum" and "jpeg_quality" not in config.model_fields_set:
+        config = config.model_copy(update={"jpeg_quality": None})
+    jpeg_quality = config.jpeg_quality
+    check_write_format(fmt, jpeg_quality)
     seq = synthesise(config)
     vd = seq.vd_true.twists if seq.vd_true is not None else np.zeros((0, 6))
     summary: dict[str, Any] = {
@@ -198,7 +205,7 @@ def synthesise_to(
             fmt,
             progress=progress,
             png_compression=config.png_compression,
-            jpeg_quality=config.jpeg_quality,
+            jpeg_quality=jpeg_quality,
         )
         write_json(run.file("summary.json"), summary)
     return summary
