@@ -117,7 +117,9 @@ def test_an_image_decodes_to_the_source_frame(exported: Path, runs: Runs) -> Non
         decoded = cv2.cvtColor(
             cv2.imdecode(np.frombuffer(images[k].data, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB
         )
-        assert images[k].format == "png" and images[k].frame_id == "track/camera"
+        # the stored file's bytes: JPEG for the default synthetic colour frames
+        stored = {".png": "png", ".jpg": "jpeg"}[Path(rgb_txt[k][1]).suffix]
+        assert stored == "jpeg" and images[k].format == stored and images[k].frame_id == "track/camera"
         assert np.array_equal(decoded, read_rgb(runs.sequence / rgb_txt[k][1]))
     rendered = _decoded(exported, "/simulate/camera/image")
     assert len(rendered) == 30 and rendered[0].format == "jpeg"
