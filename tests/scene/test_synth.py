@@ -151,8 +151,18 @@ def test_jpeg_colour_asked_for_a_bag_is_one_line_and_leaves_nothing(tmp_path: Pa
     assert len(result.stderr.strip().splitlines()) == 1 and not out.exists()
     result = runner.invoke(
         app,
-        ["dataset", "synth", "--out", str(out), "--format", "mcap", "--set", "duration_s=0.1",
-         "--set", "jpeg_quality=null"],
+        [
+            "dataset",
+            "synth",
+            "--out",
+            str(out),
+            "--format",
+            "mcap",
+            "--set",
+            "duration_s=0.1",
+            "--set",
+            "jpeg_quality=null",
+        ],
     )
     assert result.exit_code == 0, result.output
     assert len(open_sequence(out)) == 3

@@ -23,7 +23,14 @@ from vscli.recordings.sequence import PoseTrack, Sequence
 from vscli.recordings.target import load_target
 from vscli.recordings.tum import read_tum, write_tum
 
-__all__ = ["FORMATS", "check_write_format", "detect_format", "open_sequence", "sequence_info", "write_sequence"]
+__all__ = [
+    "FORMATS",
+    "check_write_format",
+    "detect_format",
+    "open_sequence",
+    "sequence_info",
+    "write_sequence",
+]
 
 Format = Literal["tum", "mcap", "rosbag2", "rosbag1"]
 FORMATS: tuple[str, ...] = ("tum", "mcap", "rosbag2", "rosbag1")
