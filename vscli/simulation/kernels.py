@@ -1,12 +1,13 @@
 """The closed loop's compiled kernels made ready ahead of a run: numba's first compile after an
 install.
 
-The kernels (the arm's joint loop, the tracker's plane fit; docs/simulation.md "The compiled
-kernels") are compiled by numba the first time a process uses them after an install (~8 s on
-the 2-core VM of docs/performance.md) and kept in numba's cache; later processes load them in
-~0.4 s. :func:`prepare_kernels` does the first part; :func:`prepare_in_background` runs it in a
-separate process on another core, so that the demo (the README's set-up command) leaves the cache
-ready for the first ``vscli simulate`` without making the demo itself wait.
+The kernels (the arm's joint loop, the tracker's plane fit, the check between samples;
+docs/simulation.md "The compiled kernels") are compiled by numba the first time a process uses
+them after an install (~8 s on the 2-core VM of docs/performance.md) and kept in numba's cache;
+later processes load them in ~0.4 s. :func:`prepare_kernels` does the first part;
+:func:`prepare_in_background` runs it in a separate process on another core, so that the demo
+(the README's set-up command) leaves the cache ready for the first ``vscli simulate`` without
+making the demo itself wait.
 """
 
 from __future__ import annotations
@@ -21,12 +22,14 @@ def prepare_kernels() -> dict[str, str | None]:
     """Compile (first time) or load every compiled kernel of the closed loop in this process;
     for each, None when it runs, else why not (numba missing, a compile that fails)."""
     from vscli.robot.kinematics import RobotModel
+    from vscli.simulation.loop import load_rise_kernel
     from vscli.tracking.features import load_plane_kernel
 
     robot = RobotModel(compiled=True)
     return {
         "joint_loop": None if robot.prepare() else robot.kernel_error or "not used",
         "plane_fit": load_plane_kernel(),
+        "hidden_check": load_rise_kernel()[1],
     }
 
 

@@ -43,6 +43,7 @@ from vscli.simulation.scenario import (
     build_scenario,
     check_feasible,
     check_reference_path,
+    compiled_kernels,
     in_view,
 )
 from vscli.table import ColumnTable
@@ -114,32 +115,64 @@ class IdealFeatures:
 def _log_small(rel: FloatArray) -> FloatArray:
     """Body twist (6,) ``[v; ω]`` with ``exp(twist) = rel`` (4, 4), for rotations well below π.
 
-    Plain numpy (the per-period displacement is small); larger angles go through
-    :func:`vscli.geometry.se3_log`.
+    On Python floats (the per-period displacement is small; a 4x4 pose takes ~20 NumPy calls
+    otherwise); larger angles go through :func:`vscli.geometry.se3_log`.
     """
-    rot = rel[:3, :3]
-    cos = min(1.0, max(-1.0, 0.5 * (rot[0, 0] + rot[1, 1] + rot[2, 2] - 1.0)))
+    (r00, r01, r02, tx), (r10, r11, r12, ty), (r20, r21, r22, tz) = rel[:3].tolist()
+    return _log_rt(r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz, rel)
+
+
+def _log_rt(
+    r00: float, r01: float, r02: float, r10: float, r11: float, r12: float,
+    r20: float, r21: float, r22: float, tx: float, ty: float, tz: float,
+    rel: FloatArray | None = None,
+) -> FloatArray:  # fmt: skip
+    """:func:`_log_small` of the pose ``[R | t]`` given by its entries (``rel``: the same pose as an
+    array, else built when the angle needs :func:`vscli.geometry.se3_log`)."""
+    cos = min(1.0, max(-1.0, 0.5 * (r00 + r11 + r22 - 1.0)))
     theta = math.acos(cos)
     if theta > 3.0:
+        if rel is None:
+            rel = np.array([[r00, r01, r02, tx], [r10, r11, r12, ty], [r20, r21, r22, tz], [0, 0, 0, 1.0]])
         return se3_log(rel)
-    skew_part = np.array([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]])
     if theta < 1e-5:
-        w = 0.5 * skew_part * (1.0 + theta * theta / 6.0)
-    else:
-        w = skew_part * (0.5 * theta / math.sin(theta))
-    wx = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-    if theta < 1e-5:
+        f = 0.5 * (1.0 + theta * theta / 6.0)
         coef = 1.0 / 12.0 + theta * theta / 720.0
     else:
+        f = 0.5 * theta / math.sin(theta)
         half = 0.5 * theta
         coef = (1.0 - half * math.cos(half) / math.sin(half)) / (theta * theta)
-    v = rel[:3, 3] - 0.5 * (wx @ rel[:3, 3]) + coef * (wx @ (wx @ rel[:3, 3]))
-    return np.concatenate([v, w])
+    wx, wy, wz = (r21 - r12) * f, (r02 - r20) * f, (r10 - r01) * f
+    # v = t - ½ ω×t + coef ω×(ω×t), the inverse of the left Jacobian of SO(3) applied to t
+    cx, cy, cz = wy * tz - wz * ty, wz * tx - wx * tz, wx * ty - wy * tx
+    ccx, ccy, ccz = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx
+    return np.array(
+        [tx - 0.5 * cx + coef * ccx, ty - 0.5 * cy + coef * ccy, tz - 0.5 * cz + coef * ccz, wx, wy, wz]
+    )
 
 
 def _twist_between(a_from_b0: FloatArray, a_from_b1: FloatArray, T: float) -> FloatArray:
-    """Constant body twist (6,) moving pose ``a_from_b0`` to ``a_from_b1`` (4, 4) in ``T`` s."""
-    return _log_small(_relative(a_from_b0, a_from_b1)) / T
+    """Constant body twist (6,) moving pose ``a_from_b0`` to ``a_from_b1`` (4, 4) in ``T`` s: the
+    log of ``b0_from_b1 = R0ᵀ [R1 | t1 - t0]``, on Python floats."""
+    (a00, a01, a02, ax), (a10, a11, a12, ay), (a20, a21, a22, az) = a_from_b0[:3].tolist()
+    (b00, b01, b02, bx), (b10, b11, b12, by), (b20, b21, b22, bz) = a_from_b1[:3].tolist()
+    dx, dy, dz = bx - ax, by - ay, bz - az
+    twist = _log_rt(
+        a00 * b00 + a10 * b10 + a20 * b20,
+        a00 * b01 + a10 * b11 + a20 * b21,
+        a00 * b02 + a10 * b12 + a20 * b22,
+        a01 * b00 + a11 * b10 + a21 * b20,
+        a01 * b01 + a11 * b11 + a21 * b21,
+        a01 * b02 + a11 * b12 + a21 * b22,
+        a02 * b00 + a12 * b10 + a22 * b20,
+        a02 * b01 + a12 * b11 + a22 * b21,
+        a02 * b02 + a12 * b12 + a22 * b22,
+        a00 * dx + a10 * dy + a20 * dz,
+        a01 * dx + a11 * dy + a21 * dz,
+        a02 * dx + a12 * dy + a22 * dz,
+    )
+    twist /= T
+    return twist
 
 
 def _reference_batch(reference: ReferenceTrajectory, times: FloatArray) -> FloatArray:
@@ -434,6 +467,16 @@ class ClosedLoop:
         self.pts = scenario.points_object
         self.pts_world = self.pts @ w0[:3, :3].T + w0[:3, 3]  # static object only
         self.sqrt_n = math.sqrt(n)
+        # the check between samples in compiled code where the run loads numba anyway (the compiled
+        # joint loop, or the tracker's compiled plane fit): docs/simulation.md, "The compiled kernels"
+        self.rise_kernel, self.rise_kernel_note = (
+            load_rise_kernel() if any(compiled_kernels(cfg)) else (None, None)
+        )
+        # the kernel's arguments C-ordered, as in its warm-up (load_rise_kernel), so that the loop
+        # calls the machine code loaded from the cache instead of compiling another layout
+        self.blend_w_flat = np.ascontiguousarray(self.blend_w.reshape(-1))
+        self._pts_c = np.ascontiguousarray(self.pts)
+        self._no_knots, self._no_rel = np.zeros((0, 4, 4)), np.zeros((4, 4))
         self.ideal = self.features if isinstance(self.features, IdealFeatures) else None
         self.arm = plant if isinstance(plant, ArmPlant) else None
         self.lim_prev = lim0
@@ -534,38 +577,47 @@ class ClosedLoop:
     def apply(self, meas: Measurement, cmd: Command) -> Applied:
         """Stage 4: the carrier holds the command over the period; the true continuous error inside
         the period, at the low-level rate, against the model's in-period reference."""
-        step, T, n = cmd.step, self.T, self.n
+        step, T = cmd.step, self.T
         t0 = time.perf_counter()
         motion = self.plant.apply(step.command, T, self.m)
         self.spent["robot"] += time.perf_counter() - t0
-        rels: FloatArray | None = None
-        if meas.knot_poses is None:
-            # s_i(τ) = R_c(τ)ᵀ (p_i,world - t_c(τ)) with the target points fixed in the world:
-            # (offsets (m, n, 3) @ R_c (m, 3, 3))[m, n, i] = Σ_j offset_j R_c[j, i]
-            poses = motion.poses
-            s_sub = (self.pts_world[None] - poses[:, None, :3, 3]) @ poses[:, :3, :3]
+        # the true continuous error against the in-period reference at the low-level times (the
+        # compiled kernel where the run loads numba anyway, the same arithmetic to round-off)
+        knots = meas.knot_poses
+        if self.rise_kernel is not None:
+            rel_last = np.empty((4, 4)) if knots is not None else None
+            c_order = np.ascontiguousarray
+            rise = self.rise_kernel(
+                c_order(motion.poses),
+                self._no_knots if knots is None else c_order(knots),
+                self.seg,
+                self.blend_w_flat,
+                self._pts_c,
+                self.pts_world,
+                c_order(step.s_ref),
+                c_order(step.v_f),
+                self.sub_t,
+                self._no_rel if rel_last is None else rel_last,
+            )
         else:
-            rels = _relative_batch(motion.poses, _blend_poses(meas.knot_poses, self.seg, self.blend_w))
-            s_sub = np.einsum("mij,nj->mni", rels[:, :3, :3], self.pts) + rels[:, None, :3, 3]
-        # the reference as the sampled-data model sees it inside the period: s*_k moved rigidly by
-        # the feed-forward twist held over the period, (10) with v_f, which reaches s*_{k+1} at T
-        # (26); constant when v_f = 0 (classic controller, t > t_f)
-        v_f = step.v_f
-        if v_f.any():
-            ff = exp_twist_batch(v_f, self.sub_t)
-            s_ref_sub = (step.s_ref[None] - ff[:, None, :3, 3]) @ ff[:, :3, :3]
-        else:
-            s_ref_sub = step.s_ref[None]
-        diff = (s_sub - s_ref_sub).reshape(len(s_sub), 3 * n)
-        e_sub = np.sqrt(np.einsum("ij,ij->i", diff, diff)) / self.sqrt_n
-        rise = float(np.max(e_sub - np.minimum.accumulate(e_sub)))
+            rise, rel_last = _period_rise(
+                motion.poses,
+                knots,
+                self.seg,
+                self.blend_w,
+                self.pts,
+                self.pts_world,
+                step.s_ref,
+                step.v_f,
+                self.sub_t,
+            )
         vcam = (
             motion.twist
             if motion.twist is not None
             else _twist_between(meas.world_from_camera, motion.poses[-1], T)
         )
         # the camera's twist relative to the object; a static object leaves the body twist unchanged
-        rel_twist = vcam if rels is None else _twist_between(_inverse(meas.rel), _inverse(rels[-1]), T)
+        rel_twist = vcam if rel_last is None else _twist_between(_inverse(meas.rel), _inverse(rel_last), T)
         self.vc_prev = step.command
         return Applied(motion, vcam, rel_twist, rise)
 
@@ -639,6 +691,30 @@ def simulate_loop(
         return _simulate(cfg, progress, scenario)
 
 
+def load_rise_kernel() -> tuple[Callable[..., float] | None, str | None]:
+    """The compiled check between samples (:func:`vscli.simulation._check_kernel.period_rise`),
+    loaded and run once, and None; or None (the NumPy path runs) and why (numba missing, a compile
+    that fails)."""
+    try:
+        from vscli.simulation._check_kernel import period_rise
+
+        period_rise(
+            np.tile(np.eye(4), (2, 1, 1)),
+            np.zeros((0, 4, 4)),
+            np.zeros(2, np.int64),
+            np.zeros(2),
+            np.zeros((1, 3)),
+            np.ones((1, 3)),
+            np.zeros((1, 3)),
+            np.zeros(6),
+            np.array([0.0, 1.0]),
+            np.zeros((4, 4)),
+        )
+    except Exception as err:  # ImportError, numba's errors: keep the NumPy path
+        return None, f"{type(err).__name__}: {err}".splitlines()[0]
+    return period_rise, None
+
+
 def _simulate(
     cfg: SimulationConfig, progress: Progress | None, scenario: Scenario | None
 ) -> SimulationResult:
@@ -680,6 +756,9 @@ def _simulate(
             # which joint loop ran (robot.compiled_joint_loop), and why not the compiled one if asked
             extra["joint_loop"] = "compiled" if scenario.robot.prepare() else "pinocchio"
             extra["joint_loop_note"] = scenario.robot.kernel_error or None
+    # which check between samples ran: compiled where the run loads numba anyway
+    extra["hidden_check"] = "compiled" if loop.rise_kernel is not None else "numpy"
+    extra["hidden_check_note"] = loop.rise_kernel_note
     compiled_fit = getattr(loop.features, "compiled_fit", None)  # the tracker in the loop
     if compiled_fit is not None and cfg.features.tracking.lift.mode == "plane":
         # which plane fit ran (features.compiled_plane_fit), and why not the compiled one if asked
@@ -757,6 +836,46 @@ def _ordered(columns: list[str]) -> list[str]:
     head += [c for c in columns if c.startswith("qd")]
     taken = set(head)
     return head + [c for c in columns if c not in taken]
+
+
+def _period_rise(
+    poses: FloatArray,
+    knot_poses: FloatArray | None,
+    seg: NDArray[np.int64],
+    blend_w: FloatArray,
+    pts: FloatArray,
+    pts_world: FloatArray,
+    s_ref: FloatArray,
+    v_f: FloatArray,
+    sub_t: FloatArray,
+) -> tuple[float, FloatArray | None]:
+    """The check between samples of :meth:`ClosedLoop.apply`: the rise of the true RMS error above
+    its running minimum at the period's low-level times ``sub_t`` (m,), and a moving object's
+    ``camera_from_object`` (4, 4) at the last of them (None for a static object).
+
+    ``poses`` (m, 4, 4) the camera's; the object blended from ``knot_poses`` (k, 4, 4) by
+    :func:`_blend_poses`, or (None) the target points fixed in the world ``pts_world`` (n, 3);
+    ``pts`` (n, 3) in the object frame; the reference ``s_ref`` (n, 3) as the sampled-data model
+    sees it inside the period: moved rigidly by the feed-forward twist ``v_f`` (6,) held over the
+    period, (10) with v_f, which reaches s*_{k+1} at T (26); constant when v_f = 0 (classic
+    controller, t > t_f). :mod:`vscli.simulation._check_kernel` is the same in compiled code."""
+    rels: FloatArray | None = None
+    if knot_poses is None:
+        # s_i(τ) = R_c(τ)ᵀ (p_i,world - t_c(τ)) with the target points fixed in the world:
+        # (offsets (m, n, 3) @ R_c (m, 3, 3))[m, n, i] = Σ_j offset_j R_c[j, i]
+        s_sub = (pts_world[None] - poses[:, None, :3, 3]) @ poses[:, :3, :3]
+    else:
+        rels = _relative_batch(poses, _blend_poses(knot_poses, seg, blend_w))
+        s_sub = np.einsum("mij,nj->mni", rels[:, :3, :3], pts) + rels[:, None, :3, 3]
+    if v_f.any():
+        ff = exp_twist_batch(v_f, sub_t)
+        s_ref_sub = (s_ref[None] - ff[:, None, :3, 3]) @ ff[:, :3, :3]
+    else:
+        s_ref_sub = s_ref[None]
+    diff = (s_sub - s_ref_sub).reshape(len(s_sub), -1)
+    e_sub = np.sqrt(np.einsum("ij,ij->i", diff, diff)) / math.sqrt(len(pts))
+    rise = float(np.max(e_sub - np.minimum.accumulate(e_sub)))
+    return rise, None if rels is None else rels[-1]
 
 
 def _blend_plan(m: int, every: int = 4) -> tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]:

@@ -402,6 +402,8 @@ def summarise(cfg: SimulationConfig, result: SimulationResult) -> dict[str, Any]
         joint_loop_note=result.extra.get("joint_loop_note"),
         plane_fit=result.extra.get("plane_fit"),
         plane_fit_note=result.extra.get("plane_fit_note"),
+        hidden_check=result.extra.get("hidden_check"),
+        hidden_check_note=result.extra.get("hidden_check_note"),
         real_time_factor=result.simulated_s / result.wall_s if result.wall_s > 0 else math.inf,
     )
     return out
