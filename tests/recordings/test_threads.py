@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import threading
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -19,6 +20,8 @@ from vscli.recordings.sequence import one_thread_loads
 from vscli.recordings.timing import format_stamp
 from vscli.recordings.tum import png_params
 from vscli.tracking.config import TrackConfig
+
+from .test_real_writers import H, Msgs, W, write_mcap_ros2, write_rosbags
 
 N_FRAMES = 12
 
@@ -90,12 +93,86 @@ def test_stopping_early_leaves_no_decoding_thread(tmp_path: Path) -> None:
     assert not _readers()
 
 
-def test_a_reader_of_one_shared_file_loads_on_the_callers_thread(tmp_path: Path) -> None:
-    """An MCAP file (one open file for every frame) is read one frame at a time, ``ahead`` or not."""
-    seq = open_sequence(_written(tmp_path, "mcap") / "sequence.mcap")
-    assert not seq.parallel_loads
-    seen = [bool(_readers()) for _ in seq.frames(ahead=4)]
-    assert len(seen) == N_FRAMES and not any(seen)
+def _bag(tmp_path: Path, kind: str, broken: int | None = None) -> Path:
+    """A RealSense-like recording of N_FRAMES noisy 64x48 frames written by the real writers
+    (rosbags: ROS 1 and ROS 2 SQLite; mcap-ros2: plain MCAP): PNG-compressed colour, 16UC1 depth,
+    camera_info; frame ``broken``'s colour bytes are not an image."""
+    rng = np.random.default_rng(11)
+    items: list[tuple[str, str, int, Any]] = []
+    for i in range(N_FRAMES):
+        t = 1_700_000_000_000_000_000 + i * 33_333_333
+        rgb = rng.integers(0, 256, (H, W, 3), dtype=np.uint8)
+        mm = rng.integers(300, 6000, (H, W)).astype(np.uint16)
+
+        def colour(b: Msgs, t: int = t, a: np.ndarray = rgb, bad: bool = i == broken) -> Any:
+            msg = b.compressed(t, a)
+            if bad:
+                msg = b.m(
+                    "sensor_msgs/msg/CompressedImage",
+                    header=b.header(t, "camera_color_optical_frame"),
+                    format="rgb8; png compressed bgr8",
+                    data=b.arr(np.frombuffer(b"not an image", np.uint8)),
+                )
+            return msg
+
+        items.append(("/camera/color/image_raw/compressed", "sensor_msgs/msg/CompressedImage", t + 1, colour))
+        items.append(
+            (
+                "/camera/aligned_depth_to_color/image_raw",
+                "sensor_msgs/msg/Image",
+                t + 2,
+                lambda b, t=t, d=mm: b.image(t, d, "16UC1"),
+            )
+        )
+        items.append(
+            ("/camera/color/camera_info", "sensor_msgs/msg/CameraInfo", t + 3, lambda b, t=t: b.info(t))
+        )
+    path = tmp_path / {"rosbag1": "x.bag", "mcap": "x.mcap"}.get(kind, "x")
+    if kind == "mcap":
+        write_mcap_ros2(path, items)
+    else:
+        write_rosbags(path, kind, items)
+    return path
+
+
+@pytest.mark.parametrize("kind", ["rosbag2-sqlite3", "rosbag1", "mcap"])
+def test_a_bags_frames_decoded_ahead_are_its_frames_read_one_at_a_time(tmp_path: Path, kind: str) -> None:
+    """A bag or MCAP file (one open file, whose reader keeps a position) is read on the caller's
+    thread, in order, and its messages decoded ahead on workers: the same frames."""
+    path = _bag(tmp_path, kind)
+    plain = list(open_sequence(path).frames())
+    seq = open_sequence(path)
+    read, readers = seq.read_raw, []
+    assert read is not None
+
+    def recorded(i: int) -> Any:  # the sequence's own reader, noting the thread it runs on
+        readers.append((i, threading.current_thread()))
+        return read(i)
+
+    seq.read_raw = recorded
+    seen, ahead = [], []
+    for frame in seq.frames(ahead=4):
+        seen.append(_readers())
+        ahead.append(frame)
+    assert readers == [(i, threading.current_thread()) for i in range(N_FRAMES)]
+    assert len(ahead) == len(plain) == N_FRAMES
+    for a, b in zip(ahead, plain, strict=True):
+        assert a.stamp_ns == b.stamp_ns
+        np.testing.assert_array_equal(a.rgb, b.rgb)
+        np.testing.assert_array_equal(a.depth_m, b.depth_m)
+    assert any(seen), "the messages were not decoded on worker threads"
+    assert not _readers(), "a decoding thread outlived the iteration"
+
+
+def test_a_corrupt_message_decoded_ahead_raises_where_it_is_reached(tmp_path: Path) -> None:
+    path = _bag(tmp_path, "rosbag2-sqlite3", broken=7)
+    seq = open_sequence(path)
+    got = []
+    with pytest.raises(RecordingError, match=r"frame 7 .*cannot decode the compressed image"):
+        for frame in seq.frames(ahead=4):
+            got.append(frame.stamp_ns)
+    assert got == seq.stamps_ns[:7].tolist()
+    assert not _readers()
 
 
 def test_within_one_thread_loads_frames_are_read_on_the_callers_thread(tmp_path: Path) -> None:
@@ -176,3 +253,34 @@ def test_a_frame_that_fails_mid_write_leaves_nothing(tmp_path: Path) -> None:
         write_sequence(_sequence(N_FRAMES, broken=7), tmp_path / "seq", "tum", png_compression=1)
     assert list(tmp_path.iterdir()) == []
     assert not _threads("vscli-write")
+
+
+def test_a_read_that_fails_ahead_raises_when_its_item_is_asked_for() -> None:
+    """``Prefetch`` with ``read``: a read that fails while its item is started ahead (a truncated
+    bag's message) raises when that item is asked for, after the items before it, as reading one
+    at a time does; the reads run on the caller's thread, the items on the pool."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from vscli._threads import Prefetch
+
+    caller, ran = threading.current_thread(), []
+
+    def read(k: int) -> int:
+        assert threading.current_thread() is caller
+        if k == 5:
+            raise RecordingError("message 5 vanished")
+        return 10 * k
+
+    def decode(k: int, raw: int) -> int:
+        ran.append(threading.current_thread() is caller)
+        return raw + k
+
+    with ThreadPoolExecutor(2) as pool:
+        fetch = Prefetch(decode, 9, pool, 4, read=read)
+        got = []
+        with pytest.raises(RecordingError, match="message 5 vanished"):
+            for k in range(9):
+                got.append(fetch(k))
+        fetch.cancel()
+    assert got == [0, 11, 22, 33, 44]
+    assert ran and not any(ran)  # every decode on the pool

@@ -889,8 +889,14 @@ def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Se
 
     expected: list[tuple[int, int]] = []  # the camera's size, once known
 
-    def load(i: int) -> Frame:
+    def read_raw(i: int) -> tuple[bytes, bytes | None]:
+        """Frame i's colour and depth messages as stored (on the thread that opened the file)."""
         raw = source.read(rgb_topic, sel_keys[i])
+        return raw, None if depth_keys is None else source.read(str(depth_topic), depth_keys[i])
+
+    def decode(i: int, raws: tuple[bytes, bytes | None]) -> Frame:
+        """Frame i from its messages (:func:`read_raw`), on any thread."""
+        raw, raw_d = raws
         with _frame_named(path, i, int(stamps[i])):
             rgb = decode_rgb(source.decode(rgb_topic, raw), rgb_type, rgb_topic)
         if expected and (rgb.shape[1], rgb.shape[0]) != expected[0]:
@@ -899,9 +905,8 @@ def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Se
                 f"{rgb.shape[0]}, expected {expected[0][0]}x{expected[0][1]} (camera_info)"
             )
         depth = None
-        if depth_keys is not None:
+        if raw_d is not None:
             assert depth_topic is not None
-            raw_d = source.read(depth_topic, depth_keys[i])
             with _frame_named(path, i, int(stamps[i])):
                 depth = decode_depth(source.decode(depth_topic, raw_d), depth_type, depth_topic)
             if depth.shape != rgb.shape[:2]:
@@ -913,7 +918,10 @@ def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Se
                 )
         return Frame(stamp_ns=int(stamps[i]), rgb=rgb, depth_m=depth)
 
-    first = load(0)
+    def load(i: int) -> Frame:
+        return decode(i, read_raw(i))
+
+    first = load(0)  # (also makes the decoders the workers then share)
     h, w = first.rgb.shape[:2]
     small = [
         *config.camera_info_topics,
@@ -955,6 +963,8 @@ def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Se
         intrinsics=intrinsics,
         stamps_ns=stamps,
         load_frame=load,
+        read_raw=read_raw,
+        decode_raw=decode,
         camera_poses=camera_poses,
         object_poses=object_poses,
         camera_twist=camera_twist,

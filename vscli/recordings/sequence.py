@@ -202,6 +202,11 @@ class Sequence:
     # load_frame may run for several frames at once on threads (each frame its own files: TUM);
     # False for readers that share one open file (bags, MCAP, video)
     parallel_loads: bool = False
+    # a shared-file reader split in two (bags, MCAP): read_raw(i) reads frame i's messages on the
+    # caller's thread, decode_raw(i, raw) makes the frame from them on any thread; load_frame(i) is
+    # decode_raw(i, read_raw(i))
+    read_raw: Callable[[int], Any] | None = None
+    decode_raw: Callable[[int, Any], Frame] | None = None
 
     def __len__(self) -> int:
         return len(self.stamps_ns)
@@ -218,10 +223,15 @@ class Sequence:
         at most ``ahead``) while the caller works on the current one; OpenCV's decoders release
         the GIL, so the decoding of compressed PNGs, the largest cost of reading, overlaps. The
         same frames in the same order, and an unreadable file raises the same error at the same
-        frame. Otherwise (readers of one shared file, and within :func:`one_thread_loads`) the
-        frames are loaded one at a time on the caller's thread."""
+        frame. A reader of one shared file split in two (``read_raw``, ``decode_raw``: bags, MCAP)
+        reads each frame's messages on the caller's thread, in order, and decodes them (the
+        images' deserialisation, JPEG and PNG decoding of compressed images) ahead on the workers.
+        Otherwise (videos, and within :func:`one_thread_loads`) the frames are loaded one at a
+        time on the caller's thread."""
         n = len(self)
-        if ahead <= 0 or not self.parallel_loads or n < 2 or _ONE_THREAD_LOADS:
+        read, decode = self.read_raw, self.decode_raw
+        split = read is not None and decode is not None
+        if ahead <= 0 or not (self.parallel_loads or split) or n < 2 or _ONE_THREAD_LOADS:
             for i in range(n):
                 yield self.load_frame(i)
             return
@@ -230,7 +240,10 @@ class Sequence:
         with ThreadPoolExecutor(
             max_workers=min(ahead, usable_cores()), thread_name_prefix="vscli-read"
         ) as pool:
-            fetch = Prefetch(self.load_frame, n, pool, ahead)
+            if self.parallel_loads or decode is None:
+                fetch = Prefetch(self.load_frame, n, pool, ahead)
+            else:
+                fetch = Prefetch(decode, n, pool, ahead, read=read)
             try:
                 for i in range(n):
                     yield fetch(i)
