@@ -164,6 +164,18 @@ def test_a_bags_frames_decoded_ahead_are_its_frames_read_one_at_a_time(tmp_path:
     assert not _readers(), "a decoding thread outlived the iteration"
 
 
+@pytest.mark.parametrize("fmt", ["mcap", "rosbag2"])
+def test_a_bag_of_raw_images_is_read_on_the_callers_thread(tmp_path: Path, fmt: str) -> None:
+    """Raw images (the project's writer stores sensor_msgs Image) decode mostly in the interpreter:
+    read one frame at a time on the caller's thread, ``ahead`` or not (faster than handing them
+    to workers; docs/performance.md, round 9)."""
+    folder = _written(tmp_path, fmt)
+    seq = open_sequence(next(p for p in folder.iterdir() if p.name.startswith("sequence")))
+    assert seq.read_raw is None and not seq.parallel_loads
+    seen = [bool(_readers()) for _ in seq.frames(ahead=4)]
+    assert len(seen) == N_FRAMES and not any(seen)
+
+
 def test_a_corrupt_message_decoded_ahead_raises_where_it_is_reached(tmp_path: Path) -> None:
     path = _bag(tmp_path, "rosbag2-sqlite3", broken=7)
     seq = open_sequence(path)

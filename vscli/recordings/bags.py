@@ -922,6 +922,7 @@ def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Se
         return decode(i, read_raw(i))
 
     first = load(0)  # (also makes the decoders the workers then share)
+    compressed = COMPRESSED in (rgb_type, depth_type)
     h, w = first.rgb.shape[:2]
     small = [
         *config.camera_info_topics,
@@ -963,8 +964,10 @@ def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Se
         intrinsics=intrinsics,
         stamps_ns=stamps,
         load_frame=load,
-        read_raw=read_raw,
-        decode_raw=decode,
+        # compressed images are decoded ahead on the workers (OpenCV's decoders release the
+        # interpreter's lock); raw ones are mostly the interpreter's work, faster on one thread
+        read_raw=read_raw if compressed else None,
+        decode_raw=decode if compressed else None,
         camera_poses=camera_poses,
         object_poses=object_poses,
         camera_twist=camera_twist,
