@@ -320,9 +320,51 @@ def test_cli_runs_a_sweep_and_reports_failures(tmp_path: Path) -> None:
     sweep_file = tmp_path / "sweep.yaml"
     sweep_file.write_text(yaml.safe_dump({"kind": "tiny", "grid": {"oscillator.zeta": [0.2, 9.0]}}))
     result = CliRunner().invoke(app, ["batch", str(sweep_file), "--out", str(tmp_path / "out")])
-    assert result.exit_code == 0, result.output
+    # a failed run (an error inside it) is not a result: exit code 1, the run named on stderr
+    assert result.exit_code == 1, result.output
     assert "2 runs: 2 ran, 0 already done, 1 failed" in result.stdout
     assert "run-001__oscillator.zeta=9.0" in result.stderr
+    # the next invocation retries it (still failing here) and leaves the good run alone
+    again = CliRunner().invoke(app, ["batch", str(sweep_file), "--out", str(tmp_path / "out")])
+    assert again.exit_code == 1 and "2 runs: 1 ran, 1 already done, 1 failed" in again.stdout
+
+
+def test_a_sweep_whose_every_run_fails_on_a_missing_sequence_exits_1(tmp_path: Path) -> None:
+    """A careless sweep (its sequence path wrong): every run fails with the reader's one line, and
+    the command says so by its exit code, not only on stderr."""
+    sweep_file = tmp_path / "sweep.yaml"
+    missing = tmp_path / "no-such-sequence"
+    sweep_file.write_text(
+        yaml.safe_dump({"kind": "track", "base": {"sequence": str(missing)}, "grid": {"sampling": [1, 2]}})
+    )
+    result = CliRunner().invoke(app, ["batch", str(sweep_file), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 1, result.output
+    assert "2 runs: 2 ran, 0 already done, 2 failed" in result.stdout
+    assert result.stderr.count(f"RecordingError: {missing}: not found") == 2
+
+
+def test_runs_that_diverge_are_verdicts_and_leave_the_exit_code_at_0(tmp_path: Path) -> None:
+    """Diverged or stopped runs finished: their outcome is the result (named on stderr), exit 0."""
+    sweep_file = tmp_path / "sweep.yaml"
+    sweep_file.write_text(
+        yaml.safe_dump(
+            {
+                "kind": "simulate",
+                # an object that runs away faster than the capped camera (tests/simulation/test_outcome.py)
+                "base": {
+                    "robot": {"kind": "free_camera", "v_max": 0.03},
+                    "object": {"motion": "conveyor", "velocity_mps": [0, 0, -0.1], "start_s": 1.2},
+                    "duration_s": 3,
+                    "task": {"start": {"position_m": [0, 0, 0.4]}, "goal": {"position_m": [0, 0, 0.38]}},
+                },
+                "grid": {"controller.kind": ["classic"]},
+            }
+        )
+    )
+    result = CliRunner().invoke(app, ["batch", str(sweep_file), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 0, result.output
+    assert "1 runs: 1 ran, 0 already done, 0 failed; outcomes: 1 diverged" in result.stdout
+    assert "diverged: run-000__controller.kind=classic: error left the envelope" in result.stderr
 
 
 @pytest.mark.parametrize(

@@ -33,7 +33,9 @@ def batch(
     ] = None,
     set_: SetBatch = None,
 ) -> None:
-    """Run every run of a sweep (resumable); writes one run folder per run and summary.csv."""
+    """Run every run of a sweep (resumable); writes one run folder per run and summary.csv. Exit
+    code 1 when a run failed (an error inside it: listed on stderr, retried by the next
+    invocation); runs that diverged or stopped are verdicts, not failures."""
     from vscli.batch import load_sweep, run_sweep, sweep_verdicts
     from vscli.errors import BatchError
 
@@ -80,6 +82,10 @@ def batch(
         more = f" and {len(ids) - 1} more" if len(ids) > 1 else ""
         where = _where(table, name, ids)
         typer.echo(f"check {name} false in {len(ids)} run(s): {ids[0]}{more}{where}", err=True)
+    if len(failed):
+        # a run that raised (a bad input or a bug) is not a result: the sweep is not done; the runs
+        # that diverged or stopped are results (their verdicts above) and leave the exit code at 0
+        raise typer.Exit(1)
 
 
 def _where(table: Any, check: str, ids: list[str]) -> str:
