@@ -61,13 +61,17 @@ def test_frames_read_ahead_are_the_frames_read_one_at_a_time(tmp_path: Path) -> 
     for frame in open_sequence(folder).frames(ahead=4):
         seen_readers.append(_readers())
         ahead.append(frame)
-    assert len(ahead) == len(plain) == N_FRAMES
-    for a, b in zip(ahead, plain, strict=True):
+    _assert_same_frames(ahead, plain)
+    assert any(seen_readers), "the frames were not decoded on worker threads"
+    assert not _readers(), "a decoding thread outlived the iteration"
+
+
+def _assert_same_frames(got: list[Frame], expected: list[Frame]) -> None:
+    assert len(got) == len(expected) == N_FRAMES
+    for a, b in zip(got, expected, strict=True):
         assert a.stamp_ns == b.stamp_ns
         np.testing.assert_array_equal(a.rgb, b.rgb)
         np.testing.assert_array_equal(a.depth_m, b.depth_m)
-    assert any(seen_readers), "the frames were not decoded on worker threads"
-    assert not _readers(), "a decoding thread outlived the iteration"
 
 
 def test_a_corrupt_frame_read_ahead_raises_where_it_is_reached(tmp_path: Path) -> None:
@@ -155,11 +159,7 @@ def test_a_bags_frames_decoded_ahead_are_its_frames_read_one_at_a_time(tmp_path:
         seen.append(_readers())
         ahead.append(frame)
     assert readers == [(i, threading.current_thread()) for i in range(N_FRAMES)]
-    assert len(ahead) == len(plain) == N_FRAMES
-    for a, b in zip(ahead, plain, strict=True):
-        assert a.stamp_ns == b.stamp_ns
-        np.testing.assert_array_equal(a.rgb, b.rgb)
-        np.testing.assert_array_equal(a.depth_m, b.depth_m)
+    _assert_same_frames(ahead, plain)
     assert any(seen), "the messages were not decoded on worker threads"
     assert not _readers(), "a decoding thread outlived the iteration"
 
