@@ -315,17 +315,18 @@ class SceneConfig(ConfigModel):
         default=1,
         ge=0,
         le=9,
-        description="PNG compression of a TUM folder's frames: 0 = stored (fastest to read, 1.8x "
-        "larger), 1 = zlib run-length (the default: smallest measured and fastest compressed), "
-        "2-9 = zlib levels (slower, barely smaller); lossless at every level",
+        description="PNG compression of a TUM folder's PNG frames (the depth; the colour too with "
+        "jpeg_quality null): 0 = stored (fastest to read, 1.8x larger), 1 = zlib run-length (the "
+        "default: smallest measured and fastest compressed), 2-9 = zlib levels (slower, barely "
+        "smaller); lossless at every level",
     )
     jpeg_quality: int | None = Field(
         default=95,
         ge=50,
         le=100,
         description="a TUM folder's colour frames as JPEG at this quality (lossy; the default 95 is the "
-        "highest quality that keeps the default sequence within 150 MB: 139 MB, read ~1.6x faster than "
-        "PNG, tracking figures within 0.2 % of PNG's, docs/scene.md); null = lossless PNG (254 MB); "
+        "highest quality that keeps the default sequence within 150 MB: 146 MB, read ~1.5x faster than "
+        "PNG, tracking figures within 0.2 % of PNG's, docs/scene.md); null = lossless PNG (266 MB); "
         "depth stays 16-bit PNG; bags and MCAP files store raw images (setting it for them is refused)",
     )
 
