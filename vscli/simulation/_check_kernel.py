@@ -27,12 +27,21 @@ FloatArray = NDArray[np.float64]
 
 
 @njit(cache=True)
-def _exp_rt(v_f: FloatArray, tau: float, series: bool, out: FloatArray) -> None:  # pragma: no cover
+def _exp_rt(  # pragma: no cover
+    v: FloatArray,
+    rate: float,
+    wx: FloatArray,
+    wx2: FloatArray,
+    wv: FloatArray,
+    w2v: FloatArray,
+    tau: float,
+    series: bool,
+    out: FloatArray,
+) -> None:
     """``exp(τ [v; ω]^)`` into ``out`` (3, 4) = [R | t], the coefficients of
     :func:`vscli.simulation.plant.exp_twist_batch` (its series where every angle of the period
-    is below 1e-4)."""
-    w0, w1, w2 = v_f[3], v_f[4], v_f[5]
-    rate = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    is below 1e-4), from what does not depend on τ: ``v`` (3,), ``rate`` = |ω|, ``wx`` = S(ω),
+    ``wx2`` = S(ω)², ``wv`` = S(ω) v, ``w2v`` = S(ω)² v."""
     th = rate * tau
     if series:
         a = tau * (1 - th**2 / 6)
@@ -43,11 +52,6 @@ def _exp_rt(v_f: FloatArray, tau: float, series: bool, out: FloatArray) -> None:
         a = sin / rate
         b = (1 - cos) / rate**2
         c = (th - sin) / rate**3
-    wx = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])
-    wx2 = wx @ wx
-    v = v_f[:3]
-    wv = wx @ v
-    w2v = wx2 @ v
     for i in range(3):
         for j in range(3):
             out[i, j] = (1.0 if i == j else 0.0) + a * wx[i, j] + b * wx2[i, j]
@@ -79,8 +83,15 @@ def period_rise(  # pragma: no cover (compiled; tested against the NumPy path)
     for i in range(6):
         if v_f[i] != 0.0:
             feed = True
-    rate = math.sqrt(v_f[3] * v_f[3] + v_f[4] * v_f[4] + v_f[5] * v_f[5])
+    # the feed-forward twist's parts that every low-level time shares
+    w0, w1, w2 = v_f[3], v_f[4], v_f[5]
+    rate = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
     series = rate * sub_t[m - 1] < 1e-4
+    v = v_f[:3]
+    wx = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])
+    wx2 = wx @ wx
+    wv = wx @ v
+    w2v = wx2 @ v
     ff = np.zeros((3, 4))
     rel = np.zeros((3, 4))
     obj = np.zeros((3, 4))
@@ -90,7 +101,7 @@ def period_rise(  # pragma: no cover (compiled; tested against the NumPy path)
     rise = 0.0
     for j in range(m):
         if feed:
-            _exp_rt(v_f, sub_t[j], series, ff)
+            _exp_rt(v, rate, wx, wx2, wv, w2v, sub_t[j], series, ff)
             for i in range(n):
                 for c in range(3):  # R_fᵀ (s*_i - t_f)
                     s_ref_j[i, c] = (
