@@ -892,7 +892,10 @@ def read_bag(path: Path, kind: str, config: RecordingConfig | None = None) -> Se
     def read_raw(i: int) -> tuple[bytes, bytes | None]:
         """Frame i's colour and depth messages as stored (on the thread that opened the file)."""
         raw = source.read(rgb_topic, sel_keys[i])
-        return raw, None if depth_keys is None else source.read(str(depth_topic), depth_keys[i])
+        if depth_keys is None:
+            return raw, None
+        assert depth_topic is not None  # (depth_keys are depth_topic's)
+        return raw, source.read(depth_topic, depth_keys[i])
 
     def decode(i: int, raws: tuple[bytes, bytes | None]) -> Frame:
         """Frame i from its messages (:func:`read_raw`), on any thread."""

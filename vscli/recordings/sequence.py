@@ -3,8 +3,8 @@
 A sequence is a list of RGB-D frames (time stamps in integer nanoseconds), the camera intrinsics,
 ground-truth camera poses, optionally object poses, a commanded camera twist, the target
 description and, for synthesised sequences, the ground-truth homographies and relative twist.
-Frames are loaded lazily: ``Sequence.frames()`` yields them one at a time (a TUM folder's next
-ones decoded on worker threads meanwhile with ``ahead``).
+Frames are loaded lazily: ``Sequence.frames()`` yields them one at a time (with ``ahead``, the
+next ones decoded on worker threads meanwhile: TUM folders, and bags with compressed images).
 """
 
 from __future__ import annotations
@@ -229,9 +229,14 @@ class Sequence:
         Otherwise (videos, and within :func:`one_thread_loads`) the frames are loaded one at a
         time on the caller's thread."""
         n = len(self)
-        read, decode = self.read_raw, self.decode_raw
-        split = read is not None and decode is not None
-        if ahead <= 0 or not (self.parallel_loads or split) or n < 2 or _ONE_THREAD_LOADS:
+        # what the workers run: the whole load, or the decoding of what this thread reads
+        source: Callable[..., Frame] | None = None
+        read = None
+        if self.parallel_loads:
+            source = self.load_frame
+        elif self.read_raw is not None and self.decode_raw is not None:
+            source, read = self.decode_raw, self.read_raw
+        if ahead <= 0 or source is None or n < 2 or _ONE_THREAD_LOADS:
             for i in range(n):
                 yield self.load_frame(i)
             return
@@ -240,10 +245,7 @@ class Sequence:
         with ThreadPoolExecutor(
             max_workers=min(ahead, usable_cores()), thread_name_prefix="vscli-read"
         ) as pool:
-            if self.parallel_loads or decode is None:
-                fetch = Prefetch(self.load_frame, n, pool, ahead)
-            else:
-                fetch = Prefetch(decode, n, pool, ahead, read=read)
+            fetch = Prefetch(source, n, pool, ahead, read=read)
             try:
                 for i in range(n):
                     yield fetch(i)

@@ -476,7 +476,7 @@ class ClosedLoop:
         # calls the machine code loaded from the cache instead of compiling another layout
         self.blend_w_flat = np.ascontiguousarray(self.blend_w.reshape(-1))
         self._pts_c = np.ascontiguousarray(self.pts)
-        self._no_knots, self._no_rel = np.zeros((0, 4, 4)), np.zeros((4, 4))
+        self._no_knots = np.zeros((0, 4, 4))
         self.ideal = self.features if isinstance(self.features, IdealFeatures) else None
         self.arm = plant if isinstance(plant, ArmPlant) else None
         self.lim_prev = lim0
@@ -585,7 +585,7 @@ class ClosedLoop:
         # compiled kernel where the run loads numba anyway, the same arithmetic to round-off)
         knots = meas.knot_poses
         if self.rise_kernel is not None:
-            rel_last = np.empty((4, 4)) if knots is not None else None
+            out = np.empty((4, 4))  # a moving object's camera_from_object at the period's end
             c_order = np.ascontiguousarray
             rise = self.rise_kernel(
                 c_order(motion.poses),
@@ -597,8 +597,9 @@ class ClosedLoop:
                 c_order(step.s_ref),
                 c_order(step.v_f),
                 self.sub_t,
-                self._no_rel if rel_last is None else rel_last,
+                out,
             )
+            rel_last = None if knots is None else out
         else:
             rise, rel_last = _period_rise(
                 motion.poses,

@@ -123,8 +123,8 @@ def track_sequence(
     tracks: list[FrameTrack] = []
     drawn: dict[int, NDArray[np.uint8]] = {}
     n = len(sequence)
-    # the next frames are decoded on the other cores while this one is tracked (reading the
-    # compressed PNGs costs more than tracking them)
+    # the next frames are decoded on the other cores while this one is tracked (decoding a
+    # frame's compressed images costs about as much as tracking it)
     for k, frame in enumerate(sequence.frames(ahead=_READ_AHEAD)):
         tr = tracker.step(frame)
         tracks.append(tr)
