@@ -139,7 +139,12 @@ def main() -> None:
     # the loop's throughput with the compiled kernels (the joint loop, the tracker's plane fit), as
     # runs long enough for their load to pay use them (`auto`: paper_exp2 with the tracker from 467
     # periods, so its 16 s too; ideal features on the arm from 700; docs/simulation.md)
-    d = [f"duration_s={args.duration}", "robot.compiled_joint_loop=true", "features.compiled_plane_fit=true"]
+    d = [
+        f"duration_s={args.duration}",
+        "robot.compiled_joint_loop=true",
+        "features.compiled_plane_fit=true",
+        "controller.compiled=true",
+    ]
     cases = [
         ("ideal, free camera", None, ["robot.kind=free_camera", *d]),
         ("ideal, iiwa7 1 kHz", None, d),

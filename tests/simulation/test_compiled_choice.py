@@ -1,5 +1,5 @@
-"""``robot.compiled_joint_loop`` and ``features.compiled_plane_fit``: which kernels a run takes, and
-that the summary says so."""
+"""``robot.compiled_joint_loop``, ``features.compiled_plane_fit`` and ``controller.compiled``: which
+kernels a run takes, and that the summary says so."""
 
 from __future__ import annotations
 
@@ -10,6 +10,9 @@ from vscli.config import load_config
 from vscli.errors import ConfigError
 from vscli.simulation import SimulationConfig, simulate_loop, summarise
 from vscli.simulation.config import (
+    COMPILED_CHECK_SAVES_S,
+    COMPILED_CONTROL_MIN_PERIODS,
+    COMPILED_CONTROL_SAVES_S,
     COMPILED_JOINT_LOOP_SAVES_S,
     COMPILED_LOAD_S,
     COMPILED_LOOP_MIN_PERIODS,
@@ -34,47 +37,49 @@ def test_auto_compiles_only_runs_long_enough_for_the_load_to_pay() -> None:
 
 
 def test_with_the_tracker_the_two_kernels_pay_together() -> None:
-    """The tracker's plane fit adds its saving to the joint loop's: paper_exp2 (480 periods, the
-    tracker on the arm) is past their joint break-even, not past either alone."""
-    both = COMPILED_JOINT_LOOP_SAVES_S + COMPILED_PLANE_FIT_SAVES_S
+    """The tracker's plane fit adds its saving to the joint loop's (and to what the controller's
+    kernels and the compiled check save): paper_exp2 (480 periods, the tracker on the arm) is
+    past their joint break-even, not past it without the plane fit or without the joint loop."""
+    shared = COMPILED_CHECK_SAVES_S + COMPILED_CONTROL_SAVES_S
+    all_of_them = shared + COMPILED_JOINT_LOOP_SAVES_S + COMPILED_PLANE_FIT_SAVES_S
     tracker = ("features.source=tracker",)
     paper = _cfg(*tracker, "duration_s=16")
-    assert paper.n_periods * both >= COMPILED_LOAD_S > paper.n_periods * COMPILED_JOINT_LOOP_SAVES_S
-    assert compiled_kernels(paper) == (True, True)
-    # one kernel set to false: the other's saving alone is weighed
-    assert compiled_kernels(_cfg(*tracker, "duration_s=16", "features.compiled_plane_fit=false")) == (
-        False,
-        False,
-    )
-    assert compiled_kernels(_cfg(*tracker, "duration_s=16", "robot.compiled_joint_loop=false")) == (
-        False,
-        False,
-    )
-    # one set to true: numba is loaded anyway, so the auto one runs compiled whatever the length
-    assert compiled_kernels(_cfg(*tracker, "duration_s=1", "robot.compiled_joint_loop=true")) == (True, True)
-    assert compiled_kernels(_cfg(*tracker, "duration_s=1", "features.compiled_plane_fit=true")) == (
-        True,
-        True,
-    )
-    assert compiled_kernels(_cfg(*tracker, "duration_s=1")) == (False, False)
-    # the free camera has no joint loop: the plane fit alone, from its own break-even
+    assert paper.n_periods * all_of_them >= COMPILED_LOAD_S
+    assert paper.n_periods * (shared + COMPILED_JOINT_LOOP_SAVES_S) < COMPILED_LOAD_S
+    assert compiled_kernels(paper) == (True, True, True)
+    none = (False, False, False)
+    # one kernel set to false: the others' savings alone are weighed
+    assert compiled_kernels(_cfg(*tracker, "duration_s=16", "features.compiled_plane_fit=false")) == none
+    assert compiled_kernels(_cfg(*tracker, "duration_s=16", "robot.compiled_joint_loop=false")) == none
+    # one set to true: numba is loaded anyway, so the auto ones run compiled whatever the length
+    for key in ("robot.compiled_joint_loop", "features.compiled_plane_fit", "controller.compiled"):
+        assert compiled_kernels(_cfg(*tracker, "duration_s=1", f"{key}=true")) == (True, True, True), key
+    assert compiled_kernels(_cfg(*tracker, "duration_s=1")) == none
+    # the free camera has no joint loop: the plane fit and the controller's kernels, from their
+    # own break-even
     free = ("robot.kind=free_camera", *tracker)
-    assert compiled_kernels(_cfg(*free, "duration_s=16")) == (False, False)
-    assert compiled_kernels(
-        _cfg(*free, f"duration_s={COMPILED_LOAD_S / COMPILED_PLANE_FIT_SAVES_S / 30 + 0.1}")
-    ) == (
+    assert compiled_kernels(_cfg(*free, "duration_s=16")) == none
+    fit = shared + COMPILED_PLANE_FIT_SAVES_S
+    assert compiled_kernels(_cfg(*free, f"duration_s={COMPILED_LOAD_S / fit / 30 + 0.1}")) == (
         False,
+        True,
         True,
     )
     # the pixel lift has no plane fit; ideal features neither
-    assert compiled_kernels(_cfg(*tracker, "duration_s=16", "features.tracking.lift.mode=pixel")) == (
-        False,
-        False,
-    )
-    assert compiled_kernels(_cfg("duration_s=16", "features.compiled_plane_fit=true")) == (False, False)
+    assert compiled_kernels(_cfg(*tracker, "duration_s=16", "features.tracking.lift.mode=pixel")) == none
+    assert compiled_kernels(_cfg("duration_s=16", "features.compiled_plane_fit=true")) == none
+    # ideal features on the free camera: the controller's kernels alone, from theirs
+    ideal = _cfg("robot.kind=free_camera", f"duration_s={COMPILED_CONTROL_MIN_PERIODS / 30.0}")
+    assert ideal.n_periods >= COMPILED_CONTROL_MIN_PERIODS and compiled_kernels(ideal) == (False, False, True)
+    assert compiled_kernels(_cfg("robot.kind=free_camera", "duration_s=16")) == none
+    # the classic controller with the Euler model: nothing for the controller's kernels to run
+    classic = ("controller.kind=classic", "controller.ekf.model=euler", "controller.compiled=true")
+    assert compiled_kernels(_cfg("robot.kind=free_camera", *classic)) == none
 
 
-@pytest.mark.parametrize("key", ["robot.compiled_joint_loop", "features.compiled_plane_fit"])
+@pytest.mark.parametrize(
+    "key", ["robot.compiled_joint_loop", "features.compiled_plane_fit", "controller.compiled"]
+)
 def test_a_bad_choice_is_refused(key: str) -> None:
     with pytest.raises(
         ConfigError, match=rf"{key.replace('.', chr(92) + '.')}: .*expected true, false or auto"
@@ -142,11 +147,11 @@ def test_with_a_distorted_lens_the_summary_says_the_numpy_fit_ran() -> None:
     fit, so the compiled fit does not apply and the summary must not claim it ran."""
     lens = "camera.distortion=[-0.05, 0.0, 0.0, 0.0, 0.0]"
     cfg = _cfg("features.source=tracker", "duration_s=0.2", lens, "features.compiled_plane_fit=true")
-    assert compiled_kernels(cfg) == (False, False)
+    assert compiled_kernels(cfg)[:2] == (False, False)
     summary = summarise(cfg, simulate_loop(cfg))
     assert summary["status"] == "completed"
     assert summary["plane_fit"] == "numpy"
     assert "distorted lens" in summary["plane_fit_note"]
     # auto weighs no plane-fit saving for such a run
     long = _cfg("features.source=tracker", "duration_s=16", lens)
-    assert compiled_kernels(long) == (False, False)
+    assert compiled_kernels(long) == (False, False, False)

@@ -18,7 +18,9 @@ pytest.importorskip("numba")
 
 
 def test_prepare_kernels_loads_both_and_says_nothing_is_wrong() -> None:
-    assert prepare_kernels() == {"joint_loop": None, "plane_fit": None, "hidden_check": None}
+    assert prepare_kernels() == dict.fromkeys(
+        ("joint_loop", "plane_fit", "hidden_check", "ekf_step", "controller_solvers")
+    )
 
 
 def test_the_background_preparation_runs_in_its_own_process_and_ends() -> None:

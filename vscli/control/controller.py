@@ -3,17 +3,20 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vscli.control.feedforward import _feedforward
 from vscli.control.gain import (
+    ErrorTerms,
     GainParams,
     GainStep,
     VelocityLimits,
     _error_terms_fast,
     _select_gain,
+    _terms,
     cost_pi,
     dv_bound,
     saturate,
@@ -38,6 +41,21 @@ class ControlStep:
     e: FloatArray
     s_ref: FloatArray
     delta_s_ref: FloatArray
+
+
+def load_kernels() -> tuple[tuple[Any, Any] | None, str | None]:
+    """The proposed controller's compiled solvers (``error_terms``, ``feedforward`` of
+    :mod:`vscli.control._control_kernel`), loaded and run once, and None; or None (the NumPy path
+    runs) and why (numba missing, a compile that fails)."""
+    try:
+        from vscli.control._control_kernel import error_terms, feedforward
+
+        pts = np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 1.0], [0.0, 0.1, 1.0]])
+        error_terms(np.zeros((3, 3)), pts)
+        feedforward(pts, np.full((3, 3), 1e-3), 0.1)
+    except Exception as err:  # ImportError, numba's errors: keep the NumPy path
+        return None, f"{type(err).__name__}: {err}".splitlines()[0]
+    return (error_terms, feedforward), None
 
 
 def lyapunov_change(e_k: ArrayLike, e_k1: ArrayLike) -> float:
@@ -69,6 +87,31 @@ class ProposedController:
         self.limits = limits
         self.params = params
         self.use_ekf = use_ekf
+        #: the compiled solvers (``error_terms``, ``feedforward`` of
+        #: :mod:`vscli.control._control_kernel`), set by :meth:`use_kernel`; None: NumPy
+        self.kernels: tuple[Any, Any] | None = None
+
+    def use_kernel(self) -> str | None:
+        """Solve ``L^† e`` and the feed-forward's rigid fit through the compiled kernels from now
+        on: None, or why they stay on NumPy (numba missing, a compile that fails). The commands
+        are the NumPy path's to round-off."""
+        self.kernels, note = load_kernels()
+        return note
+
+    def _error_terms(self, err: FloatArray, pts: FloatArray) -> ErrorTerms:
+        if self.kernels is None:
+            return _error_terms_fast(err, pts, self.params.noise_level)
+        ok, lpinv_e, e_norm, e_I_norm = self.kernels[0](err, pts)
+        if not ok:  # the NumPy path's lstsq
+            return _error_terms_fast(err, pts, self.params.noise_level)
+        return _terms(lpinv_e, e_norm, e_I_norm, pts.shape[0], self.params.noise_level)
+
+    def _feedforward(self, pts: FloatArray, delta: FloatArray) -> FloatArray:
+        if self.kernels is not None:
+            ok, v_f = self.kernels[1](pts, delta, self.T)
+            if ok:
+                return np.asarray(v_f)
+        return _feedforward(pts, delta, self.T)  # also where the kernel leaves the closed form
 
     def step(self, k: int, s: ArrayLike, vd_hat: ArrayLike) -> ControlStep:
         """Command for period k (t = kT) from the features ``s`` (n, 3) m and the estimate ``v̂_d`` (6,).
@@ -87,9 +130,9 @@ class ProposedController:
         e = pts - s_ref
         # after t_f the reference is constant: v_f = 0 (what feedforward returns); the inputs are
         # validated above, so the solver is called without feedforward's checks
-        v_f = _feedforward(pts, delta, self.T) if delta.any() else np.zeros(6)
+        v_f = self._feedforward(pts, delta) if delta.any() else np.zeros(6)
         v_open = v_f - vd if self.use_ekf else v_f
-        terms = _error_terms_fast(e, pts, self.params.noise_level)
+        terms = self._error_terms(e, pts)
         gain = _select_gain(terms, v_open, self.T, self.limits, self.params)
         return ControlStep(gain.command.copy(), gain, v_f, e, s_ref, delta)
 

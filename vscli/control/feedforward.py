@@ -216,6 +216,34 @@ def _rigid_fit(
         vt[2] = -vt[2]
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = (vt.T @ u.T).tolist()
     t0, t1, t2, s0, s1, s2 = mean.tolist()
+    theta, *twist = _log_fit(r00, r01, r02, r10, r11, r12, r20, r21, r22, t0, t1, t2, s0, s1, s2, T)
+    if theta > _MAX_FIT_ANGLE:
+        return None
+    return np.array(twist), theta
+
+
+def _log_fit(
+    r00: float,
+    r01: float,
+    r02: float,
+    r10: float,
+    r11: float,
+    r12: float,
+    r20: float,
+    r21: float,
+    r22: float,
+    t0: float,
+    t1: float,
+    t2: float,
+    s0: float,
+    s1: float,
+    s2: float,
+    T: float,
+) -> tuple[float, float, float, float, float, float, float]:
+    """The rotation angle θ (rad) of the fit and its twist ``log(R, p) / T`` (6 floats) from R
+    (row-major) and the means t̄, s̄ (:func:`_rigid_fit`); the twist is zeros when θ exceeds
+    ``_MAX_FIT_ANGLE``. Plain float arithmetic, which :mod:`vscli.control._control_kernel`
+    compiles as it is (the same source)."""
     # p = s̄ - R t̄
     p0 = s0 - (r00 * t0 + r01 * t1 + r02 * t2)
     p1 = s1 - (r10 * t0 + r11 * t1 + r12 * t2)
@@ -224,7 +252,7 @@ def _rigid_fit(
     cos = min(1.0, max(-1.0, 0.5 * (r00 + r11 + r22 - 1.0)))
     theta = math.acos(cos)
     if theta > _MAX_FIT_ANGLE:
-        return None
+        return theta, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     k0, k1, k2 = r21 - r12, r02 - r20, r10 - r01
     if theta < 1e-5:
         f = 0.5 * (1.0 + theta * theta / 6.0)
@@ -238,17 +266,15 @@ def _rigid_fit(
     a0, a1, a2 = w1 * p2 - w2 * p1, w2 * p0 - w0 * p2, w0 * p1 - w1 * p0
     b0, b1, b2 = w1 * a2 - w2 * a1, w2 * a0 - w0 * a2, w0 * a1 - w1 * a0
     inv_t = 1.0 / T
-    twist = np.array(
-        [
-            (p0 - 0.5 * a0 + coef * b0) * inv_t,
-            (p1 - 0.5 * a1 + coef * b1) * inv_t,
-            (p2 - 0.5 * a2 + coef * b2) * inv_t,
-            w0 * inv_t,
-            w1 * inv_t,
-            w2 * inv_t,
-        ]
+    return (
+        theta,
+        (p0 - 0.5 * a0 + coef * b0) * inv_t,
+        (p1 - 0.5 * a1 + coef * b1) * inv_t,
+        (p2 - 0.5 * a2 + coef * b2) * inv_t,
+        w0 * inv_t,
+        w1 * inv_t,
+        w2 * inv_t,
     )
-    return twist, theta
 
 
 def feedforward_least_squares(

@@ -175,6 +175,41 @@ def _error_terms_fast(err: FloatArray, pts: FloatArray, noise_level: float) -> E
     (_, b01, b02, *_), (b10, _, b12, *_), (b20, b21, _, *_) = moments[3:]
     m0, m1, m2, e0, e1, e2 = mean.tolist()
     e_var = moments[3][3] + moments[4][4] + moments[5][5]  # Σ |e_i - ē|²
+    ok, l0, l1, l2, l3, l4, l5, e_norm, e_I_norm = _solve_moments(
+        n, c00, c01, c02, c11, c12, c22, b01, b02, b10, b12, b20, b21, e_var, m0, m1, m2, e0, e1, e2
+    )
+    if not ok:
+        return _error_terms_lstsq(err, pts, noise_level)
+    return _terms(np.array([l0, l1, l2, l3, l4, l5]), e_norm, e_I_norm, n, noise_level)
+
+
+def _solve_moments(
+    n: int,
+    c00: float,
+    c01: float,
+    c02: float,
+    c11: float,
+    c12: float,
+    c22: float,
+    b01: float,
+    b02: float,
+    b10: float,
+    b12: float,
+    b20: float,
+    b21: float,
+    e_var: float,
+    m0: float,
+    m1: float,
+    m2: float,
+    e0: float,
+    e1: float,
+    e2: float,
+) -> tuple[bool, float, float, float, float, float, float, float, float]:
+    """``L^† e`` (6 floats), ``‖e‖`` and ``‖e_I‖`` of :func:`_error_terms_fast` from the moments:
+    ``c`` of the centred features, ``b`` between the centred errors and features, ``e_var`` the
+    errors' spread, ``m`` and ``e`` the means; ``ok`` False (and zeros) when C is not well enough
+    conditioned for the closed form. Plain float arithmetic, which
+    :mod:`vscli.control._control_kernel` compiles as it is (the same source)."""
     tr = c00 + c11 + c22
     # C = tr(dd) I - dd
     a00, a11, a22 = tr - c00, tr - c11, tr - c22
@@ -182,7 +217,7 @@ def _error_terms_fast(err: FloatArray, pts: FloatArray, noise_level: float) -> E
     det = a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
     trace_c = 2.0 * tr
     if not det > 0.0 or trace_c**3 > 4.0 * _MAX_COND_BOUND * det:
-        return _error_terms_lstsq(err, pts, noise_level)
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     r0, r1, r2 = b12 - b21, b20 - b02, b01 - b10
     # Cholesky C = U^T U, then U^T z = r, U w = z
     u00 = math.sqrt(a00)
@@ -196,7 +231,6 @@ def _error_terms_fast(err: FloatArray, pts: FloatArray, noise_level: float) -> E
     w2 = z2 / u22
     w1 = (z1 - u12 * w2) / u11
     w0 = (z0 - u01 * w1 - u02 * w2) / u00
-    lpinv_e = np.array([m1 * w2 - m2 * w1 - e0, m2 * w0 - m0 * w2 - e1, m0 * w1 - m1 * w0 - e2, w0, w1, w2])
     e_mean2 = e0 * e0 + e1 * e1 + e2 * e2
     e_norm = math.sqrt(e_var + n * e_mean2)  # ‖e‖² = Σ |e_i - ē|² + n |ē|²
     # ωᵀ C ω = |U ω|²
@@ -204,7 +238,17 @@ def _error_terms_fast(err: FloatArray, pts: FloatArray, noise_level: float) -> E
     q1 = u11 * w1 + u12 * w2
     q2 = u22 * w2
     e_I_norm = math.sqrt(n * e_mean2 + q0 * q0 + q1 * q1 + q2 * q2)
-    return _terms(lpinv_e, e_norm, e_I_norm, n, noise_level)
+    return (
+        True,
+        m1 * w2 - m2 * w1 - e0,
+        m2 * w0 - m0 * w2 - e1,
+        m0 * w1 - m1 * w0 - e2,
+        w0,
+        w1,
+        w2,
+        e_norm,
+        e_I_norm,
+    )
 
 
 def cost_pi(x: float, land: float, alpha: float, omega1_norm: float) -> float:

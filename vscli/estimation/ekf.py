@@ -57,6 +57,28 @@ _DEFAULT_PERIOD_S = 1.0 / 30.0
 _JOSEPH_ABOVE = 1e4
 
 
+# what the compiled step reports (vscli.estimation._ekf_kernel.exact_step): predicted and
+# updated; predicted, the state not finite; predicted, the update left to NumPy (the Joseph
+# branch, or S not positive definite)
+_KERNEL_UPDATED, _KERNEL_NOT_FINITE, _KERNEL_UPDATE_IN_NUMPY = 0, 1, 2
+
+
+def load_kernel() -> tuple[Any, str | None]:
+    """The compiled step (:func:`vscli.estimation._ekf_kernel.exact_step`), loaded and run once,
+    and None; or None (the NumPy path runs) and why (numba missing, a compile that fails)."""
+    try:
+        from vscli.estimation._ekf_kernel import exact_step
+
+        dim = 9
+        exact_step(
+            np.r_[np.zeros(8), 1.0], np.eye(dim), np.zeros(6), 0.1, np.eye(dim), np.zeros(3),
+            np.eye(3), 1e4, np.eye(dim),
+        )  # fmt: skip
+    except Exception as err:  # ImportError, numba's errors: keep the NumPy path
+        return None, f"{type(err).__name__}: {err}".splitlines()[0]
+    return exact_step, None
+
+
 def _split_state(x: ArrayLike) -> tuple[FloatArray, FloatArray]:
     arr = np.asarray(x, dtype=float)
     if arr.ndim != 1 or arr.size < 9 or (arr.size - 6) % 3:
@@ -161,6 +183,27 @@ def _propagate_exact(
     """
     vx, vy, vz, wx, wy, wz = (v_c + x[:6]).tolist()
     s = x[6:].reshape(-1, 3)
+    blocks = np.array(_exact_blocks(vx, vy, vz, wx, wy, wz, T))
+    n = s.shape[0]
+    x_next = x.copy()  # v_d,k+1 = v_d,k (19); the features are overwritten below
+    es = s @ blocks[:9].reshape(3, 3)  # (E s_i)ᵀ
+    np.subtract(es, blocks[18:21], out=x_next[6:].reshape(n, 3))
+    jac.d_eta[...] = blocks[9:18].reshape(3, 3)
+    jac.d_s[...] = blocks[:9].reshape(3, 3).T
+    # ∂f_i/∂ζ = S(E s_i) E Pᵀ - D, [i, a, j]
+    np.subtract(
+        (es @ blocks[30:].reshape(3, 9)).reshape(n, 3, 3), blocks[21:30].reshape(3, 3), out=jac.d_zeta
+    )
+    return x_next, jac.F
+
+
+def _exact_blocks(
+    vx: float, vy: float, vz: float, wx: float, wy: float, wz: float, T: float
+) -> tuple[float, ...]:
+    """The 3x3 blocks of :func:`_propagate_exact` at the twist ``v_c + v_d`` (6 Python floats)
+    over ``T``, flat (39,): ``Eᵀ`` (9, row-major), ``-P`` (9), ``P t`` (3), ``D`` (9) and ``G M``
+    (3x9). Plain float arithmetic, which :mod:`vscli.estimation._ekf_kernel` compiles as it is
+    (the same source)."""
     n2 = wx * wx + wy * wy + wz * wz
     sinc, f, g, df, dg = _zoh_scalars(n2 * T * T)
     T2 = T * T
@@ -190,8 +233,7 @@ def _propagate_exact(
     r1 = c1 * (wz * vx - wx * vz) + c2 * (wy * wt - n2 * vy)
     r2 = c1 * (wx * vy - wy * vx) + c2 * (wz * wt - n2 * vz)
     bwt = b * wt
-    blocks = np.array(
-        [
+    return (
             # Eᵀ (rows: s @ Eᵀ = (E s_i)ᵀ)
             e00, e10, e20, e01, e11, e21, e02, e12, e22,
             # -P = ∂f_i/∂η
@@ -214,19 +256,7 @@ def _propagate_exact(
             0.0, 0.0, 0.0, -m20, -m21, -m22, m10, m11, m12,
             m20, m21, m22, 0.0, 0.0, 0.0, -m00, -m01, -m02,
             -m10, -m11, -m12, m00, m01, m02, 0.0, 0.0, 0.0,
-        ]
     )  # fmt: skip
-    n = s.shape[0]
-    x_next = x.copy()  # v_d,k+1 = v_d,k (19); the features are overwritten below
-    es = s @ blocks[:9].reshape(3, 3)  # (E s_i)ᵀ
-    np.subtract(es, blocks[18:21], out=x_next[6:].reshape(n, 3))
-    jac.d_eta[...] = blocks[9:18].reshape(3, 3)
-    jac.d_s[...] = blocks[:9].reshape(3, 3).T
-    # ∂f_i/∂ζ = S(E s_i) E Pᵀ - D, [i, a, j]
-    np.subtract(
-        (es @ blocks[30:].reshape(3, 9)).reshape(n, 3, 3), blocks[21:30].reshape(3, 3), out=jac.d_zeta
-    )
-    return x_next, jac.F
 
 
 def _propagate(
@@ -683,6 +713,17 @@ class VelocityEKF:
         self.initialised = False
         #: per-step priors, posteriors and Jacobians for the smoother (``record=True``), else None
         self.history: EkfHistory | None = EkfHistory(self.dim) if record else None
+        #: the compiled step (:func:`vscli.estimation._ekf_kernel.exact_step`), set by :meth:`use_kernel`
+        self.kernel: Any = None
+
+    def use_kernel(self) -> str | None:
+        """Run the usual step (the exact model, random-walk motion, every feature measured)
+        through the compiled kernel from now on: None, or why it stays on NumPy (numba missing,
+        another model). The results are the NumPy path's to round-off."""
+        if self.model != "exact" or self._o != 6:
+            return f"the kernel runs the exact model with random-walk motion, not {self.model}/{self.motion}"
+        self.kernel, note = load_kernel()
+        return note
 
     # -- state access ------------------------------------------------------------------------
     @property
@@ -793,9 +834,16 @@ class VelocityEKF:
         if self._q_period != T or self._q_scale != gamma_scale:
             self.kf.Q = self._process_noise(T, gamma_scale)
             self._q_period, self._q_scale = T, gamma_scale
-        self.kf.predict(u=(vc, T))
-        if not self._finite():
-            return self._restart(meas, valid, n_meas, "non-finite state after the prediction")
+        updated = False
+        if self.kernel is not None and meas is not None and n_meas == self.n >= self.config.min_features:
+            code = self._kernel_step(meas, vc, T)
+            if code == _KERNEL_NOT_FINITE:
+                return self._restart(meas, valid, n_meas, "non-finite state after the prediction")
+            updated = code == _KERNEL_UPDATED
+        else:
+            self.kf.predict(u=(vc, T))
+            if not self._finite():
+                return self._restart(meas, valid, n_meas, "non-finite state after the prediction")
 
         if n_meas < self.config.min_features:
             self.kf.x_post = self.kf.x.copy()
@@ -804,17 +852,18 @@ class VelocityEKF:
             return self._output(math.nan, math.nan, 0, False, f"predicted only: {why}")
 
         assert meas is not None
-        if n_meas == self.n:
-            self.kf.update_features(meas.ravel(), self._rows_full, self._r_full)
-        else:
-            rows = self._o + np.flatnonzero(valid.repeat(3))
-            self.kf.update_features(meas[valid].ravel(), rows, np.kron(np.eye(n_meas), self._chi))
-        # keep P symmetric over long runs (the update is symmetric only up to rounding)
-        P = self.kf.P
-        P_sym = P + P.T
-        P_sym *= 0.5
-        self.kf.P = P_sym
-        self.kf.P_post = P_sym.copy()
+        if not updated:
+            if n_meas == self.n:
+                self.kf.update_features(meas.ravel(), self._rows_full, self._r_full)
+            else:
+                rows = self._o + np.flatnonzero(valid.repeat(3))
+                self.kf.update_features(meas[valid].ravel(), rows, np.kron(np.eye(n_meas), self._chi))
+            # keep P symmetric over long runs (the update is symmetric only up to rounding)
+            P = self.kf.P
+            P_sym = P + P.T
+            P_sym *= 0.5
+            self.kf.P = P_sym
+            self.kf.P_post = P_sym.copy()
         innov = self.kf.y  # float64 (3 n_meas,), set by update_features
         nis = self.kf.nis()
         innovation_norm = math.sqrt(float(innov @ innov))
@@ -839,6 +888,28 @@ class VelocityEKF:
         return self._output(innovation_norm, nis, n_meas, False, "")
 
     # -- helpers -----------------------------------------------------------------------------
+    def _kernel_step(self, meas: FloatArray, vc: FloatArray, T: float) -> int:
+        """The prediction and, unless the kernel leaves it to NumPy, the update and symmetrised
+        ``P`` of :meth:`_step` by the compiled kernel, every attribute that :meth:`_SampledDataEKF.predict`
+        and :meth:`~_SampledDataEKF.update_features` set set alike. Returns the kernel's code."""
+        kf = self.kf
+        z = meas.reshape(-1)
+        R = self._r_full
+        code, nis, xp, Pp, FP, xu, Pu, S, y, U = self.kernel(
+            kf.x, kf.P, vc, T, kf.Q, z, R, _JOSEPH_ABOVE, kf._jacobian.F
+        )
+        kf.F, kf.FP = kf._jacobian.F, FP
+        if code != _KERNEL_UPDATED:  # the prediction, as predict() leaves it (xu, Pu: its copies)
+            kf.x, kf.P, kf.x_prior, kf.P_prior = xp, Pp, xu, Pu
+            return int(code)
+        kf.x_prior, kf.P_prior = xp, Pp  # the prediction, no longer the state
+        kf.x, kf.P = xu, Pu
+        kf._chol, kf._si, kf._hp, kf._k, kf._nis = U, None, Pp[self._o :], None, nis
+        kf.S, kf.y = S, y
+        kf.z = z.copy()
+        kf.x_post, kf.P_post = xu.copy(), Pu.copy()
+        return int(code)
+
     def _process_noise(self, T: float, gamma_scale: float = 1.0) -> FloatArray:
         """Q over a period T: Γ and Σ scaled by T / reference period (Γ also by ``gamma_scale``);
         with constant acceleration also the white-jerk blocks ``q [[T³/3, T²/2], [T²/2, T]]`` on

@@ -137,8 +137,8 @@ _DG = _derivative_coefficients(3)  # g'(x)/x
 
 def _horner(coefficients: tuple[float, ...], x2: float) -> float:
     total = 0.0
-    for c in reversed(coefficients):
-        total = total * x2 + c
+    for i in range(len(coefficients) - 1, -1, -1):  # indexed, so that numba compiles it too
+        total = total * x2 + coefficients[i]
     return total
 
 

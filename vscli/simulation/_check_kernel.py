@@ -9,8 +9,11 @@ its largest rise above its running minimum. The arithmetic is the NumPy path's, 
 (``tests/simulation/test_check_kernel.py`` holds them equal to 1e-12 on moving and static
 objects, with and without feed-forward).
 
-Compiled with ``cache=True`` and loaded only where the run already loads numba (the compiled
-joint loop): docs/simulation.md, "The compiled kernels".
+:func:`camera_poses` is the free camera's motion over the period (``FreeCameraPlant.apply``),
+which the check reads: the same coefficients (:func:`_exp_rt`) as ``exp_twist_batch``.
+
+Compiled with ``cache=True`` and loaded only where the run already loads numba (another
+compiled kernel): docs/simulation.md, "The compiled kernels".
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["period_rise"]
+__all__ = ["camera_poses", "period_rise"]
 
 FloatArray = NDArray[np.float64]
 
@@ -144,3 +147,35 @@ def period_rise(  # pragma: no cover (compiled; tested against the NumPy path)
                 rel_last[r, c] = rel[r, c]
         rel_last[3, 0], rel_last[3, 1], rel_last[3, 2], rel_last[3, 3] = 0.0, 0.0, 0.0, 1.0
     return rise
+
+
+@njit(cache=True)
+def camera_poses(pose: FloatArray, twist: FloatArray, taus: FloatArray) -> FloatArray:  # pragma: no cover
+    """``pose · exp(τ_j [v; ω]^)`` (m, 4, 4) at the durations ``taus`` (m,), the first the pose
+    itself (:meth:`vscli.simulation.plant.FreeCameraPlant.apply` with
+    :func:`~vscli.simulation.plant.exp_twist_batch`, its series where every angle is below 1e-4)."""
+    m = taus.shape[0]
+    w0, w1, w2 = twist[3], twist[4], twist[5]
+    rate = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    largest = 0.0
+    for j in range(m):
+        largest = max(largest, taus[j])
+    series = rate * largest < 1e-4
+    v = twist[:3].copy()
+    wx = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])
+    wx2 = wx @ wx
+    wv = wx @ v
+    w2v = wx2 @ v
+    step = np.zeros((3, 4))
+    out = np.zeros((m, 4, 4))
+    for j in range(m):
+        if j == 0:
+            out[0] = pose
+            continue
+        _exp_rt(v, rate, wx, wx2, wv, w2v, taus[j], series, step)
+        for r in range(3):
+            for c in range(4):
+                acc = pose[r, 0] * step[0, c] + pose[r, 1] * step[1, c] + pose[r, 2] * step[2, c]
+                out[j, r, c] = acc + pose[r, 3] if c == 3 else acc
+        out[j, 3, 3] = 1.0
+    return out

@@ -59,15 +59,20 @@ DEFAULT_HAND_EYE: list[list[float]] = [
 DEFAULT_Q0: list[float] = [0.0, 0.55, 0.0, -1.45, 0.0, 1.15, 0.0]
 
 
-# ``auto`` for the compiled kernels (``robot.compiled_joint_loop``, ``features.compiled_plane_fit``):
-# compiled when what they save over the run's vision periods pays for loading them, once per
-# process (numba's import and the kernels' cached machine code). Measured on the 2-core VM of
-# docs/performance.md (2026-12-18, "The compiled kernels' choice"), in loop wall time: the load
-# 0.41-0.42 s, the iiwa 7's 1 kHz joint loop 0.6 ms per period faster (0.7 with the tracker in
-# the loop), the tracker's plane fit 0.3 ms.
-COMPILED_LOAD_S = 0.42
+# ``auto`` for the compiled kernels (``robot.compiled_joint_loop``, ``features.compiled_plane_fit``,
+# ``controller.compiled``): compiled when what they save over the run's vision periods pays for
+# loading them, once per process (numba's import and the kernels' cached machine code). Measured
+# on the 2-core VM of docs/performance.md (2026-12-18, "The compiled kernels' choice" and "Round
+# 10"), in loop wall time: the load 0.41-0.42 s, plus ~0.045 s of CPU for the EKF's and the
+# controller's kernels; the iiwa 7's 1 kHz joint loop 0.6 ms per period faster (0.7 with the
+# tracker in the loop), the tracker's plane fit 0.3 ms, the EKF's step and the controller's
+# solvers 0.12 ms; any kernel brings the compiled check between samples (and, on the free
+# camera, its motion): 0.14 ms.
+COMPILED_LOAD_S = 0.47
 COMPILED_JOINT_LOOP_SAVES_S = 0.6e-3
 COMPILED_PLANE_FIT_SAVES_S = 0.3e-3
+COMPILED_CONTROL_SAVES_S = 0.12e-3
+COMPILED_CHECK_SAVES_S = 0.14e-3
 
 
 def break_even_periods(saves_s: float) -> int:
@@ -76,9 +81,16 @@ def break_even_periods(saves_s: float) -> int:
     return math.ceil(COMPILED_LOAD_S / saves_s)
 
 
-# the arm with ideal features: compiled from this many vision periods on
-COMPILED_LOOP_MIN_PERIODS = break_even_periods(COMPILED_JOINT_LOOP_SAVES_S)
-_BOTH_MIN_PERIODS = break_even_periods(COMPILED_JOINT_LOOP_SAVES_S + COMPILED_PLANE_FIT_SAVES_S)
+# with every kernel on auto (the defaults), compiled from this many vision periods on: the arm
+# with ideal features, the arm with the tracker, the free camera with the tracker and with ideal
+# features (vscli.simulation.scenario.compiled_kernels)
+_SHARED_SAVES_S = COMPILED_CHECK_SAVES_S + COMPILED_CONTROL_SAVES_S
+COMPILED_LOOP_MIN_PERIODS = break_even_periods(_SHARED_SAVES_S + COMPILED_JOINT_LOOP_SAVES_S)
+_BOTH_MIN_PERIODS = break_even_periods(
+    _SHARED_SAVES_S + COMPILED_JOINT_LOOP_SAVES_S + COMPILED_PLANE_FIT_SAVES_S
+)
+_FIT_MIN_PERIODS = break_even_periods(_SHARED_SAVES_S + COMPILED_PLANE_FIT_SAVES_S)
+COMPILED_CONTROL_MIN_PERIODS = break_even_periods(_SHARED_SAVES_S)
 
 
 def auto_choice(value: Any) -> bool | str:
@@ -260,7 +272,7 @@ class FeaturesConfig(ConfigModel):
         description="tracker: fit the 3D features' plane with the compiled kernel (numba; the same fit "
         "to round-off, ~3x faster per frame); false = NumPy; auto = compiled when the run's compiled "
         "kernels save more than their load (robot.compiled_joint_loop): on the free camera from "
-        f"{break_even_periods(COMPILED_PLANE_FIT_SAVES_S)} vision periods (docs/simulation.md)",
+        f"{_FIT_MIN_PERIODS} vision periods (docs/simulation.md)",
     )
 
     @field_validator("compiled_plane_fit", mode="before")
@@ -385,6 +397,19 @@ class ControllerConfig(ConfigModel):
     )
     classic_gain: float = Field(1.0, gt=0, description="classic: constant gain λ (1/s)")
     ekf: EkfConfig = Field(default_factory=lambda: EkfConfig.model_validate({}), description="velocity EKF")
+    compiled: bool | Literal["auto"] = Field(
+        "auto",
+        description="run the EKF's usual step (the exact model, every feature measured) and the proposed "
+        "controller's solvers (L^† e, the feed-forward's rigid fit) through compiled kernels (numba; the "
+        "same equations to round-off, ~3x faster per period); false = NumPy; auto = compiled when the "
+        "run's compiled kernels save more than their load (robot.compiled_joint_loop): on the free camera "
+        f"with ideal features from {COMPILED_CONTROL_MIN_PERIODS} vision periods (docs/simulation.md)",
+    )
+
+    @field_validator("compiled", mode="before")
+    @classmethod
+    def _check_choice(cls, value: Any) -> bool | str:
+        return auto_choice(value)
 
 
 class OutcomeConfig(ConfigModel):

@@ -21,6 +21,8 @@ __all__ = ["prepare_in_background", "prepare_kernels"]
 def prepare_kernels() -> dict[str, str | None]:
     """Compile (first time) or load every compiled kernel of the closed loop in this process;
     for each, None when it runs, else why not (numba missing, a compile that fails)."""
+    from vscli.control.controller import load_kernels as load_control_kernels
+    from vscli.estimation.ekf import load_kernel as load_ekf_kernel
     from vscli.robot.kinematics import RobotModel
     from vscli.simulation.loop import load_rise_kernel
     from vscli.tracking.features import load_plane_kernel
@@ -30,6 +32,8 @@ def prepare_kernels() -> dict[str, str | None]:
         "joint_loop": None if robot.prepare() else robot.kernel_error or "not used",
         "plane_fit": load_plane_kernel(),
         "hidden_check": load_rise_kernel()[1],
+        "ekf_step": load_ekf_kernel()[1],
+        "controller_solvers": load_control_kernels()[1],
     }
 
 

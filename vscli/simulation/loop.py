@@ -467,10 +467,20 @@ class ClosedLoop:
         self.pts = scenario.points_object
         self.pts_world = self.pts @ w0[:3, :3].T + w0[:3, 3]  # static object only
         self.sqrt_n = math.sqrt(n)
-        # the check between samples in compiled code where the run loads numba anyway (the compiled
-        # joint loop, or the tracker's compiled plane fit): docs/simulation.md, "The compiled kernels"
-        self.rise_kernel, self.rise_kernel_note = (
-            load_rise_kernel() if any(compiled_kernels(cfg)) else (None, None)
+        # the check between samples (and the free camera's motion) in compiled code where the run
+        # loads numba anyway (the compiled joint loop, the tracker's compiled plane fit, the EKF's
+        # compiled step): docs/simulation.md, "The compiled kernels"
+        kernels = compiled_kernels(cfg)
+        self.rise_kernel, self.rise_kernel_note = load_rise_kernel() if any(kernels) else (None, None)
+        if self.rise_kernel is not None and isinstance(plant, FreeCameraPlant):
+            from vscli.simulation._check_kernel import camera_poses  # loaded by load_rise_kernel
+
+            plant.kernel = camera_poses
+        self.ekf_kernel_note = self.ekf.use_kernel() if kernels.control else None
+        self.control_kernel_note = (
+            self.controller.use_kernel()
+            if kernels.control and isinstance(self.controller, ProposedController)
+            else None
         )
         # the kernel's arguments C-ordered, as in its warm-up (load_rise_kernel), so that the loop
         # calls the machine code loaded from the cache instead of compiling another layout
@@ -565,9 +575,11 @@ class ClosedLoop:
             cfg = self.cfg
             self.reference = _memo_reference(est.s_meas, self.scenario.s_goal, cfg.controller.t_f)
             self.reference.precompute(self.T, cfg.n_periods)
+            kernels = getattr(self.controller, "kernels", None)  # the compiled solvers, if loaded
             self.controller = ProposedController(
                 self.reference, self.T, self.controller.limits, self.params, use_ekf=cfg.controller.use_ekf
             )
+            self.controller.kernels = kernels
         step: ControlStep = self.controller.step(k, est.s_meas, est.vd_hat)
         self.spent["control"] += time.perf_counter() - t1
         if not _all_finite(step.command):
@@ -693,12 +705,14 @@ def simulate_loop(
 
 
 def load_rise_kernel() -> tuple[Callable[..., float] | None, str | None]:
-    """The compiled check between samples (:func:`vscli.simulation._check_kernel.period_rise`),
+    """The compiled check between samples (:func:`vscli.simulation._check_kernel.period_rise`, with
+    the free camera's motion, :func:`~vscli.simulation._check_kernel.camera_poses`),
     loaded and run once, and None; or None (the NumPy path runs) and why (numba missing, a compile
     that fails)."""
     try:
-        from vscli.simulation._check_kernel import period_rise
+        from vscli.simulation._check_kernel import camera_poses, period_rise
 
+        camera_poses(np.eye(4), np.zeros(6), np.array([0.0, 1.0]))
         period_rise(
             np.tile(np.eye(4), (2, 1, 1)),
             np.zeros((0, 4, 4)),
@@ -760,6 +774,13 @@ def _simulate(
     # which check between samples ran: compiled where the run loads numba anyway
     extra["hidden_check"] = "compiled" if loop.rise_kernel is not None else "numpy"
     extra["hidden_check_note"] = loop.rise_kernel_note
+    # which EKF step ran (controller.ekf.compiled), and why not the compiled one if asked
+    extra["ekf_step"] = "compiled" if loop.ekf.kernel is not None else "numpy"
+    extra["ekf_step_note"] = loop.ekf_kernel_note
+    # which solvers the proposed controller ran (controller.compiled), and why not the compiled ones
+    compiled_solvers = getattr(loop.controller, "kernels", None) is not None
+    extra["controller_solvers"] = "compiled" if compiled_solvers else "numpy"
+    extra["controller_solvers_note"] = loop.control_kernel_note
     compiled_fit = getattr(loop.features, "compiled_fit", None)  # the tracker in the loop
     if compiled_fit is not None and cfg.features.tracking.lift.mode == "plane":
         # which plane fit ran (features.compiled_plane_fit), and why not the compiled one if asked

@@ -7,6 +7,7 @@ period, so that the error between samples can be checked (hidden oscillations).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -93,6 +94,8 @@ class FreeCameraPlant:
         self._limits = limits
         self._taus_key: tuple[float, int] | None = None
         self._taus = np.zeros(0)
+        #: the compiled motion (:func:`vscli.simulation._check_kernel.camera_poses`), or None: NumPy
+        self.kernel: Callable[[FloatArray, FloatArray, FloatArray], FloatArray] | None = None
 
     def camera_pose(self) -> FloatArray:
         return self._pose.copy()
@@ -106,8 +109,11 @@ class FreeCameraPlant:
             self._taus_key = (T, substeps)
         taus = self._taus
         tw = np.array(twist, dtype=float).reshape(6)
-        poses = self._pose @ exp_twist_batch(tw, taus)
-        poses[0] = self._pose
+        if self.kernel is not None:
+            poses = self.kernel(self._pose, tw, taus)
+        else:
+            poses = self._pose @ exp_twist_batch(tw, taus)
+            poses[0] = self._pose
         self._pose = poses[-1].copy()
         empty = np.zeros(0)
         return PeriodMotion(poses, empty, empty, twist=tw)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +24,8 @@ from vscli.robot.kinematics import DEFAULT_URDF, CameraLimits, RobotModel
 from vscli.scene.motion import ObjectMotion, make_object_motion
 from vscli.scene.target import build_target, target_points_object
 from vscli.simulation.config import (
+    COMPILED_CHECK_SAVES_S,
+    COMPILED_CONTROL_SAVES_S,
     COMPILED_JOINT_LOOP_SAVES_S,
     COMPILED_PLANE_FIT_SAVES_S,
     SimulationConfig,
@@ -119,15 +122,25 @@ def _check_view(points: FloatArray, intrinsics: CameraIntrinsics, what: str, key
         )
 
 
-def compiled_kernels(cfg: SimulationConfig) -> tuple[bool, bool]:
-    """Whether the run asks for the compiled joint loop (``robot.compiled_joint_loop``) and for the
-    tracker's compiled plane fit (``features.compiled_plane_fit``). ``true`` and ``false`` are
-    taken as they are; a kernel that does not apply (the free camera has no joint loop; ideal
-    features, the pixel lift and a distorted lens, whose whole frames the tracker lifts itself,
-    no compiled plane fit) is off. The ``auto`` ones are on when numba is
-    loaded anyway (another kernel set to true), or when what all the kernels not set to false save
-    over the run's vision periods pays for their load
-    (:func:`~vscli.simulation.config.break_even_periods`).
+class CompiledKernels(NamedTuple):
+    """Which compiled kernels a run loads (:func:`compiled_kernels`)."""
+
+    joint_loop: bool  # robot.compiled_joint_loop
+    plane_fit: bool  # features.compiled_plane_fit
+    control: bool  # controller.compiled: the EKF's step and the controller's solvers
+
+
+def compiled_kernels(cfg: SimulationConfig) -> CompiledKernels:
+    """Whether the run asks for the compiled joint loop (``robot.compiled_joint_loop``), for the
+    tracker's compiled plane fit (``features.compiled_plane_fit``) and for the compiled EKF step
+    and controller solvers (``controller.compiled``). ``true`` and ``false`` are taken as they
+    are; a kernel that does not apply is off: the free camera has no joint loop; ideal features,
+    the pixel lift and a distorted lens (whose whole frames the tracker lifts itself) no compiled
+    plane fit; the classic controller with the Euler model nothing for the controller's kernels.
+    The ``auto`` ones are on when numba is loaded anyway (another kernel set to true), or when
+    what all the kernels not set to false save over the run's vision periods, with the compiled
+    check between samples (and the free camera's motion) that any of them brings, pays for their
+    load (:func:`~vscli.simulation.config.break_even_periods`).
     Deterministic in the config, so a rerun of a resolved config takes the same path. A kernel
     that cannot run (numba missing) falls back to the NumPy or pinocchio code."""
     features = cfg.features
@@ -137,16 +150,27 @@ def compiled_kernels(cfg: SimulationConfig) -> tuple[bool, bool]:
         "plane": features.source == "tracker"
         and features.tracking.lift.mode == "plane"
         and not cfg.camera.intrinsics().distorted,
+        "control": cfg.controller.ekf.model == "exact" or cfg.controller.kind == "proposed",
     }
-    choices = {"joint": cfg.robot.compiled_joint_loop, "plane": features.compiled_plane_fit}
-    saves = {"joint": COMPILED_JOINT_LOOP_SAVES_S, "plane": COMPILED_PLANE_FIT_SAVES_S}
+    choices = {
+        "joint": cfg.robot.compiled_joint_loop,
+        "plane": features.compiled_plane_fit,
+        "control": cfg.controller.compiled,
+    }
+    saves = {
+        "joint": COMPILED_JOINT_LOOP_SAVES_S,
+        "plane": COMPILED_PLANE_FIT_SAVES_S,
+        "control": COMPILED_CONTROL_SAVES_S,
+    }
     on = {name: applies[name] and choices[name] is True for name in applies}
     auto = [name for name in applies if applies[name] and choices[name] == "auto"]
     if auto:
-        saving = sum(saves[name] for name in applies if applies[name] and choices[name] is not False)
+        saving = COMPILED_CHECK_SAVES_S + sum(
+            saves[name] for name in applies if applies[name] and choices[name] is not False
+        )
         if any(on.values()) or cfg.n_periods >= break_even_periods(saving):
             on.update(dict.fromkeys(auto, True))
-    return on["joint"], on["plane"]
+    return CompiledKernels(on["joint"], on["plane"], on["control"])
 
 
 def uses_compiled_loop(cfg: SimulationConfig) -> bool:

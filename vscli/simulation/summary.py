@@ -404,6 +404,10 @@ def summarise(cfg: SimulationConfig, result: SimulationResult) -> dict[str, Any]
         plane_fit_note=result.extra.get("plane_fit_note"),
         hidden_check=result.extra.get("hidden_check"),
         hidden_check_note=result.extra.get("hidden_check_note"),
+        ekf_step=result.extra.get("ekf_step"),
+        ekf_step_note=result.extra.get("ekf_step_note"),
+        controller_solvers=result.extra.get("controller_solvers"),
+        controller_solvers_note=result.extra.get("controller_solvers_note"),
         real_time_factor=result.simulated_s / result.wall_s if result.wall_s > 0 else math.inf,
     )
     return out

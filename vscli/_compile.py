@@ -1,0 +1,20 @@
+"""One source for the NumPy path and a compiled kernel: a plain-float function compiled by numba
+as it is written (:func:`same_source`)."""
+
+from __future__ import annotations
+
+import types
+from typing import Any
+
+from numba import njit
+
+
+def same_source(fn: Any, **calls: Any) -> Any:
+    """``fn`` compiled (numba, ``cache=True``) from its own code, the functions it calls
+    (``calls``, by name) replaced by their compiled versions; its other globals (constants,
+    ``math``) are its module's."""
+    namespace = dict(fn.__globals__, **calls)
+    copy = types.FunctionType(fn.__code__, namespace, fn.__name__, fn.__defaults__, fn.__closure__)
+    copy.__qualname__ = fn.__qualname__
+    copy.__module__ = fn.__module__
+    return njit(cache=True)(copy)
