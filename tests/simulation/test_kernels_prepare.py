@@ -12,21 +12,20 @@ import vscli.cli.simulate as simulate_cli
 from vscli.cli.main import app
 from vscli.config import load_config
 from vscli.simulation import SimulationConfig
-from vscli.simulation.kernels import prepare_in_background, prepare_kernels
+from vscli.simulation.kernels import _HALVES, KERNELS, prepare_in_background, prepare_kernels
 
 pytest.importorskip("numba")
 
 
 def test_prepare_kernels_loads_both_and_says_nothing_is_wrong() -> None:
-    assert prepare_kernels() == dict.fromkeys(
-        ("joint_loop", "plane_fit", "hidden_check", "ekf_step", "controller_solvers")
-    )
+    assert prepare_kernels() == dict.fromkeys(KERNELS)
+    assert set(KERNELS) == {name for half in _HALVES for name in half}  # the background does all
 
 
-def test_the_background_preparation_runs_in_its_own_process_and_ends() -> None:
-    process = prepare_in_background()
-    assert process is not None
-    assert process.wait(timeout=120) == 0
+def test_the_background_preparation_runs_in_its_own_processes_and_ends() -> None:
+    preparing = prepare_in_background()
+    assert preparing is not None and len(preparing.processes) == len(_HALVES)
+    assert preparing.wait(timeout=120) == 0
 
 
 def test_a_notice_only_for_runs_with_compiled_kernels() -> None:

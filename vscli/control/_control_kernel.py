@@ -91,6 +91,16 @@ def error_terms(
 
 
 @njit(cache=True)
+def _vt_ut(vt: FloatArray, u: FloatArray) -> FloatArray:  # pragma: no cover
+    """``vtᵀ uᵀ`` (3, 3) as loops (a matrix product would make numba compile its BLAS call)."""
+    out = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = vt[0, i] * u[j, 0] + vt[1, i] * u[j, 1] + vt[2, i] * u[j, 2]
+    return out
+
+
+@njit(cache=True)
 def feedforward(pts: FloatArray, ds: FloatArray, T: float) -> tuple[bool, FloatArray]:  # pragma: no cover
     """``ok`` and v_f (6,) of (26) for the features ``pts`` (n, 3) and the reference's increment
     ``ds`` (n, 3) over ``T``: the rigid fit of ``t_i = s_i + Δs*_i`` onto ``s_i`` (Kabsch, the
@@ -116,7 +126,7 @@ def feedforward(pts: FloatArray, ds: FloatArray, T: float) -> tuple[bool, FloatA
     u, sig, vt = np.linalg.svd(cov)
     if not sig[1] > _MIN_SPREAD * sig[0]:
         return False, v
-    rot = vt.T @ u.T  # maximises tr(R · cov): R t_i ≈ s_i
+    rot = _vt_ut(vt, u)  # maximises tr(R · cov): R t_i ≈ s_i
     det = (
         rot[0, 0] * (rot[1, 1] * rot[2, 2] - rot[1, 2] * rot[2, 1])
         - rot[0, 1] * (rot[1, 0] * rot[2, 2] - rot[1, 2] * rot[2, 0])
@@ -124,7 +134,7 @@ def feedforward(pts: FloatArray, ds: FloatArray, T: float) -> tuple[bool, FloatA
     )
     if det < 0.0:  # a reflection: flip the least significant direction
         vt[2] = -vt[2]
-        rot = vt.T @ u.T
+        rot = _vt_ut(vt, u)
     theta, v0, v1, v2, v3, v4, v5 = _log_fit(
         rot[0, 0], rot[0, 1], rot[0, 2], rot[1, 0], rot[1, 1], rot[1, 2], rot[2, 0], rot[2, 1], rot[2, 2],
         mean[0], mean[1], mean[2], mean[3], mean[4], mean[5], T,

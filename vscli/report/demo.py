@@ -178,7 +178,7 @@ def run_demo(
     return summary
 
 
-_PREPARE_WAIT_S = 120.0  # numba's first compile of the kernels takes ~8 s on the 2-core VM
+_PREPARE_WAIT_S = 120.0  # numba's first compile of the kernels takes ~12 s per half on the 2-core VM
 
 
 def _run_demo(

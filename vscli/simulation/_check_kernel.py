@@ -62,6 +62,25 @@ def _exp_rt(  # pragma: no cover
 
 
 @njit(cache=True)
+def _skew_parts(
+    w0: float, w1: float, w2: float, v: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:  # pragma: no cover
+    """S(ω), S(ω)², S(ω) v, S(ω)² v of a twist's parts, as loops (a matrix product would make
+    numba compile its BLAS call, seconds of a first compile)."""
+    wx = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])
+    wx2 = np.zeros((3, 3))
+    wv = np.zeros(3)
+    for i in range(3):
+        for j in range(3):
+            wx2[i, j] = wx[i, 0] * wx[0, j] + wx[i, 1] * wx[1, j] + wx[i, 2] * wx[2, j]
+        wv[i] = wx[i, 0] * v[0] + wx[i, 1] * v[1] + wx[i, 2] * v[2]
+    w2v = np.zeros(3)
+    for i in range(3):
+        w2v[i] = wx2[i, 0] * v[0] + wx2[i, 1] * v[1] + wx2[i, 2] * v[2]
+    return wx, wx2, wv, w2v
+
+
+@njit(cache=True)
 def period_rise(  # pragma: no cover (compiled; tested against the NumPy path)
     cam: FloatArray,
     knot_poses: FloatArray,
@@ -90,11 +109,8 @@ def period_rise(  # pragma: no cover (compiled; tested against the NumPy path)
     w0, w1, w2 = v_f[3], v_f[4], v_f[5]
     rate = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
     series = rate * sub_t[m - 1] < 1e-4
-    v = v_f[:3]
-    wx = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])
-    wx2 = wx @ wx
-    wv = wx @ v
-    w2v = wx2 @ v
+    v = v_f[:3].copy()
+    wx, wx2, wv, w2v = _skew_parts(w0, w1, w2, v)
     ff = np.zeros((3, 4))
     rel = np.zeros((3, 4))
     obj = np.zeros((3, 4))
@@ -162,10 +178,7 @@ def camera_poses(pose: FloatArray, twist: FloatArray, taus: FloatArray) -> Float
         largest = max(largest, taus[j])
     series = rate * largest < 1e-4
     v = twist[:3].copy()
-    wx = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])
-    wx2 = wx @ wx
-    wv = wx @ v
-    w2v = wx2 @ v
+    wx, wx2, wv, w2v = _skew_parts(w0, w1, w2, v)
     step = np.zeros((3, 4))
     out = np.zeros((m, 4, 4))
     for j in range(m):
