@@ -73,3 +73,19 @@ def test_what_the_kernel_leaves_to_numpy_is_the_numpy_paths() -> None:
 def test_the_euler_model_stays_on_numpy_and_says_why() -> None:
     ekf = VelocityEKF(4, EstimateConfig(model="euler"))
     assert "exact model" in (ekf.use_kernel() or "") and ekf.kernel is None
+
+
+def test_strided_inputs_call_the_layout_the_warm_up_loaded() -> None:
+    """A strided twist or measurement (a column of a larger array) runs the machine code loaded
+    at the warm-up, not a second specialisation compiled inside the caller's loop."""
+    assert kernel is not None
+    _, b = _pair()
+    before = list(kernel.signatures)
+    s = np.array([[0.05, 0.04, 0.5], [-0.05, 0.04, 0.52], [-0.05, -0.04, 0.5], [0.05, -0.04, 0.48]])
+    twists = np.zeros((6, 3))
+    wide = np.zeros((4, 6))
+    wide[:, ::2] = s
+    for _ in range(3):
+        b.step(wide[:, ::2], twists[:, 1], T)
+    assert b.kf._nis == b.kf._nis  # the kernel's update ran (a number, not NaN)
+    assert list(kernel.signatures) == before and len(before) == 1

@@ -98,17 +98,19 @@ class ProposedController:
         self.kernels, note = load_kernels()
         return note
 
+    # the kernels' arguments C-ordered, as in their warm-up (load_kernels): another layout would
+    # make numba compile another specialisation inside the caller's loop
     def _error_terms(self, err: FloatArray, pts: FloatArray) -> ErrorTerms:
         if self.kernels is None:
             return _error_terms_fast(err, pts, self.params.noise_level)
-        ok, lpinv_e, e_norm, e_I_norm = self.kernels[0](err, pts)
+        ok, lpinv_e, e_norm, e_I_norm = self.kernels[0](np.ascontiguousarray(err), np.ascontiguousarray(pts))
         if not ok:  # the NumPy path's lstsq
             return _error_terms_fast(err, pts, self.params.noise_level)
         return _terms(lpinv_e, e_norm, e_I_norm, pts.shape[0], self.params.noise_level)
 
     def _feedforward(self, pts: FloatArray, delta: FloatArray) -> FloatArray:
         if self.kernels is not None:
-            ok, v_f = self.kernels[1](pts, delta, self.T)
+            ok, v_f = self.kernels[1](np.ascontiguousarray(pts), np.ascontiguousarray(delta), self.T)
             if ok:
                 return np.asarray(v_f)
         return _feedforward(pts, delta, self.T)  # also where the kernel leaves the closed form

@@ -893,10 +893,12 @@ class VelocityEKF:
         ``P`` of :meth:`_step` by the compiled kernel, every attribute that :meth:`_SampledDataEKF.predict`
         and :meth:`~_SampledDataEKF.update_features` set set alike. Returns the kernel's code."""
         kf = self.kf
-        z = meas.reshape(-1)
+        # C-ordered, as in the kernel's warm-up (load_kernel): a strided twist would make numba
+        # compile another specialisation inside the caller's loop
+        z = np.ascontiguousarray(meas).reshape(-1)
         R = self._r_full
         code, nis, xp, Pp, FP, xu, Pu, S, y, U = self.kernel(
-            kf.x, kf.P, vc, T, kf.Q, z, R, _JOSEPH_ABOVE, kf._jacobian.F
+            kf.x, kf.P, np.ascontiguousarray(vc), T, kf.Q, z, R, _JOSEPH_ABOVE, kf._jacobian.F
         )
         kf.F, kf.FP = kf._jacobian.F, FP
         if code != _KERNEL_UPDATED:  # the prediction, as predict() leaves it (xu, Pu: its copies)

@@ -90,7 +90,7 @@ class FreeCameraPlant:
     ViSP's simulated camera; its limits are the task caps only."""
 
     def __init__(self, world_from_camera: ArrayLike, limits: CameraLimits) -> None:
-        self._pose = np.array(world_from_camera, dtype=float)
+        self._pose = np.array(world_from_camera, dtype=float, order="C")  # C: the kernel's layout
         self._limits = limits
         self._taus_key: tuple[float, int] | None = None
         self._taus = np.zeros(0)
