@@ -39,6 +39,20 @@ _coefficients = same_source(_model._coefficients, _horner=_horner)
 
 
 @njit(cache=True)
+def _means(a: FloatArray, b: FloatArray) -> FloatArray:  # pragma: no cover
+    """The column means of ``[a, b]`` (n, 6), as ``np.add.reduce(both, 0) / n`` sums them."""
+    n = a.shape[0]
+    mean = np.zeros(6)
+    for i in range(n):
+        for c in range(3):
+            mean[c] += a[i, c]
+            mean[3 + c] += b[i, c]
+    for c in range(6):
+        mean[c] /= n
+    return mean
+
+
+@njit(cache=True)
 def error_terms(
     err: FloatArray, pts: FloatArray
 ) -> tuple[bool, FloatArray, float, float]:  # pragma: no cover
@@ -48,13 +62,7 @@ def error_terms(
     out = np.zeros(6)
     if n < 3:
         return False, out, 0.0, 0.0
-    mean = np.zeros(6)
-    for i in range(n):
-        for c in range(3):
-            mean[c] += pts[i, c]
-            mean[3 + c] += err[i, c]
-    for c in range(6):
-        mean[c] /= n
+    mean = _means(pts, err)  # [s̄, ē]
     mom = np.zeros((6, 6))  # Σ centred centredᵀ of [s_i, e_i]
     d = np.empty(6)
     for i in range(n):
@@ -111,13 +119,7 @@ def feedforward(pts: FloatArray, ds: FloatArray, T: float) -> tuple[bool, FloatA
     if n < 3:
         return False, v
     target = pts + ds
-    mean = np.zeros(6)  # [t̄, s̄]
-    for i in range(n):
-        for c in range(3):
-            mean[c] += target[i, c]
-            mean[3 + c] += pts[i, c]
-    for c in range(6):
-        mean[c] /= n
+    mean = _means(target, pts)  # [t̄, s̄]
     cov = np.zeros((3, 3))  # Σ (t_i - t̄)(s_i - s̄)ᵀ
     for i in range(n):
         for a in range(3):

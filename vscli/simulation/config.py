@@ -11,11 +11,11 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import Field, field_validator, model_validator
+from pydantic import BeforeValidator, Field, field_validator, model_validator
 
 from vscli.config.base import ConfigModel
 from vscli.estimation.config import (
@@ -104,6 +104,10 @@ def auto_choice(value: Any) -> bool | str:
     raise ValueError("expected true, false or auto")
 
 
+# a compiled kernel's key: true, false or auto, in one message (auto_choice)
+AutoChoice = Annotated[bool | Literal["auto"], BeforeValidator(auto_choice)]
+
+
 class RobotConfig(ConfigModel):
     """The robot carrying the camera and its low-level joint-velocity loop."""
 
@@ -149,7 +153,7 @@ class RobotConfig(ConfigModel):
         gt=0,
         description="task cap on the camera's angular speed ‖ω‖ (rad/s), on top of joint limits",
     )
-    compiled_joint_loop: bool | Literal["auto"] = Field(
+    compiled_joint_loop: AutoChoice = Field(
         "auto",
         description="run the low-level joint loop through the compiled kernel (numba; same arithmetic to "
         "round-off, ~8x faster per period; loading numba costs ~0.4 s of CPU once per process); false = "
@@ -163,11 +167,6 @@ class RobotConfig(ConfigModel):
         description="before the run, follow the reference's camera path by inverse kinematics from q0 "
         "and refuse the task at the first point beyond a joint limit or out of reach",
     )
-
-    @field_validator("compiled_joint_loop", mode="before")
-    @classmethod
-    def _check_choice(cls, value: Any) -> bool | str:
-        return auto_choice(value)
 
     @field_validator("hand_eye")
     @classmethod
@@ -267,18 +266,13 @@ class FeaturesConfig(ConfigModel):
         "searches keypoints is tracked again on the full rendering. The same timeseries.csv on "
         "paper_exp2 (docs/scene.md); false = the full rendering on every frame",
     )
-    compiled_plane_fit: bool | Literal["auto"] = Field(
+    compiled_plane_fit: AutoChoice = Field(
         "auto",
         description="tracker: fit the 3D features' plane with the compiled kernel (numba; the same fit "
         "to round-off, ~3x faster per frame); false = NumPy; auto = compiled when the run's compiled "
         "kernels save more than their load (robot.compiled_joint_loop): on the free camera from "
         f"{_FIT_MIN_PERIODS} vision periods (docs/simulation.md)",
     )
-
-    @field_validator("compiled_plane_fit", mode="before")
-    @classmethod
-    def _check_choice(cls, value: Any) -> bool | str:
-        return auto_choice(value)
 
 
 class GainConfig(ConfigModel):
@@ -397,7 +391,7 @@ class ControllerConfig(ConfigModel):
     )
     classic_gain: float = Field(1.0, gt=0, description="classic: constant gain λ (1/s)")
     ekf: EkfConfig = Field(default_factory=lambda: EkfConfig.model_validate({}), description="velocity EKF")
-    compiled: bool | Literal["auto"] = Field(
+    compiled: AutoChoice = Field(
         "auto",
         description="run the EKF's usual step (the exact model, every feature measured) and the proposed "
         "controller's solvers (L^† e, the feed-forward's rigid fit) through compiled kernels (numba; the "
@@ -405,11 +399,6 @@ class ControllerConfig(ConfigModel):
         "run's compiled kernels save more than their load (robot.compiled_joint_loop): on the free camera "
         f"with ideal features from {COMPILED_CONTROL_MIN_PERIODS} vision periods (docs/simulation.md)",
     )
-
-    @field_validator("compiled", mode="before")
-    @classmethod
-    def _check_choice(cls, value: Any) -> bool | str:
-        return auto_choice(value)
 
 
 class OutcomeConfig(ConfigModel):
