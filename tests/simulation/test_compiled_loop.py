@@ -83,3 +83,19 @@ def test_the_free_cameras_compiled_motion_is_its_numpy_motion() -> None:
             a, b = numpy_plant.apply(twist, 1 / 30, 33), compiled.apply(twist, 1 / 30, 33)
             np.testing.assert_allclose(b.poses, a.poses, rtol=0, atol=1e-15)
             np.testing.assert_allclose(compiled.camera_pose(), numpy_plant.camera_pose(), rtol=0, atol=1e-15)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("use_ekf", ["true", "false"])
+def test_paper_exp2_with_the_tracker_gives_the_numpy_loops_summary(use_ekf: str) -> None:
+    """paper_exp2 as `vscli simulate` runs it (the tracker in the loop, 16 s, every kernel on
+    `auto`, so compiled) against the same run with `controller.compiled=false`: every figure of
+    the summary within 1e-8 (relative; issue 14 asks 1 %), the verdicts and checks alike."""
+    a, b, _, _ = _pair(PAPER, f"controller.use_ekf={use_ekf}")
+    assert b["ekf_step"] == b["controller_solvers"] == "compiled" and a["ekf_step"] == "numpy"
+    assert (a["status"], a["outcome"], a["checks"]) == (b["status"], b["outcome"], b["checks"])
+    skip = ("wall_s", "real_time_factor", "eq10_residual_m")  # timing; eq. (10) is round-off on both
+    for key, want in a.items():
+        if isinstance(want, float) and key not in skip and np.isfinite(want):
+            assert b[key] == pytest.approx(want, rel=1e-8, abs=1e-15), key
+    assert max(a["eq10_residual_m"], b["eq10_residual_m"]) < 1e-15
