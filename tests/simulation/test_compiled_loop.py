@@ -99,3 +99,27 @@ def test_paper_exp2_with_the_tracker_gives_the_numpy_loops_summary(use_ekf: str)
         if isinstance(want, float) and key not in skip and np.isfinite(want):
             assert b[key] == pytest.approx(want, rel=1e-8, abs=1e-15), key
     assert max(a["eq10_residual_m"], b["eq10_residual_m"]) < 1e-15
+
+
+def test_kernels_that_fail_to_load_leave_the_numpy_path_and_say_why(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A broken compile of the EKF's or the controller's kernel (here: the kernel raising) is
+    caught at the set-up: the run takes the NumPy step or solvers and the summary says why."""
+    from vscli.control import _control_kernel
+    from vscli.estimation import _ekf_kernel
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("no locator available for file")
+
+    monkeypatch.setattr(_ekf_kernel, "exact_step", broken)
+    monkeypatch.setattr(_control_kernel, "feedforward", broken)
+    cfg = load_config(
+        SimulationConfig, None, ["robot.kind=free_camera", "duration_s=1", "controller.compiled=true"]
+    )
+    summary = summarise(cfg, simulate_loop(cfg))
+    assert summary["status"] == "completed" and summary["hidden_check"] == "compiled"
+    assert (summary["ekf_step"], summary["controller_solvers"]) == ("numpy", "numpy")
+    assert (
+        summary["ekf_step_note"]
+        == summary["controller_solvers_note"]
+        == "RuntimeError: no locator available for file"
+    )
