@@ -12,7 +12,13 @@ from numba import njit
 def same_source(fn: Any, **calls: Any) -> Any:
     """``fn`` compiled (numba, ``cache=True``) from its own code, the functions it calls
     (``calls``, by name) replaced by their compiled versions; its other globals (constants,
-    ``math``) are its module's."""
+    ``math``) are its module's.
+
+    Compile each function once (numba keys its cache by the function's file and name). numba
+    checks a cached kernel against the kernel's own file only: a kernel that calls ``fn`` keeps
+    the old code after an edit of ``fn``'s file alone. Its loader must check it against the NumPy
+    path and ``recompile`` it when they differ (``vscli.estimation.ekf.load_kernel``,
+    ``vscli.control.controller.load_kernels``)."""
     namespace = dict(fn.__globals__, **calls)
     copy = types.FunctionType(fn.__code__, namespace, fn.__name__, fn.__defaults__, fn.__closure__)
     copy.__qualname__ = fn.__qualname__

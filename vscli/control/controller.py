@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -45,17 +46,47 @@ class ControlStep:
 
 def load_kernels() -> tuple[tuple[Any, Any] | None, str | None]:
     """The proposed controller's compiled solvers (``error_terms``, ``feedforward`` of
-    :mod:`vscli.control._control_kernel`), loaded and run once, and None; or None (the NumPy path
-    runs) and why (numba missing, a compile that fails)."""
+    :mod:`vscli.control._control_kernel`), loaded and checked against the NumPy solvers
+    (:func:`_kernels_disagreement`), and None; or None (the NumPy path runs) and why (numba
+    missing, a compile that fails, kernels that disagree). Kernels that disagree are compiled
+    afresh once and refused if they still do: numba checks a cached kernel against its own file
+    only, not against the files whose functions it compiled in (``_solve_moments``, ``_log_fit``,
+    ``_coefficients``; :func:`vscli.estimation.ekf.load_kernel` says more)."""
     try:
         from vscli.control._control_kernel import error_terms, feedforward
 
-        pts = np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 1.0], [0.0, 0.1, 1.0]])
-        error_terms(np.zeros((3, 3)), pts)
-        feedforward(pts, np.full((3, 3), 1e-3), 0.1)
+        if not _kernels_disagreement(error_terms, feedforward) <= _KERNELS_AGREE:
+            error_terms.recompile()
+            feedforward.recompile()  # after error_terms, which it calls
+            worst = _kernels_disagreement(error_terms, feedforward)
+            if not worst <= _KERNELS_AGREE:
+                return None, f"the compiled solvers disagree with the NumPy ones ({worst:.1e} relative)"
     except Exception as err:  # ImportError, numba's errors: keep the NumPy path
         return None, f"{type(err).__name__}: {err}".splitlines()[0]
     return (error_terms, feedforward), None
+
+
+_KERNELS_AGREE = 1e-9  # relative; the two agree to ~1e-13 on the case below
+
+
+def _kernels_disagreement(error_terms: Any, feedforward: Any) -> float:
+    """The largest relative difference between the compiled and the NumPy ``L^† e`` (with ``‖e‖``,
+    ``‖e_I‖``) and feed-forward on a fixed case: four features, an error, a rigid increment of
+    0.02 rad and 4 mm per period (the closed form and its polishing step). NaN when not finite."""
+    pts = np.array([[0.05, 0.04, 0.5], [-0.05, 0.04, 0.52], [-0.05, -0.04, 0.5], [0.05, -0.03, 0.47]])
+    err = np.array([[1e-3, -2e-3, 5e-4], [2e-3, 1e-3, -1e-3], [-1e-3, 3e-3, 2e-3], [5e-4, -1e-3, 1e-3]])
+    c, s = math.cos(0.02), math.sin(0.02)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    delta = (pts - np.array([0.004, -0.002, 0.001])) @ rot - pts  # s⁺ = Rᵀ (s - p)
+    want = _error_terms_fast(err, pts, 0.0)
+    _, lpinv_e, e_norm, e_i_norm = error_terms(err, pts)
+    _, v_f = feedforward(pts, delta, _REFERENCE_PERIOD_S)
+    pairs: list[tuple[Any, Any]] = [(want.lpinv_e, lpinv_e), (want.e_norm, e_norm), (want.e_I_norm, e_i_norm)]
+    pairs.append((_feedforward(pts, delta, _REFERENCE_PERIOD_S), v_f))
+    return max(float(np.max(np.abs(np.subtract(a, b))) / np.max(np.abs(a))) for a, b in pairs)
+
+
+_REFERENCE_PERIOD_S = 1.0 / 30.0
 
 
 def lyapunov_change(e_k: ArrayLike, e_k1: ArrayLike) -> float:

@@ -64,19 +64,50 @@ _KERNEL_UPDATED, _KERNEL_NOT_FINITE, _KERNEL_UPDATE_IN_NUMPY = 0, 1, 2
 
 
 def load_kernel() -> tuple[Any, str | None]:
-    """The compiled step (:func:`vscli.estimation._ekf_kernel.exact_step`), loaded and run once,
-    and None; or None (the NumPy path runs) and why (numba missing, a compile that fails)."""
+    """The compiled step (:func:`vscli.estimation._ekf_kernel.exact_step`), loaded and checked
+    against the NumPy filter (:func:`_kernel_disagreement`), and None; or None (the NumPy path
+    runs) and why (numba missing, a compile that fails, a kernel that disagrees).
+
+    numba checks a cached kernel against its own file only, not against the files whose functions
+    it compiled in (:func:`_exact_blocks` here, vscli/_compile.py): after an edit of this module
+    alone (a ``git pull`` into an editable install) the cache would hold the old model. A kernel
+    that disagrees is therefore compiled afresh once (``recompile``, which also rewrites the
+    cache), and refused if it still disagrees."""
     try:
         from vscli.estimation._ekf_kernel import exact_step
 
-        dim = 9
-        exact_step(
-            np.r_[np.zeros(8), 1.0], np.eye(dim), np.zeros(6), 0.1, np.eye(dim), np.zeros(3),
-            np.eye(3), 1e4, np.eye(dim),
-        )  # fmt: skip
+        if not _kernel_disagreement(exact_step) <= _KERNEL_AGREES:
+            exact_step.recompile()
+            worst = _kernel_disagreement(exact_step)
+            if not worst <= _KERNEL_AGREES:
+                return None, f"the compiled step disagrees with the NumPy filter ({worst:.1e} relative)"
     except Exception as err:  # ImportError, numba's errors: keep the NumPy path
         return None, f"{type(err).__name__}: {err}".splitlines()[0]
     return exact_step, None
+
+
+_KERNEL_AGREES = 1e-9  # relative; the two paths agree to ~1e-12 on the case below
+
+
+def _kernel_disagreement(kernel: Any) -> float:
+    """The largest difference (relative to the largest entry) between the state and covariance
+    of the NumPy filter and of one stepping through ``kernel``, over a fixed case: three features,
+    two frames after the first, one with ``|ω| T`` above 0.5 (the closed forms of (23)) and one
+    below (the series). NaN when either is not finite."""
+    s = np.array([[0.05, 0.04, 0.5], [-0.05, 0.04, 0.52], [-0.05, -0.04, 0.5]])
+    numpy_filter, compiled = VelocityEKF(3), VelocityEKF(3)
+    compiled.kernel = kernel
+    worst = 0.0
+    for vc in (
+        np.zeros(6),
+        np.array([0.1, 0.0, -0.05, 9.0, 12.0, -6.0]),
+        np.array([0.02, -0.01, 0.03, 0.2, -0.1, 0.3]),
+    ):
+        numpy_filter.step(s, vc, _DEFAULT_PERIOD_S)
+        compiled.step(s, vc, _DEFAULT_PERIOD_S)
+        for want, got in ((numpy_filter.kf.x, compiled.kf.x), (numpy_filter.kf.P, compiled.kf.P)):
+            worst = max(worst, float(np.max(np.abs(want - got)) / np.max(np.abs(want))))
+    return worst
 
 
 def _split_state(x: ArrayLike) -> tuple[FloatArray, FloatArray]:
