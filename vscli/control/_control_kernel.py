@@ -157,8 +157,8 @@ def feedforward(pts: FloatArray, ds: FloatArray, T: float) -> tuple[bool, FloatA
         block[r, r] += T - b * ww
     lin = np.array([v0, v1, v2])
     s_next = np.empty((n, 3))
+    lv = np.empty(3)
     for i in range(n):
-        lv = np.empty(3)
         for c in range(3):  # (s @ S(ω) - v)_c
             lv[c] = pts[i, 0] * sw[0, c] + pts[i, 1] * sw[1, c] + pts[i, 2] * sw[2, c] - lin[c]
         for c in range(3):

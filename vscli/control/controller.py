@@ -53,14 +53,16 @@ def load_kernels() -> tuple[tuple[Any, Any] | None, str | None]:
     only, not against the files whose functions it compiled in (``_solve_moments``, ``_log_fit``,
     ``_coefficients``; :func:`vscli.estimation.ekf.load_kernel` says more)."""
     try:
+        from vscli._compile import agrees_or_recompiled
         from vscli.control._control_kernel import error_terms, feedforward
 
-        if not _kernels_disagreement(error_terms, feedforward) <= _KERNELS_AGREE:
-            error_terms.recompile()
-            feedforward.recompile()  # after error_terms, which it calls
-            worst = _kernels_disagreement(error_terms, feedforward)
-            if not worst <= _KERNELS_AGREE:
-                return None, f"the compiled solvers disagree with the NumPy ones ({worst:.1e} relative)"
+        worst = agrees_or_recompiled(  # error_terms first: feedforward calls it
+            (error_terms, feedforward),
+            lambda: _kernels_disagreement(error_terms, feedforward),
+            _KERNELS_AGREE,
+        )
+        if worst is not None:
+            return None, f"the compiled solvers disagree with the NumPy ones ({worst:.1e} relative)"
     except Exception as err:  # ImportError, numba's errors: keep the NumPy path
         return None, f"{type(err).__name__}: {err}".splitlines()[0]
     return (error_terms, feedforward), None
@@ -78,15 +80,13 @@ def _kernels_disagreement(error_terms: Any, feedforward: Any) -> float:
     c, s = math.cos(0.02), math.sin(0.02)
     rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     delta = (pts - np.array([0.004, -0.002, 0.001])) @ rot - pts  # s⁺ = Rᵀ (s - p)
+    T = 1.0 / 30.0
     want = _error_terms_fast(err, pts, 0.0)
     _, lpinv_e, e_norm, e_i_norm = error_terms(err, pts)
-    _, v_f = feedforward(pts, delta, _REFERENCE_PERIOD_S)
+    _, v_f = feedforward(pts, delta, T)
     pairs: list[tuple[Any, Any]] = [(want.lpinv_e, lpinv_e), (want.e_norm, e_norm), (want.e_I_norm, e_i_norm)]
-    pairs.append((_feedforward(pts, delta, _REFERENCE_PERIOD_S), v_f))
+    pairs.append((_feedforward(pts, delta, T), v_f))
     return max(float(np.max(np.abs(np.subtract(a, b))) / np.max(np.abs(a))) for a, b in pairs)
-
-
-_REFERENCE_PERIOD_S = 1.0 / 30.0
 
 
 def lyapunov_change(e_k: ArrayLike, e_k1: ArrayLike) -> float:

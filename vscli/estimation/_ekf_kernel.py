@@ -71,9 +71,9 @@ def exact_step(  # pragma: no cover (compiled; tested against the NumPy path)
     )
     # the prediction: v_d kept, s_i+ = E s_i - P t, the blocks of F
     xp = x.copy()
+    es = np.empty(3)
     for i in range(n):
         o = 6 + 3 * i
-        es = np.empty(3)
         for a in range(3):  # (E s_i)_a = Σ_j s_j Eᵀ[j, a]
             es[a] = x[o] * b[a] + x[o + 1] * b[3 + a] + x[o + 2] * b[6 + a]
             xp[o + a] = es[a] - b[18 + a]

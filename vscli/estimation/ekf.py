@@ -74,13 +74,12 @@ def load_kernel() -> tuple[Any, str | None]:
     that disagrees is therefore compiled afresh once (``recompile``, which also rewrites the
     cache), and refused if it still disagrees."""
     try:
+        from vscli._compile import agrees_or_recompiled
         from vscli.estimation._ekf_kernel import exact_step
 
-        if not _kernel_disagreement(exact_step) <= _KERNEL_AGREES:
-            exact_step.recompile()
-            worst = _kernel_disagreement(exact_step)
-            if not worst <= _KERNEL_AGREES:
-                return None, f"the compiled step disagrees with the NumPy filter ({worst:.1e} relative)"
+        worst = agrees_or_recompiled((exact_step,), lambda: _kernel_disagreement(exact_step), _KERNEL_AGREES)
+        if worst is not None:
+            return None, f"the compiled step disagrees with the NumPy filter ({worst:.1e} relative)"
     except Exception as err:  # ImportError, numba's errors: keep the NumPy path
         return None, f"{type(err).__name__}: {err}".splitlines()[0]
     return exact_step, None
