@@ -30,7 +30,9 @@ from typing import Any  # noqa: E402
 import cv2  # noqa: E402
 
 from vscli.config import load_config  # noqa: E402
+from vscli.control import controller as controller_module  # noqa: E402
 from vscli.control.controller import ProposedController  # noqa: E402
+from vscli.estimation import ekf as ekf_module  # noqa: E402
 from vscli.estimation.ekf import VelocityEKF  # noqa: E402
 from vscli.simulation import SimulationConfig, simulate_loop  # noqa: E402
 from vscli.simulation import loop as loop_module  # noqa: E402
@@ -57,25 +59,20 @@ def _patched(owner: Any, name: str, fn: Callable[..., Any]) -> Iterator[None]:
 def _record(cfg: SimulationConfig, owner: Any, name: str) -> list[Any]:
     original = getattr(owner, name)
     outputs: list[Any] = []
-    is_method = isinstance(owner, type)
 
-    def recording(*args: Any, **kwargs: Any) -> Any:
+    def recording(*args: Any, **kwargs: Any) -> Any:  # a method's self is the first of args
         out = original(*args, **kwargs)
         outputs.append(out)
         return out
 
-    with _patched(
-        owner, name, recording if not is_method else lambda self, *a, **k: recording(self, *a, **k)
-    ):
+    with _patched(owner, name, recording):
         simulate_loop(cfg)
     return outputs
 
 
-def _replay(outputs: list[Any], is_method: bool) -> Callable[..., Any]:
+def _replay(outputs: list[Any]) -> Callable[..., Any]:
     it = iter(outputs)
-    if is_method:
-        return lambda self, *a, **k: next(it)
-    return lambda *a, **k: next(it)
+    return lambda *args, **kwargs: next(it)
 
 
 def _loop_us(cfg: SimulationConfig, replayed: list[str], recorded: dict[str, list[Any]], runs: int) -> float:
@@ -84,7 +81,7 @@ def _loop_us(cfg: SimulationConfig, replayed: list[str], recorded: dict[str, lis
         with ExitStack() as stack:
             for stage in replayed:
                 owner, name = STAGES[stage]
-                stack.enter_context(_patched(owner, name, _replay(recorded[stage], isinstance(owner, type))))
+                stack.enter_context(_patched(owner, name, _replay(recorded[stage])))
             best = min(best, simulate_loop(cfg).wall_s)
     return best / cfg.n_periods * 1e6
 
@@ -102,6 +99,11 @@ def main() -> None:
         SimulationConfig, None, ["robot.kind=free_camera", f"duration_s={args.duration}", *args.sets]
     )
     simulate_loop(cfg)  # warm-up: the kernels' load, the caches
+    # the loaders check their kernels against the NumPy path (a replayed EKF step would fail that
+    # check): loaded once here, their results reused by every loop below
+    for module, name in ((ekf_module, "load_kernel"), (controller_module, "load_kernels")):
+        loaded = getattr(module, name)()
+        setattr(module, name, lambda loaded=loaded: loaded)
     recorded = {stage: _record(cfg, *STAGES[stage]) for stage in STAGES}
     print(
         f"date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; load average {os.getloadavg()[0]:.2f}"
